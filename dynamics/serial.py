@@ -1,0 +1,405 @@
+"""Symbolic dynamics of serial robots in modified DH form (CasADi SX).
+
+The model is the Euler-Lagrange form (eq. 1.1 of the Gunawardana thesis; the
+same model and properties are chapter 2-3 of the Rueda Meza thesis)::
+
+    D(q) qdd + C(q, qd) qd + g(q) = u
+
+with
+
+* frames T_0^i from the modified DH transforms (section 2.1, Table 2.1),
+* centre-of-mass positions h_i (eq. 2.1),
+* inertia matrix D(q) (eq. 2.3) plus rotor inertias on the diagonal,
+* Christoffel symbols c_{ijk} = 1/2 (d d_kj/dq_i + d d_ki/dq_j - d d_ij/dq_k)
+  (eq. 2.23) and C with C[k, j] = sum_i c_{ijk} qd_i (eq. 2.2),
+* potential energy V(q) (eq. 3.1), gravity vector g = dV/dq and its Jacobian
+  dg/dq (the Hessian of V, eq. 3.9),
+* inverse dynamics tau(q, qd, qdd) by the recursive Newton-Euler algorithm
+  (an independent O(n) route; the tests check it equals D qdd + C qd + g),
+* the regressor Y(q, qd, qdd) with tau = Y theta (property 1.4), obtained by
+  differentiating tau with respect to symbolic dynamic parameters.
+
+D is assembled from the parameters of each link about its frame origin
+(m, m c, I_O) so that the same code yields both the numeric model and the
+regressor; this is algebraically identical to eq. 2.3 (parallel-axis theorem),
+and the tests check it against Pinocchio.
+
+Index convention of :meth:`SerialRobot.christoffel`: ``X[i, j, k]`` is the
+seed's c_{i+1, j+1, k+1} (0-based arrays, 1-based equations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dynamics.backend import FastFunction
+from dynamics.description import Link, SerialDescription, load_toml, parse_serial
+
+__all__ = ["SerialRobot", "SerialSymbols", "link_parameters", "PARAMS_PER_LINK"]
+
+#: Dynamic parameters per link in the regressor's theta:
+#: m, m*cx, m*cy, m*cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz (about the frame origin), rotor inertia.
+PARAMS_PER_LINK = 11
+
+
+def link_parameters(link: Link) -> np.ndarray:
+    """The 11 standard parameters of a link (see :data:`PARAMS_PER_LINK`).
+
+    The inertia about the frame origin follows from the parallel-axis theorem
+    I_O = I_C + m (c^T c 1 - c c^T).
+    """
+    m, c = link.mass, link.com
+    i_o = link.inertia + m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+    return np.array([m, *(m * c), i_o[0, 0], i_o[0, 1], i_o[0, 2], i_o[1, 1], i_o[1, 2],
+                     i_o[2, 2], link.rotor_inertia])
+
+
+def _skew(v: ca.SX) -> ca.SX:
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]),
+                      ca.horzcat(-v[1], v[0], 0))
+
+
+def _rot_x(alpha: float) -> np.ndarray:
+    c, s = np.cos(alpha), np.sin(alpha)
+    # Snap exact zeros so that symbolic axes of e.g. alpha = 90 deg are exactly orthogonal.
+    c, s = (0.0 if abs(c) < 1e-15 else c), (0.0 if abs(s) < 1e-15 else s)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rot_z(theta: ca.SX) -> ca.SX:
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+@dataclass
+class SerialSymbols:
+    """Symbols and expressions of a serial chain (all CasADi SX).
+
+    Attributes:
+        q, dq, ddq: joint positions, velocities, accelerations (n x 1).
+        rotations: R_0^i for i = 1..n (world orientation of frame i).
+        origins: origin of frame i in the world.
+        axes: z_i, the joint axis of joint i in the world.
+        com: h_i, centre of mass of link i in the world (eq. 2.1).
+    """
+
+    q: ca.SX
+    dq: ca.SX
+    ddq: ca.SX
+    rotations: list[ca.SX]
+    origins: list[ca.SX]
+    axes: list[ca.SX]
+    com: list[ca.SX]
+
+
+def chain_kinematics(desc: SerialDescription, q: ca.SX) -> tuple[list, list, list]:
+    """World rotations R_0^i, origins and joint axes z_i of frames 1..n."""
+    rot: Any = ca.SX(desc.base_rotation)
+    pos: Any = ca.SX(desc.base_position)
+    rotations, origins, axes = [], [], []
+    for i, link in enumerate(desc.links):
+        rx = _rot_x(link.alpha)
+        theta = link.theta + q[i] if link.revolute else ca.SX(link.theta)
+        d = link.d + q[i] if not link.revolute else ca.SX(link.d)
+        # T_{i-1}^i = Rot_x(alpha) Trans_x(a) Rot_z(theta) Trans_z(d): translation a x + d Rx z.
+        pos = pos + rot @ (ca.SX(rx[:, 0]) * link.a + ca.SX(rx[:, 2]) * d)
+        rot = rot @ ca.SX(rx) @ _rot_z(theta)
+        rotations.append(rot)
+        origins.append(pos)
+        axes.append(rot[:, 2])
+    return rotations, origins, axes
+
+
+def _mass_matrix_and_potential(desc: SerialDescription, sym: SerialSymbols,
+                               params: Any) -> tuple[ca.SX, ca.SX]:
+    """D(q) and V(q) from per-link parameters (numbers or SX symbols), origin form."""
+    n = desc.n
+    q = sym.q
+    dmat = ca.SX.zeros(n, n)
+    pot = ca.SX(0)
+    grav = ca.SX(desc.gravity)
+    for l_idx in range(n):
+        p = params[l_idx * PARAMS_PER_LINK:(l_idx + 1) * PARAMS_PER_LINK]
+        m, mc = p[0], ca.vertcat(p[1], p[2], p[3])
+        i_o = ca.vertcat(ca.horzcat(p[4], p[5], p[6]), ca.horzcat(p[5], p[7], p[8]),
+                         ca.horzcat(p[6], p[8], p[9]))
+        rot = sym.rotations[l_idx]
+        j_o = ca.jacobian(sym.origins[l_idx], q)
+        cols = [sym.axes[j] if desc.links[j].revolute and j <= l_idx else ca.SX.zeros(3, 1)
+                for j in range(n)]
+        j_w = ca.horzcat(*cols)  # eq. 2.6
+        s_mc = _skew(rot @ mc)
+        cross = -j_o.T @ s_mc @ j_w
+        dmat += m * (j_o.T @ j_o) + cross + cross.T + j_w.T @ rot @ i_o @ rot.T @ j_w
+        dmat[l_idx, l_idx] += p[10]
+        pot -= ca.dot(grav, m * sym.origins[l_idx] + rot @ mc)  # eq. 3.1
+    return dmat, pot
+
+
+def recursive_newton_euler(desc: SerialDescription, sym: SerialSymbols, qd: Any, qdd: Any,
+                           gravity: bool = True) -> ca.SX:
+    """Joint torques by the recursive Newton-Euler algorithm, in world coordinates.
+
+    Independent of the Lagrangian assembly of D and C (eq. 2.2-2.3), and much
+    cheaper (O(n) operations). With ``gravity=False`` the base does not
+    accelerate upwards, so the result is D qdd + C qd. Rotor inertias add
+    ``rotor_inertia * qdd_i``.
+    """
+    n = desc.n
+    omega = ca.SX.zeros(3, 1)
+    domega = ca.SX.zeros(3, 1)
+    acc = -ca.SX(desc.gravity) if gravity else ca.SX.zeros(3, 1)
+    prev_origin: Any = ca.SX(desc.base_position)
+    accs_c, omegas, domegas = [], [], []
+    for l_idx, link in enumerate(desc.links):
+        z = sym.axes[l_idx]
+        r = sym.origins[l_idx] - prev_origin
+        acc = acc + ca.cross(domega, r) + ca.cross(omega, ca.cross(omega, r))
+        if link.revolute:
+            domega = domega + z * qdd[l_idx] + ca.cross(omega, z * qd[l_idx])
+            omega = omega + z * qd[l_idx]
+        else:
+            acc = acc + 2 * ca.cross(omega, z * qd[l_idx]) + z * qdd[l_idx]
+        rc = sym.rotations[l_idx] @ ca.SX(link.com)
+        acc_c = acc + ca.cross(domega, rc) + ca.cross(omega, ca.cross(omega, rc))
+        omegas.append(omega)
+        domegas.append(domega)
+        accs_c.append((acc_c, rc))
+        prev_origin = sym.origins[l_idx]
+    tau = ca.SX.zeros(n, 1)
+    f_next = ca.SX.zeros(3, 1)
+    n_next = ca.SX.zeros(3, 1)
+    for l_idx in reversed(range(n)):
+        link = desc.links[l_idx]
+        rot = sym.rotations[l_idx]
+        acc_c, rc = accs_c[l_idx]
+        i_w = rot @ ca.SX(link.inertia) @ rot.T
+        w, dw = omegas[l_idx], domegas[l_idx]
+        f_lin = link.mass * acc_c
+        r_next = (sym.origins[l_idx + 1] - sym.origins[l_idx]) if l_idx + 1 < n else None
+        f = f_lin + f_next
+        mom = i_w @ dw + ca.cross(w, i_w @ w) + ca.cross(rc, f_lin) + n_next
+        if r_next is not None:
+            mom = mom + ca.cross(r_next, f_next)
+        z = sym.axes[l_idx]
+        tau[l_idx] = (ca.dot(z, mom) if link.revolute else ca.dot(z, f)) \
+            + link.rotor_inertia * qdd[l_idx]
+        f_next, n_next = f, mom
+    return tau
+
+
+class SerialRobot:
+    """A serial robot with symbolic CasADi dynamics and fast numeric evaluation.
+
+    Build it with :func:`dynamics.load_robot` or from a
+    :class:`~dynamics.description.SerialDescription`. Numeric methods take and
+    return numpy arrays (radians, metres, SI units). ``robot.sym`` holds the
+    named ``casadi.Function`` objects for composing your own problems:
+    ``D(q)``, ``C(q, dq)``, ``g(q)``, ``dg(q)``, ``V(q)``, ``christoffel(q)``
+    (n*n*n vector, index ``i + n*j + n*n*k`` is c_{ijk}), ``inverse_dynamics(q,
+    dq, ddq)``, ``forward_dynamics(q, dq, u)``, ``regressor(q, dq, ddq)``,
+    ``com(q)`` (3 x n, column i = h_i), ``frames(q)`` (4 x 4n, world
+    transforms), ``kinetic_energy(q, dq)``, ``friction(dq)``.
+
+    Args:
+        desc: validated description.
+        compiled: compile the numeric functions to C when a compiler exists.
+    """
+
+    def __init__(self, desc: SerialDescription, compiled: bool = True) -> None:
+        self.desc = desc
+        self.name = desc.name
+        self.n = desc.n
+        self._compiled = compiled
+        q = ca.SX.sym("q", self.n)
+        dq = ca.SX.sym("dq", self.n)
+        ddq = ca.SX.sym("ddq", self.n)
+        rotations, origins, axes = chain_kinematics(desc, q)
+        com = [origins[i] + rotations[i] @ ca.SX(desc.links[i].com) for i in range(self.n)]
+        self.symbols = SerialSymbols(q, dq, ddq, rotations, origins, axes, com)
+        self.parameters = np.concatenate([link_parameters(l) for l in desc.links])
+        dmat, pot = _mass_matrix_and_potential(desc, self.symbols, self.parameters)
+        self._build(dmat, pot)
+
+    # ------------------------------------------------------------------ symbolic
+    def _build(self, dmat: ca.SX, pot: ca.SX) -> None:
+        s = self.symbols
+        q, dq, ddq = s.q, s.dq, s.ddq
+        n = self.n
+        opts = {"cse": True}
+        grav = ca.gradient(pot, q)
+        dgrav = ca.jacobian(grav, q)
+        dgrav = 0.5 * (dgrav + dgrav.T)
+        # dD[k] = dD/dq_k
+        d_d = [ca.jacobian(dmat[:, j], q) for j in range(n)]  # d_d[j][i, k] = d d_ij / dq_k
+
+        def dd(i: int, j: int, k: int) -> ca.SX:
+            return d_d[j][i, k]
+
+        chris = ca.SX.zeros(n * n * n, 1)
+        for i in range(n):
+            for j in range(n):
+                for k in range(n):
+                    chris[i + n * j + n * n * k] = 0.5 * (dd(k, j, i) + dd(k, i, j) - dd(i, j, k))
+        cmat = ca.SX.zeros(n, n)
+        for k in range(n):
+            for j in range(n):
+                cmat[k, j] = sum(chris[i + n * j + n * n * k] * dq[i] for i in range(n))
+        tau = recursive_newton_euler(self.desc, s, dq, ddq)
+        bias = recursive_newton_euler(self.desc, s, dq, ca.SX.zeros(n, 1))  # C qd + g
+        u = ca.SX.sym("u", n)
+        qdd = ca.solve(dmat, u - bias)
+        kin = 0.5 * ca.dot(dq, dmat @ dq)
+        visc = np.array([l.viscous for l in self.desc.links])
+        coul = np.array([l.coulomb for l in self.desc.links])
+        fric = ca.SX(visc) * dq + ca.SX(coul) * ca.sign(dq)
+        frames = ca.horzcat(*[ca.vertcat(ca.horzcat(r, o), ca.SX([[0, 0, 0, 1]]))
+                              for r, o in zip(s.rotations, s.origins, strict=True)])
+        F = ca.Function
+        self.sym = _Namespace(
+            D=F("D", [q], [dmat], ["q"], ["D"], opts),
+            V=F("V", [q], [pot], ["q"], ["V"], opts),
+            g=F("g", [q], [grav], ["q"], ["g"], opts),
+            dg=F("dg", [q], [dgrav], ["q"], ["dg"], opts),
+            christoffel=F("christoffel", [q], [chris], ["q"], ["c"], opts),
+            C=F("C", [q, dq], [cmat], ["q", "dq"], ["C"], opts),
+            inverse_dynamics=F("inverse_dynamics", [q, dq, ddq], [tau], ["q", "dq", "ddq"],
+                               ["tau"], opts),
+            forward_dynamics=F("forward_dynamics", [q, dq, u], [qdd], ["q", "dq", "u"],
+                               ["ddq"], opts),
+            kinetic_energy=F("kinetic_energy", [q, dq], [kin], ["q", "dq"], ["T"], opts),
+            com=F("com", [q], [ca.horzcat(*s.com)], ["q"], ["h"], opts),
+            frames=F("frames", [q], [frames], ["q"], ["T"], opts),
+            friction=F("friction", [dq], [fric], ["dq"], ["tau_f"], opts),
+        )
+
+    @cached_property
+    def _regressor(self) -> ca.Function:
+        theta = ca.SX.sym("theta", self.parameters.size)
+        dmat, pot = _mass_matrix_and_potential(self.desc, self.symbols, theta)
+        s = self.symbols
+        # tau(theta) = d/dt dL/dqd - dL/dq, written with AD (Lagrange's equations).
+        kin = 0.5 * ca.dot(s.dq, dmat @ s.dq)
+        p = ca.gradient(kin, s.dq)
+        tau = (ca.jacobian(p, s.q) @ s.dq + ca.jacobian(p, s.dq) @ s.ddq
+               - ca.gradient(kin, s.q) + ca.gradient(pot, s.q))
+        y = ca.jacobian(tau, theta)
+        return ca.Function("regressor", [s.q, s.dq, s.ddq], [y], ["q", "dq", "ddq"], ["Y"],
+                           {"cse": True})
+
+    # ------------------------------------------------------------------- numeric
+    @cached_property
+    def _fast(self) -> dict[str, FastFunction]:
+        return {}
+
+    def fast(self, name: str) -> FastFunction:
+        """The compiled low-overhead evaluator of ``robot.sym.<name>`` (built on first use)."""
+        ff = self._fast.get(name)
+        if ff is None:
+            ff = FastFunction(getattr(self.sym, name), compiled=self._compiled)
+            self._fast[name] = ff
+        return ff
+
+    def D(self, q: Any) -> np.ndarray:
+        """Inertia matrix D(q), n x n (eq. 2.3)."""
+        return np.reshape(self.fast("D")(q), (self.n, self.n))
+
+    def C(self, q: Any, dq: Any) -> np.ndarray:
+        """Coriolis/centrifugal matrix C(q, qd), n x n (eq. 2.2)."""
+        return np.reshape(self.fast("C")(q, dq), (self.n, self.n))
+
+    def g(self, q: Any) -> np.ndarray:
+        """Gravity vector g(q) = dV/dq, n."""
+        return np.atleast_1d(self.fast("g")(q))
+
+    def dg(self, q: Any) -> np.ndarray:
+        """Hessian dg/dq of the potential energy, n x n symmetric (eq. 3.9)."""
+        return np.reshape(self.fast("dg")(q), (self.n, self.n))
+
+    def V(self, q: Any) -> float:
+        """Potential energy V(q) (eq. 3.1)."""
+        return float(np.asarray(self.fast("V")(q)).item())
+
+    def christoffel(self, q: Any) -> np.ndarray:
+        """Christoffel symbols as an n x n x n array, ``X[i, j, k]`` = c_{ijk} (eq. 2.23)."""
+        n = self.n
+        return np.asarray(self.fast("christoffel")(q)).reshape((n, n, n), order="F")
+
+    def inverse_dynamics(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
+        """tau = D qdd + C qd + g (eq. 1.1), without friction."""
+        return np.atleast_1d(self.fast("inverse_dynamics")(q, dq, ddq))
+
+    def forward_dynamics(self, q: Any, dq: Any, u: Any) -> np.ndarray:
+        """qdd = D^{-1} (u - C qd - g), without friction."""
+        return np.atleast_1d(self.fast("forward_dynamics")(q, dq, u))
+
+    def regressor(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
+        """Y(q, qd, qdd) with tau = Y theta (property 1.4); theta is :attr:`parameters`."""
+        return np.asarray(self._regressor(q, dq, ddq))
+
+    def com(self, q: Any) -> np.ndarray:
+        """Centre-of-mass positions h_i (eq. 2.1), shape (n, 3)."""
+        return np.asarray(self.fast("com")(q)).T.reshape(self.n, 3)
+
+    def frames(self, q: Any) -> np.ndarray:
+        """World transforms of frames 1..n, shape (n, 4, 4)."""
+        t = np.asarray(self.fast("frames")(q))
+        return np.stack([t[:, 4 * i:4 * i + 4] for i in range(self.n)])
+
+    def friction(self, dq: Any) -> np.ndarray:
+        """Viscous plus Coulomb friction torque F_v qd + F_c sign(qd)."""
+        return np.atleast_1d(self.fast("friction")(dq))
+
+    # -------------------------------------------------------------------- limits
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits (-inf where none)."""
+        return np.array([l.limits[0] if l.limits else -np.inf for l in self.desc.links])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits (+inf where none)."""
+        return np.array([l.limits[1] if l.limits else np.inf for l in self.desc.links])
+
+    @property
+    def joint_types(self) -> str:
+        return self.desc.joint_types
+
+    def dh_table(self) -> str:
+        """The modified DH table as text (angles in degrees)."""
+        head = (f"{'i':>2} {'joint':>5} {'alpha[deg]':>10} {'a[m]':>8} {'d[m]':>8} "
+                f"{'theta[deg]':>10} {'mass[kg]':>9}")
+        rows = [head]
+        for i, l in enumerate(self.desc.links, start=1):
+            rows.append(f"{i:>2} {l.joint:>5} {np.degrees(l.alpha):>10.3f} {l.a:>8.4f} "
+                        f"{l.d:>8.4f} {np.degrees(l.theta):>10.3f} {l.mass:>9.4f}")
+        return "\n".join(rows)
+
+    def __repr__(self) -> str:
+        return f"SerialRobot({self.name!r}, {self.joint_types}, source={self.desc.source!r})\n" \
+               + self.dh_table()
+
+
+class _Namespace:
+    """Attribute access to a fixed set of named Functions."""
+
+    def __init__(self, **items: ca.Function) -> None:
+        self.__dict__.update(items)
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.__dict__.items())
+
+    def __repr__(self) -> str:
+        return f"Functions({', '.join(self.__dict__)})"
+
+
+def load_serial(path: str | Path, compiled: bool = True) -> SerialRobot:
+    """Load a serial robot description file and build its model."""
+    data = load_toml(path)
+    return SerialRobot(parse_serial(data, str(path)), compiled=compiled)

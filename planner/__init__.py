@@ -1,0 +1,1 @@
+"""Certified time-parameterised trajectories (paths, inverse kinematics, toppra)."""

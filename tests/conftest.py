@@ -1,0 +1,28 @@
+"""Shared fixtures: paths of the bundled examples and a per-session compile cache."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ROOT / "examples" / "robots"
+TASKS = ROOT / "examples" / "tasks"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Compiled model code goes to a cache inside the checkout's ignored build folder.
+    os.environ.setdefault("ROBOCERT_CACHE", str(ROOT / "build" / "cache"))
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def robots_dir() -> Path:
+    return ROBOTS
+
+
+@pytest.fixture(scope="session")
+def tasks_dir() -> Path:
+    return TASKS
