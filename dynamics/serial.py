@@ -217,6 +217,7 @@ class SerialRobot:
         self.name = desc.name
         self.n = desc.n
         self._compiled = compiled
+        self._fast_cache: dict[str, FastFunction] = {}
         q = ca.SX.sym("q", self.n)
         dq = ca.SX.sym("dq", self.n)
         ddq = ca.SX.sym("ddq", self.n)
@@ -294,25 +295,24 @@ class SerialRobot:
                            {"cse": True})
 
     # ------------------------------------------------------------------- numeric
-    @cached_property
-    def _fast(self) -> dict[str, FastFunction]:
-        return {}
-
     def fast(self, name: str) -> FastFunction:
         """The compiled low-overhead evaluator of ``robot.sym.<name>`` (built on first use)."""
-        ff = self._fast.get(name)
+        ff = self._fast_cache.get(name)
         if ff is None:
             ff = FastFunction(getattr(self.sym, name), compiled=self._compiled)
-            self._fast[name] = ff
+            self._fast_cache[name] = ff
         return ff
+
+    def _square(self, a: np.ndarray) -> np.ndarray:
+        return a if self.n > 1 else a.reshape(1, 1)
 
     def D(self, q: Any) -> np.ndarray:
         """Inertia matrix D(q), n x n (eq. 2.3)."""
-        return np.reshape(self.fast("D")(q), (self.n, self.n))
+        return self._square(self.fast("D")(q))
 
     def C(self, q: Any, dq: Any) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, qd), n x n (eq. 2.2)."""
-        return np.reshape(self.fast("C")(q, dq), (self.n, self.n))
+        return self._square(self.fast("C")(q, dq))
 
     def g(self, q: Any) -> np.ndarray:
         """Gravity vector g(q) = dV/dq, n."""
@@ -320,7 +320,7 @@ class SerialRobot:
 
     def dg(self, q: Any) -> np.ndarray:
         """Hessian dg/dq of the potential energy, n x n symmetric (eq. 3.9)."""
-        return np.reshape(self.fast("dg")(q), (self.n, self.n))
+        return self._square(self.fast("dg")(q))
 
     def V(self, q: Any) -> float:
         """Potential energy V(q) (eq. 3.1)."""
