@@ -1,0 +1,76 @@
+"""Interval operations per second of the backends considered for certifier.interval, and
+branch-and-bound timings on a synthetic trigonometric polynomial.
+
+Run: ``python benchmarks/interval_ops.py`` (crival and python-flint are optional: they are
+measured only when installed).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from certifier.globalopt import global_max
+from certifier.interval import IntervalFunction
+
+
+def _rate(fn, n: int, reps: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        fn()
+    return n * reps / (time.perf_counter() - t0)
+
+
+def backends(n: int) -> None:
+    """Print interval ops/s on vectors of n boxes for numpy (this module) and others."""
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-3, 3, n)
+    b = a + rng.uniform(0, 1, n)
+    c = rng.uniform(-3, 3, n)
+    d = c + rng.uniform(0, 1, n)
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    lo, hi = np.stack([a, c], axis=1), np.stack([b, d], axis=1)
+    for name, e in (("add", x + y), ("mul", x * y), ("sin", ca.sin(x))):
+        g = IntervalFunction(ca.Function(name, [x, y], [e]))
+        print(f"numpy  n={n:6d} {name}: {_rate(lambda g=g: g.enclose(lo, hi), n, 200):.3g} /s")
+    try:
+        import ival
+    except ImportError:
+        pass
+    else:
+        xi, yi = ival.Interval(a, b), ival.Interval(c, d)
+        for name, fn in (("add", lambda: xi + yi), ("mul", lambda: xi * yi),
+                         ("sin", lambda: ival.sin(xi))):
+            print(f"crival n={n:6d} {name}: {_rate(fn, n, 200):.3g} /s")
+    try:
+        import flint
+    except ImportError:
+        return
+    xs = [flint.arb(m, r) for m, r in zip((a + b) / 2, (b - a) / 2, strict=True)]
+    ys = [flint.arb(m, r) for m, r in zip((c + d) / 2, (d - c) / 2, strict=True)]
+    print(f"flint  n={n:6d} add: "
+          f"{_rate(lambda: [p + q for p, q in zip(xs, ys, strict=True)], n, 3):.3g} /s")
+    print(f"flint  n={n:6d} sin: {_rate(lambda: [p.sin() for p in xs], n, 3):.3g} /s")
+
+
+def synthetic(dim: int, max_time_s: float) -> None:
+    """max of sum_{i<j} a_ij sin(x_i + x_j) cos(x_i) over [-pi, pi]^dim."""
+    a = np.random.default_rng(0).normal(size=(6, 6))
+    x = ca.SX.sym("x", dim)
+    e = sum(a[i, j] * ca.sin(x[i] + x[j]) * ca.cos(x[i])
+            for i in range(dim) for j in range(i + 1, dim))
+    f = ca.Function("synthetic", [x], [e], {"cse": True})
+    r = global_max(f, (-np.pi * np.ones(dim), np.pi * np.ones(dim)), max_boxes=10**8,
+                   max_time_s=max_time_s, batch_size=1024)
+    print(f"dim {dim}: {r.status}, attained {r.attained:.6f}, upper {r.upper:.6f}, "
+          f"gap {r.gap:.4f}, {r.boxes_processed} boxes, {r.time_s:.1f} s")
+
+
+if __name__ == "__main__":
+    for n in (256, 10_000):
+        backends(n)
+    for dim in (4, 5, 6):
+        synthetic(dim, 120.0)
