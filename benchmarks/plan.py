@@ -1,0 +1,63 @@
+"""Planning plus continuous-time verification vs a plain toppra call (medians).
+
+The path is the RPDR circle of examples/tasks/rpdr_circle.toml on a 1000-point
+grid. Set-up (robot, inverse kinematics, compiled functions) is done once and
+not timed. "plain" is toppra with a box velocity constraint on the same path and
+grid; "planner" is :func:`planner.guarantee.plan_path` (exact 2-norm bound,
+optionally torques, verification on the dense grid, re-plans if needed).
+
+    PYTHONPATH=. python -m benchmarks.plan
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import toppra.algorithm as ta
+import toppra.constraint as tc
+
+from dynamics import load_robot
+from planner.guarantee import plan_path
+from planner.ik import ClosedChainIK
+from planner.paths import circle
+from planner.timing import limits_from_robot, path_grid
+
+D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))
+
+
+def main(repeats: int = 21) -> None:
+    robot = load_robot("examples/robots/rpdr.toml")
+    path, _ = ClosedChainIK(robot).joint_path(circle((0.1524, 0.254), 0.0762,
+                                                     start_angle=-math.pi / 2))
+    grid = path_grid(path, 1000)
+    v = 3.0748
+    cases = {"2-norm": limits_from_robot(robot, v_norm=v),
+             "2-norm + torque": limits_from_robot(robot, v_norm=v, torque=[2.98, 2.98])}
+
+    def plain() -> None:
+        inst = ta.TOPPRA([tc.JointVelocityConstraint(np.full(2, v / math.sqrt(2)))], path,
+                         gridpoints=grid, solver_wrapper="seidel")
+        inst.compute_parameterization(0.0, 0.0)
+
+    funcs = {"plain toppra (box)": plain}
+    for name, lim in cases.items():
+        funcs[f"planner ({name})"] = lambda lim=lim: plan_path(robot, path, lim, domain=D_SEED)
+    for f in funcs.values():
+        f()
+    times: dict[str, list[float]] = {k: [] for k in funcs}
+    for _ in range(repeats):          # interleaved, so load changes hit all alike
+        for name, f in funcs.items():
+            t0 = time.perf_counter()
+            f()
+            times[name].append(time.perf_counter() - t0)
+    base = float(np.median(times["plain toppra (box)"]))
+    print(f"grid points: {len(grid)}, repeats: {repeats}")
+    for name, ts in times.items():
+        med = float(np.median(ts))
+        print(f"{name:28s} median {1e3 * med:7.2f} ms   ratio {med / base:5.2f}")
+
+
+if __name__ == "__main__":
+    main()

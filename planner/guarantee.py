@@ -1,0 +1,444 @@
+"""Continuous-time checks of a timed path, and planning with automatic re-planning.
+
+toppra imposes its constraints at grid points only. :func:`verify` checks the
+trajectory the controller will follow, s(t) with x = sdot^2 linear and
+u = sddot constant on every toppra interval, on a dense grid (every interval
+cut into ``subdivisions`` pieces, spline knots included) and bounds what
+happens between the dense samples:
+
+* ||qdot||^2 = ||q_s||^2 x (eq. 5.23 of the Gunawardana thesis asks
+  ||qdot|| <= r / T_i): on a piece [a, b] of width h its derivative in s is
+  2 (q_s . q_ss) x + 2 ||q_s||^2 u, bounded by L = 2 Q M X + 2 Q^2 |u| with
+  M >= ||q_ss|| (linear on a spline piece, so its larger end value),
+  Q = (||q_s(a)|| + ||q_s(b)|| + h M) / 2 >= ||q_s|| and X = max(x_a, x_b);
+  an L-Lipschitz function is at most (f_a + f_b + L h) / 2 on [a, b]. The
+  result, :attr:`Verification.qdot_norm_upper`, is an upper bound of
+  ||qdot(t)|| for every t (s(t) is monotone), not a sampled value. The same
+  bound is used per joint.
+* qddot_j = q_s,j u + q_ss,j x has d/ds = 3 q_ss,j u + q_sss,j x (q_sss
+  constant on a spline piece): same Lipschitz bound.
+* q'(t) in D' (eq. 5.14's interval D'): q' = sigma(q) is solved at every
+  dense sample (Newton from the q' spline, same branch), and each coordinate
+  is bounded between samples by the smaller of the Lipschitz bound with
+  |q'_s,j| <= (|q'_s,j(a)| + |q'_s,j(b)| + h M')/2 and the chord bound
+  max(q'_a, q'_b) + M' h^2 / 8, M' the larger end value of |q'_ss,j| of the
+  q' spline (exact for serial robots, where q' = q is the spline itself; for
+  closed chains the spline's curvature stands in for that of sigma(q(s))).
+* no singularity: det psi_q' keeps the sign of the robot's assembly mode.
+* torques tau = D qddot + C qdot + g (eq. 4.10) are evaluated at the dense
+  samples; between samples an allowance of |second difference| / 8 is added
+  (exact for quadratics, an estimate otherwise: the torque check is sampled,
+  the velocity and acceleration checks are bounds).
+
+:func:`plan_path` times a path with toppra, verifies it, and when a limit
+fails between grid points tightens that limit by the ratio found and times it
+again, at most ``max_replans`` times, before raising a
+:class:`~robocert.errors.PlanningError` subclass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from planner.paths import JointPath
+from planner.timing import (
+    Limits,
+    Timing,
+    check_duration,
+    parameterize,
+    path_data,
+    path_grid,
+    uniform_timing,
+)
+from robocert.errors import BranchSwitchError, DomainExitError, LimitViolationError, PlanningError
+
+__all__ = ["Dense", "Verification", "Failure", "Plan", "dense_samples", "verify", "plan_path"]
+
+_TIGHTEN = 1e-3
+#: Relative reduction of the acceleration and torque limits handed to toppra on the
+#: first pass: its LP solutions and its small reductions of x leave violations of
+#: order 1e-6 relative at the grid points, which would otherwise cost a re-plan.
+_SOLVER_MARGIN = 1e-4
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One failed check: constraint name, time (s), path parameter, bound found, limit."""
+
+    constraint: str
+    t: float
+    s: float
+    value: float
+    limit: float
+
+    @property
+    def excess(self) -> float:
+        return self.value - self.limit
+
+
+@dataclass
+class Dense:
+    """The trajectory at dense samples (shape (M,) or (M, n) / (M, n')).
+
+    Attributes:
+        s, t: path parameters and times of the samples.
+        x, u: sdot^2 and sddot.
+        q, dq, ddq: actuated position, velocity, acceleration.
+        q_full, dq_full: q' = sigma(q) and qdot' = rho qdot (q, dq for serial robots).
+        interval: index of the toppra interval of each piece between samples (M-1,).
+    """
+
+    s: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    q: np.ndarray
+    qs: np.ndarray
+    qss: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    q_full: np.ndarray
+    q_full_s: np.ndarray
+    q_full_ss: np.ndarray
+    dq_full: np.ndarray
+    det_psi: np.ndarray | None
+    interval: np.ndarray
+
+
+@dataclass
+class Verification:
+    """Outcome of :func:`verify` (radians, seconds, N m).
+
+    Attributes:
+        qdot_norm_upper: proven upper bound of ||qdot(t)|| over the whole trajectory.
+        qdot_norm_attained: largest ||qdot|| at the dense samples.
+        velocity_upper, acceleration_upper: per-joint upper bounds (n,).
+        torque_attained: per-joint max |tau| at the samples (n,).
+        torque_upper: torque_attained plus the between-sample allowance (n,).
+        domain_margin_min: smallest distance of q'(t) to the faces of D' (rad/m;
+            bound including the gaps), inf without a domain.
+        det_psi_min: smallest |det psi_q'| at the samples (closed chains), else None.
+        failures: the failed checks, worst first per constraint.
+        n_samples: number of dense samples.
+    """
+
+    qdot_norm_upper: float
+    qdot_norm_attained: float
+    velocity_upper: np.ndarray
+    acceleration_upper: np.ndarray
+    torque_attained: np.ndarray
+    torque_upper: np.ndarray
+    domain_margin_min: float
+    det_psi_min: float | None
+    failures: list[Failure] = field(default_factory=list)
+    n_samples: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+def _sigma_dense(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    """q' = sigma(q) at many points by batched Newton steps on psibar (eq. 4.7) from ``guess``.
+
+    The guess (the q' spline through the inverse-kinematics samples) is within
+    ~1e-8 rad, so a few quadratically convergent steps reach rounding level; a
+    point that does not converge, or moves far from its guess (another branch),
+    is refused.
+    """
+    n, nf = robot.n, robot.n_full
+    qf = np.array(guess, dtype=float)
+    qf[:, :n] = q
+    phi_f, jac_f = robot.fast("phi"), robot.fast("psi_jac")
+    res = np.inf * np.ones(len(q))
+    for _ in range(6):
+        phi = np.asarray(phi_f.batch(qf)).reshape(len(q), nf - n)
+        res = np.linalg.norm(phi, axis=1)
+        if not np.max(res) > 1e-12:
+            break
+        jac = np.asarray(jac_f.batch(qf)).reshape(len(q), nf, nf)[:, :nf - n, n:]
+        qf[:, n:] -= np.linalg.solve(jac, phi[..., None])[..., 0]
+    bad = ~(res <= 1e-10) | (np.linalg.norm(qf - guess, axis=1) > 1e-3)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise BranchSwitchError(
+            f"q' = sigma(q) leaves the path's branch at sample {k} (q = "
+            f"{np.degrees(q[k]).round(4).tolist()} deg): Newton from the path's q' "
+            f"{'did not converge' if not res[k] <= 1e-10 else 'jumped'}",
+            constraint="sigma", where=k, excess=float(res[k]))
+    return qf
+
+
+def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int = 4) -> Dense:
+    """The trajectory at ``subdivisions`` samples per toppra interval (plus the end point)."""
+    s_grid = timing.s
+    frac = np.arange(subdivisions) / subdivisions
+    h = np.diff(s_grid)
+    s = np.concatenate([(s_grid[:-1, None] + h[:, None] * frac).ravel(), s_grid[-1:]])
+    idx = np.minimum(np.arange(len(s)) // subdivisions, len(h) - 1)
+    ds = s - s_grid[idx]
+    u = timing.u[idx]
+    x = np.maximum(timing.x[idx] + 2.0 * u * ds, 0.0)
+    x[-1] = timing.x[-1]
+    sd0 = np.sqrt(timing.x[idx])
+    sd = np.sqrt(x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(ds > 0.0, 2.0 * ds / (sd0 + sd), 0.0)
+    t = timing.t[idx] + tau
+    t[-1] = timing.t[-1]
+    q, qs, qss = path(s), path(s, 1), path(s, 2)
+    dq = qs * sd[:, None]
+    ddq = qs * u[:, None] + qss * x[:, None]
+    full = path.full_guess(s)
+    if full is None:
+        qf, qfs, qfss, det = q, qs, qss, None
+    else:
+        qf = _sigma_dense(robot, q, full[0])
+        rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(s), robot.n_full, robot.n)
+        qfs = np.einsum("kij,kj->ki", rho, qs)
+        qfss = path.full(s, 2)
+        det = np.asarray(robot.fast("det_psi_jac").batch(qf)).ravel()
+    return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det,
+                 idx[:-1])
+
+
+def _piece_upper(fa: np.ndarray, fb: np.ndarray, lip: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """max of an L-Lipschitz function on [a, b]: at most (f(a) + f(b) + L h) / 2."""
+    return 0.5 * (fa + fb + lip * h)
+
+
+def _worst(name: str, upper: np.ndarray, limit: float, d: Dense) -> Failure | None:
+    """A Failure at the worst piece if upper (per piece) exceeds limit."""
+    k = int(np.argmax(upper))
+    if not upper[k] > limit:
+        return None
+    return Failure(name, float(d.t[k]), float(d.s[k]), float(upper[k]), float(limit))
+
+
+def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
+           domain: tuple[np.ndarray, np.ndarray] | None = None, subdivisions: int = 4,
+           dense: Dense | None = None) -> tuple[Verification, Dense]:
+    """Check the continuous trajectory against ``limits`` and D' (see the module docstring).
+
+    Args:
+        robot: the robot (``robot.fast``; closed chains also sigma pieces).
+        path: the joint path.
+        timing: its timing (toppra grid, x, u).
+        limits: the limits to check (the original ones, not tightened targets).
+        domain: (lower, upper) of q' (rad / m), or None.
+        subdivisions: dense samples per toppra interval.
+        dense: precomputed samples (recomputed when None).
+
+    Returns:
+        (Verification, Dense samples).
+
+    Raises:
+        BranchSwitchError: q' = sigma(q) leaves the branch, or det psi_q' changes sign.
+    """
+    d = dense if dense is not None else dense_samples(robot, path, timing, subdivisions)
+    h = np.diff(d.s)
+    u = d.u[:-1]
+    xa, xb = d.x[:-1], d.x[1:]
+    xmax = np.maximum(xa, xb)
+    qs_a, qs_b = d.qs[:-1], d.qs[1:]
+    mss_j = np.maximum(np.abs(d.qss[:-1]), np.abs(d.qss[1:]))
+    mid = 0.5 * (d.s[:-1] + d.s[1:])
+    m3_j = np.abs(path(mid, 3))
+    failures: list[Failure] = []
+
+    # ||qdot||_2
+    na, nb = np.linalg.norm(qs_a, axis=1), np.linalg.norm(qs_b, axis=1)
+    mss = np.maximum(np.linalg.norm(d.qss[:-1], axis=1), np.linalg.norm(d.qss[1:], axis=1))
+    qn = 0.5 * (na + nb + h * mss)
+    lip = 2.0 * qn * mss * xmax + 2.0 * qn ** 2 * np.abs(u)
+    f_up = _piece_upper(na ** 2 * xa, nb ** 2 * xb, lip, h)
+    vn_upper = np.sqrt(np.maximum(f_up, 0.0))
+    vn_att = float(np.max(np.linalg.norm(d.dq, axis=1)))
+    if np.isfinite(limits.v_norm):
+        fail = _worst("qdot_norm", vn_upper, limits.v_norm, d)
+        if fail:
+            failures.append(fail)
+
+    # per-joint velocity and acceleration
+    qj = 0.5 * (np.abs(qs_a) + np.abs(qs_b) + h[:, None] * mss_j)
+    lip_v = 2.0 * qj * mss_j * xmax[:, None] + 2.0 * qj ** 2 * np.abs(u)[:, None]
+    v_up = np.sqrt(np.maximum(_piece_upper(qs_a ** 2 * xa[:, None], qs_b ** 2 * xb[:, None],
+                                           lip_v, h[:, None]), 0.0))
+    acc_a = np.abs(qs_a * u[:, None] + d.qss[:-1] * xa[:, None])
+    acc_b = np.abs(qs_b * u[:, None] + d.qss[1:] * xb[:, None])
+    lip_a = 3.0 * mss_j * np.abs(u)[:, None] + m3_j * xmax[:, None]
+    a_up = _piece_upper(acc_a, acc_b, lip_a, h[:, None])
+    for j in range(path.dof):
+        for name, arr, lim in (("velocity", v_up, limits.velocity[j]),
+                               ("acceleration", a_up, limits.acceleration[j])):
+            if np.isfinite(lim):
+                fail = _worst(f"{name}[{j + 1}]", arr[:, j], lim, d)
+                if fail:
+                    failures.append(fail)
+
+    # torques at both ends of every piece with the piece's own u (u jumps between toppra
+    # intervals), plus a curvature allowance from adjacent pieces of the same interval
+    ident = robot.fast("inverse_dynamics")
+    tau = np.asarray(ident.batch(d.q_full, d.dq_full, d.ddq)).reshape(len(d.s), -1)
+    ddq_end = qs_b * u[:, None] + d.qss[1:] * xb[:, None]
+    tau_b = np.asarray(ident.batch(d.q_full[1:], d.dq_full[1:], ddq_end)).reshape(len(h), -1)
+    tau_a = tau[:-1]
+    rise = tau_b - tau_a
+    same = (d.interval[1:] == d.interval[:-1])[:, None]
+    bend = np.where(same, np.abs(rise[1:] - rise[:-1]) / 8.0, 0.0)
+    allow = np.zeros_like(rise)
+    allow[1:] = bend
+    allow[:-1] = np.maximum(allow[:-1], bend)
+    t_up_k = np.maximum(np.abs(tau_a), np.abs(tau_b)) + allow
+    t_att = np.maximum(np.max(np.abs(tau), axis=0), np.max(np.abs(tau_b), axis=0))
+    t_up = np.max(t_up_k, axis=0)
+    for j in range(path.dof):
+        if np.isfinite(limits.torque[j]):
+            fail = _worst(f"torque[{j + 1}]", t_up_k[:, j], limits.torque[j], d)
+            if fail:
+                failures.append(fail)
+
+    # the domain D' and singularities
+    margin = np.inf
+    if domain is not None:
+        lo, hi = (np.asarray(b, dtype=float) for b in domain)
+        qa, qb = d.q_full[:-1], d.q_full[1:]
+        m2 = np.maximum(np.abs(d.q_full_ss[:-1]), np.abs(d.q_full_ss[1:]))
+        lj = 0.5 * (np.abs(d.q_full_s[:-1]) + np.abs(d.q_full_s[1:]) + h[:, None] * m2)
+        # Lipschitz bound, or the chord plus the curvature term M' h^2 / 8
+        curv = m2 * h[:, None] ** 2 / 8.0
+        up = np.minimum(0.5 * (qa + qb + lj * h[:, None]), np.maximum(qa, qb) + curv)
+        low = np.maximum(0.5 * (qa + qb - lj * h[:, None]), np.minimum(qa, qb) - curv)
+        gap = np.minimum(hi - up, low - lo)
+        k, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        margin = float(gap[k, j])
+        if margin < 0.0:
+            names = getattr(robot, "full_names", None) or [f"q{i + 1}" for i in range(len(lo))]
+            raise DomainExitError(
+                f"the path leaves D' at t = {d.t[k]:.6g} s (s = {d.s[k]:.6g}): "
+                f"{names[j]} = {np.degrees(qa[k, j]):.4f} deg, bounds "
+                f"[{np.degrees(lo[j]):.4f}, {np.degrees(hi[j]):.4f}] deg, outside by "
+                f"{np.degrees(-margin):.4f} deg", constraint=f"domain[{names[j]}]",
+                where=float(d.t[k]), excess=-margin)
+    det_min = None
+    if d.det_psi is not None:
+        ref_sign = np.sign(float(np.ravel(robot.det_psi_jac(robot.reference))[0]))
+        bad = np.sign(d.det_psi) != ref_sign
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise BranchSwitchError(
+                f"singular configuration on the path at t = {d.t[k]:.6g} s: det psi_q' = "
+                f"{d.det_psi[k]:.3g} changes sign", constraint="singularity",
+                where=float(d.t[k]), excess=float(abs(d.det_psi[k])))
+        det_min = float(np.min(np.abs(d.det_psi)))
+    ver = Verification(float(np.max(vn_upper)), vn_att, np.max(v_up, axis=0),
+                       np.max(a_up, axis=0), t_att, t_up, margin, det_min, failures, len(d.s))
+    return ver, d
+
+
+@dataclass
+class Plan:
+    """A planned, verified trajectory (before sampling), and how it was obtained.
+
+    Attributes:
+        path: the joint path; timing: its timing; limits: the limits checked.
+        verification: the checks of the final timing; dense: its dense samples.
+        targets: the (possibly tightened) limits given to toppra last.
+        replans: how many times the limits were tightened.
+        t_min: minimum time under the targets (s); mode: "min_time" or "duration".
+    """
+
+    path: JointPath
+    timing: Timing
+    limits: Limits
+    verification: Verification
+    dense: Dense
+    targets: Limits
+    replans: int
+    t_min: float
+    mode: str
+
+    @property
+    def duration(self) -> float:
+        return self.timing.duration
+
+
+def _tighten(targets: Limits, failures: list[Failure]) -> Limits:
+    vals = {"v_norm": targets.v_norm, "velocity": targets.velocity.copy(),
+            "acceleration": targets.acceleration.copy(), "torque": targets.torque.copy()}
+    for f in failures:
+        ratio = f.limit / f.value * (1.0 - _TIGHTEN)
+        if f.constraint == "qdot_norm":
+            vals["v_norm"] *= ratio
+        else:
+            name, j = f.constraint.rstrip("]").split("[")
+            vals[name][int(j) - 1] *= ratio
+    return Limits(**vals)
+
+
+def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_time",
+              duration: float | None = None, profile: str = "scaled",
+              domain: tuple[np.ndarray, np.ndarray] | None = None, n_grid: int = 1000,
+              subdivisions: int = 4, max_replans: int = 4) -> Plan:
+    """Time a path under ``limits`` and verify it in continuous time, re-planning if needed.
+
+    Args:
+        robot: serial or closed-chain robot.
+        path: the joint path.
+        limits: the limits the trajectory must satisfy.
+        mode: ``"min_time"`` or ``"duration"``.
+        duration: the requested duration (s) for ``mode="duration"``.
+        profile: for ``"duration"``: ``"scaled"`` (the minimum-time timing slowed
+            down uniformly, rest to rest) or ``"uniform"`` (constant path speed,
+            as for periodic tracking; not re-timed).
+        domain: (lower, upper) of q' (rad / m) that the trajectory must stay in.
+        n_grid: toppra grid points (plus the spline knots).
+        subdivisions: dense verification samples per toppra interval.
+        max_replans: how often limits may be tightened after a failed check.
+
+    Raises:
+        InfeasibleDurationError: the duration is below the minimum time.
+        DomainExitError, BranchSwitchError: the path itself leaves D' / crosses
+            a singularity (no timing can help).
+        LimitViolationError: a limit still fails after ``max_replans`` re-plans
+            (constraint, time and excess attached).
+        PlanningError: bad mode or toppra finds no timing.
+    """
+    if mode not in ("min_time", "duration"):
+        raise PlanningError(f"unknown mode {mode!r} (min_time, duration)", constraint="mode")
+    if mode == "duration" and (duration is None or not duration > 0.0):
+        raise PlanningError(f"mode 'duration' needs a duration > 0, got {duration!r}",
+                            constraint="duration")
+    if profile not in ("scaled", "uniform"):
+        raise PlanningError(f"unknown profile {profile!r} (scaled, uniform)",
+                            constraint="profile")
+    s = path_grid(path, n_grid)
+    data = path_data(path, s)
+    targets = limits.scaled(acceleration=1.0 - _SOLVER_MARGIN, torque=1.0 - _SOLVER_MARGIN)
+    failures: list[Failure] = []
+    for attempt in range(max_replans + 1):
+        if mode == "duration" and profile == "uniform":
+            timing = uniform_timing(s, float(duration))  # type: ignore[arg-type]
+            t_min = float("nan")
+        else:
+            timing = parameterize(robot, path, data, targets)
+            t_min = timing.duration
+            if mode == "duration":
+                timing = timing.scaled(check_duration(timing, float(duration)))  # type: ignore
+        ver, dense = verify(robot, path, timing, limits, domain, subdivisions)
+        if ver.ok:
+            return Plan(path, timing, limits, ver, dense, targets, attempt, t_min, mode)
+        failures = ver.failures
+        if profile == "uniform" and mode == "duration":
+            break
+        targets = _tighten(targets, failures)
+    worst = max(failures, key=lambda f: f.excess / f.limit)
+    raise LimitViolationError(
+        f"{worst.constraint} exceeds its limit {worst.limit:.6g} by {worst.excess:.3g} "
+        f"(bound {worst.value:.6g}) at t = {worst.t:.6g} s, s = {worst.s:.6g}"
+        + ("" if profile == "uniform" and mode == "duration" else
+           f", after {max_replans} re-plans"),
+        constraint=worst.constraint, where=worst.t, excess=worst.excess)
