@@ -2,7 +2,8 @@
 
 Entry point: :func:`load_robot` reads a TOML robot file and returns a
 :class:`SerialRobot` (``kind = "serial"``, the default) or a closed-chain robot
-(``kind = "closed_chain"``).
+(``kind = "closed_chain"``), or the
+armature-controlled DC motor of the Rueda Meza thesis (``kind = "dc_motor"``).
 """
 
 from __future__ import annotations

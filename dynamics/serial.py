@@ -203,9 +203,10 @@ class SerialRobot:
     named ``casadi.Function`` objects for composing your own problems:
     ``D(q)``, ``C(q, dq)``, ``g(q)``, ``dg(q)``, ``V(q)``, ``christoffel(q)``
     (n*n*n vector, index ``i + n*j + n*n*k`` is c_{ijk}), ``inverse_dynamics(q,
-    dq, ddq)``, ``forward_dynamics(q, dq, u)``, ``regressor(q, dq, ddq)``,
+    dq, ddq)``, ``forward_dynamics(q, dq, u)``,
     ``com(q)`` (3 x n, column i = h_i), ``frames(q)`` (4 x 4n, world
-    transforms), ``kinetic_energy(q, dq)``, ``friction(dq)``.
+    transforms), ``kinetic_energy(q, dq)``, ``friction(dq)``. The regressor
+    is :attr:`regressor_function` (built on first use: it is the costliest).
 
     Args:
         desc: validated description.
@@ -281,7 +282,8 @@ class SerialRobot:
         )
 
     @cached_property
-    def _regressor(self) -> ca.Function:
+    def regressor_function(self) -> ca.Function:
+        """The regressor Y(q, dq, ddq) as a casadi.Function (built on first use)."""
         theta = ca.SX.sym("theta", self.parameters.size)
         dmat, pot = _mass_matrix_and_potential(self.desc, self.symbols, theta)
         s = self.symbols
@@ -341,7 +343,7 @@ class SerialRobot:
 
     def regressor(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
         """Y(q, qd, qdd) with tau = Y theta (property 1.4); theta is :attr:`parameters`."""
-        return np.asarray(self._regressor(q, dq, ddq))
+        return np.asarray(self.regressor_function(q, dq, ddq))
 
     def com(self, q: Any) -> np.ndarray:
         """Centre-of-mass positions h_i (eq. 2.1), shape (n, 3)."""

@@ -180,3 +180,23 @@ class ControllerGainError(RobocertError):
 
 class SimulationError(RobocertError):
     """The closed-loop simulation failed."""
+
+
+class UnreachablePathError(PlanningError):
+    """A path point has no configuration of the robot (outside the workspace)."""
+
+
+class BranchSwitchError(PlanningError):
+    """Following the path would need a change of working or assembly mode (a singularity)."""
+
+
+class DomainExitError(PlanningError):
+    """The path leaves the certified domain D' (``where``: time, ``excess``: rad or m)."""
+
+
+class InfeasibleDurationError(PlanningError):
+    """The requested duration is shorter than the minimum time the limits allow."""
+
+
+class LimitViolationError(PlanningError):
+    """A velocity, acceleration or torque limit fails on the continuous trajectory."""

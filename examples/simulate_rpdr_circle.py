@@ -1,0 +1,54 @@
+"""Circle tracking with the Rice Planar Delta Robot, section 5.8 of the Gunawardana thesis.
+
+Inverse dynamics, Kp = 900, Kd = 60, f_s = 1 kHz, q' from eq. 5.3 with m = 8
+initiated every T_i = 1, 10 and 100 ms. The trajectory is ``trajectory.npz``
+from ``robocert plan examples/tasks/rpdr_circle.toml --out DIR`` when a folder
+is given, else the circle (diameter 6 in, centre 10 in above the midpoint of
+the joint axes) with a rest-to-rest quintic timing in 0.5 s. Prints the sigma
+errors before / after the iterations and the tracking error; writes the plots
+in the layout of Figs. 5.5-5.7 to ``out/rpdr_circle/``.
+
+    PYTHONPATH=. python examples/simulate_rpdr_circle.py [DIR]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.simulate import circle_reference
+from certifier.controllers import InverseDynamics
+from certifier.verification import plot_figures
+from dynamics import load_robot
+from dynamics.simulate import SampledReference, SigmaSchedule, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    robot = load_robot(ROOT / "examples" / "robots" / "rpdr.toml")
+    if len(sys.argv) > 1:
+        ref = SampledReference.from_npz(Path(sys.argv[1]) / "trajectory.npz")
+    else:
+        ref = circle_reference(robot)
+    t_end = float(ref.t[-1]) + 0.05
+    print(f"trajectory: {ref.t[-1]:.3f} s, peak ||qdot|| = "
+          f"{np.max(np.linalg.norm(ref.dq, axis=1)):.2f} rad/s")
+    ctrl = InverseDynamics(robot, 900.0, 60.0)
+    for ti in (1e-3, 1e-2, 1e-1):
+        res = simulate(robot, ctrl, ref, t_end, ref.q[0], ref.dq[0], f_s=1000.0,
+                       sigma=SigmaSchedule(ti, 8), integrator="rk",
+                       meta={"title": f"RPDR circle, T_i = {1e3 * ti:g} ms"})
+        out = ROOT / "out" / "rpdr_circle" / f"Ti_{1e3 * ti:g}ms"
+        out.mkdir(parents=True, exist_ok=True)
+        plot_figures(res, out)
+        print(f"T_i = {1e3 * ti:5g} ms: sigma error before <= "
+              f"{np.nanmax(np.abs(res.sigma_error_before)):.2e} rad, after <= "
+              f"{np.nanmax(np.abs(res.sigma_error_after)):.2e} rad, max tracking error "
+              f"{np.degrees(np.max(np.abs(res.error))):.4f} deg, diverged: {res.diverged}")
+
+
+if __name__ == "__main__":
+    main()

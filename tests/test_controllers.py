@@ -1,0 +1,170 @@
+"""The controller family: gain validation, certified conditions (refusal and override),
+and closed loops against closed forms and an independent scipy model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from certifier.controllers import (
+    CONTROLLERS,
+    InverseDynamics,
+    PDAdaptiveFeedforward,
+    PDComputedFeedforward,
+    PDGravity,
+    TomeiAdaptivePD,
+    enforce,
+)
+from dynamics import load_robot
+from dynamics.plants import DCMotor, load_dc_motor
+from dynamics.simulate import SetPoint, Sinusoid, simulate
+from robocert.errors import ControllerGainError, ModelError, RobotFileError
+
+ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
+
+
+@pytest.fixture(scope="module")
+def rr():  # type: ignore[no-untyped-def]
+    return load_robot(ROBOTS / "rr.toml")
+
+
+@pytest.fixture(scope="module")
+def pendulum():  # type: ignore[no-untyped-def]
+    return load_robot(ROBOTS / "pendulum.toml")
+
+
+def test_family_names() -> None:
+    assert set(CONTROLLERS) == {"pd_gravity", "feedforward", "pd_feedforward",
+                                "inverse_dynamics", "tomei", "pd_adaptive_ff"}
+
+
+def test_gain_validation(rr) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ControllerGainError, match="Kv positive definite"):
+        PDGravity(rr, 10.0, [1.0, -1.0])
+    with pytest.raises(ControllerGainError, match="Kp is a scalar, 2 numbers or 2x2"):
+        PDGravity(rr, [1.0, 2.0, 3.0], 1.0)
+    with pytest.raises(ControllerGainError, match="Kd positive definite"):
+        InverseDynamics(rr, 100.0, 0.0)
+    with pytest.raises(ControllerGainError, match="delta > 0"):
+        TomeiAdaptivePD(rr, 30.0, 5.0, delta=-1.0, omega=1.0)
+
+
+def test_pd_gravity_refused_and_override(pendulum) -> None:  # type: ignore[no-untyped-def]
+    # beta = m g l = 10 for the pendulum: Kp = 9 violates eq. 1.5, Kp = 11 satisfies it.
+    good = PDGravity(pendulum, 11.0, 1.0).guarantee(beta=10.0)
+    assert good.holds is True and good.values["beta"] == 10.0
+    bad = PDGravity(pendulum, 9.0, 1.0).guarantee(beta=10.0)
+    assert bad.holds is False
+    with pytest.raises(ControllerGainError, match=r"k_pi > beta .*lambda_min\(Kp\)=9.0, "
+                                                  r"beta=10.0 \(refused; set override"):
+        enforce(bad)
+    assert enforce(bad, override=True).holds is False
+    assert PDGravity(pendulum, 9.0, 1.0).guarantee().holds is None
+
+
+def test_pd_gravity_puma_and_rr_reach_set_point() -> None:
+    # Theorem 4.1 / Takegaki-Arimoto: with exact g(q_d) the only equilibrium for
+    # lambda_min(Kp) > beta is q = q_d.
+    for name, kp, kv, t_end in (("rr.toml", 40.0, 8.0, 12.0), ("puma560.toml", 400.0, 30.0,
+                                                                4.0)):
+        robot = load_robot(ROBOTS / name)
+        qd = np.linspace(0.3, -0.4, robot.n)
+        res = simulate(robot, PDGravity(robot, kp, kv), SetPoint(qd), t_end,
+                       np.zeros(robot.n), f_s=None, record_dt=0.05)
+        assert np.max(np.abs(res.error[-1])) < 1e-3, name
+
+
+def test_inverse_dynamics_closed_form(rr) -> None:  # type: ignore[no-untyped-def]
+    # Exact model: e'' + Kd e' + Kp e = 0. Kp = 100, Kd = 20 (critically damped,
+    # double root -10) from e(0) = e0, e'(0) = 0: e = e0 (1 + 10 t) exp(-10 t).
+    ref = Sinusoid([0.5, 0.3], [1.0, 2.0])
+    e0 = np.array([0.05, -0.02])
+    qd0, dqd0, _ = ref.at(np.zeros(1))
+    res = simulate(rr, InverseDynamics(rr, 100.0, 20.0), ref, 1.0, qd0[0] - e0, dqd0[0],
+                   f_s=None, record_dt=0.01)
+    expect = e0[None, :] * ((1 + 10 * res.t) * np.exp(-10 * res.t))[:, None]
+    np.testing.assert_allclose(res.error, expect, atol=1e-7)
+
+
+def test_inverse_dynamics_theorem_5_2() -> None:
+    robot = load_robot(ROBOTS / "rpdr.toml")
+    ctrl = InverseDynamics(robot, 900.0, 60.0)
+    dom = {"Ti_max": 1.1e-3, "m": 8, "r": 0.0066}
+    assert ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0).holds is True
+    late = ctrl.guarantee(T_i=1e-2, m=8, domain=dom, qdot_peak=6.0)
+    assert late.holds is False
+    with pytest.raises(ControllerGainError, match=r"T_i <= Ti_max and m >= m_cert "
+                                                  r"\(Theorem 5.2.*T_i=0.01, Ti_max=0.0011"):
+        enforce(late)
+    assert ctrl.guarantee(T_i=1e-3, m=7, domain=dom).holds is False
+    assert ctrl.guarantee(T_i=1e-3, m=8).holds is None
+
+
+def test_tomei_condition_numbers(rr) -> None:  # type: ignore[no-untyped-def]
+    ctrl = TomeiAdaptivePD(rr, 30.0, 5.0, delta=10.0, omega=1.0)
+    s1, s2, gam, beta = 0.1, 2.0, 1.0, 20.0
+    dmin = max(2 * s2 / np.sqrt(s1 * 30.0), (25.0 / 60.0 + 4 * s2 + gam / np.sqrt(2)) / 5.0)
+    ok = ctrl.guarantee(sigma1=s1, sigma2=s2, gamma=gam, beta=beta)
+    assert ok.holds is True and ok.values["delta_min"] == pytest.approx(dmin)
+    low = TomeiAdaptivePD(rr, 30.0, 5.0, delta=0.5 * dmin, omega=1.0)
+    with pytest.raises(ControllerGainError, match=r"delta > max.*\(eq. 1.6\)"):
+        enforce(low.guarantee(sigma1=s1, sigma2=s2, gamma=gam, beta=beta))
+    with pytest.raises(ModelError, match="needs a serial robot"):
+        TomeiAdaptivePD(DCMotor(0.1, 1.0), 1.0, 1.0, 1.0, 1.0)
+
+
+def test_tomei_learns_gravity(rr) -> None:  # type: ignore[no-untyped-def]
+    # Starting from half the true parameters, the estimate E(q) p converges to g(q_d)
+    # and q -> q_d (Tomei's adaptive PD, section 1.1 of seed 000).
+    qd = np.array([0.6, -0.3])
+    ctrl = TomeiAdaptivePD(rr, 40.0, 8.0, delta=3.0, omega=2.0, p0_scale=0.5)
+    res = simulate(rr, ctrl, SetPoint(qd), 40.0, [0.0, 0.0], f_s=None, record_dt=0.1)
+    assert np.max(np.abs(res.error[-1])) < 2e-3
+    g_est = rr.regressor(res.q[-1], np.zeros(2), np.zeros(2)) @ res.z[-1]
+    np.testing.assert_allclose(g_est, rr.g(qd), atol=0.05)
+
+
+def test_pd_feedforward_uniqueness_note(pendulum) -> None:  # type: ignore[no-untyped-def]
+    g = PDComputedFeedforward(pendulum, 0.1, 1.0).guarantee(beta=10.0)
+    assert g.holds is None and "may have several equilibria" in g.note
+    assert "has a unique equilibrium" in PDComputedFeedforward(
+        pendulum, 12.0, 1.0).guarantee(beta=10.0).note
+
+
+def test_dc_motor_file_and_condition(tmp_path: Path) -> None:
+    motor = load_dc_motor(ROBOTS / "dc_motor.toml")
+    assert (motor.tau, motor.K) == (0.1, 1.0)
+    np.testing.assert_allclose(motor.theta, [1.0, 0.1])
+    ctrl = PDAdaptiveFeedforward(motor, 0.25, 1.0, 0.5, 10.0, motor.theta + 2)
+    assert ctrl.guarantee().holds is True and ctrl.lambda_max == pytest.approx(20.0)
+    with pytest.raises(ControllerGainError, match=r"lambda < \(1 \+ K_min Kv\) / tau_max "
+                                                  r"\(eq. 5.6\).*lambda=25.0"):
+        enforce(PDAdaptiveFeedforward(motor, 0.25, 1.0, 0.5, 25.0, motor.theta).guarantee())
+    bad = tmp_path / "m.toml"
+    bad.write_text('kind = "dc_motor"\ntau = -1.0\nK = 1.0\n')
+    with pytest.raises(RobotFileError, match="field 'tau': must be > 0"):
+        load_dc_motor(bad)
+
+
+def test_dc_motor_adaptive_matches_eq_5_10() -> None:
+    # The closed loop written independently in error coordinates (eq. 5.10 with the
+    # adaptation eqs. 5.4-5.5), solved by scipy, against the simulator's plant + law.
+    tau, K, kp, kv, gam, lam = 0.1, 1.0, 0.25, 1.0, 0.5, 10.0
+    motor = DCMotor(tau, K)
+    ctrl = PDAdaptiveFeedforward(motor, kp, kv, gam, lam, motor.theta + 2.0)
+    res = simulate(motor, ctrl, Sinusoid(1.0), 30.0, [-2.0], [1.0], f_s=None, record_dt=0.1)
+
+    def rhs(t: float, x: np.ndarray) -> list[float]:
+        e, de, t1, t2 = x
+        dqd, ddqd = np.cos(t), -np.sin(t)
+        dde = -((1 + K * kv) * de + K * kp * e + K * (t1 * dqd + t2 * ddqd)) / tau
+        s = de + lam * e
+        return [de, dde, gam * dqd * s, gam * ddqd * s]
+
+    ref = solve_ivp(rhs, (0.0, 30.0), [2.0, 0.0, 2.0, 2.0], t_eval=res.t, rtol=1e-11,
+                    atol=1e-11, method="DOP853")
+    np.testing.assert_allclose(res.error[:, 0], ref.y[0], atol=1e-6)
+    np.testing.assert_allclose(res.z - motor.theta, ref.y[2:].T, atol=1e-6)

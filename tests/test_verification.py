@@ -1,0 +1,214 @@
+"""The simulate stage: metrics on closed forms, the CLI and its refusals, and the seeds'
+experiments reproduced (numbers compared in the comments)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from certifier import verification
+from certifier.controllers import InverseDynamics
+from dynamics import load_robot
+from dynamics.plants import load_dc_motor
+from dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
+from robocert.cli import main
+from robocert.errors import ControllerGainError, TaskFileError
+from robocert.tasks import load_task
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ROOT / "examples" / "tasks"
+ROBOTS = ROOT / "examples" / "robots"
+
+
+def _result(t: np.ndarray, e: np.ndarray) -> SimulationResult:
+    z = np.zeros((t.size, 1))
+    return SimulationResult(t=t, q=-e[:, None], dq=z, q_full=-e[:, None], q_d=z, dq_d=z,
+                            ddq_d=z, z=np.zeros((t.size, 0)), t_u=t[:-1],
+                            u=np.ones((t.size - 1, 1)), q_meas=z[:-1], dq_meas=z[:-1],
+                            qf_hat=np.zeros((t.size - 1, 0)), sigma_initiated=np.zeros(0, bool),
+                            sigma_error_before=np.zeros((t.size - 1, 0)),
+                            sigma_error_after=np.zeros((t.size - 1, 0)),
+                            sigma_residual=np.zeros(0))
+
+
+def test_metrics_closed_form() -> None:
+    # e = exp(-t): leaves the 2 % band at t = ln 50.
+    t = np.linspace(0.0, 10.0, 100001)
+    m = verification.metrics(_result(t, np.exp(-t)))
+    assert m["settling_time"] == pytest.approx(np.log(50.0), abs=2e-4)
+    assert m["max_tracking_error"] == pytest.approx(1.0)
+    assert m["steady_state_error"] == pytest.approx(np.exp(-9.0), rel=1e-6)
+    assert m["verdict"] == "pass"
+    spec = verification.Specification(settling_time_max=3.0)
+    assert verification.metrics(_result(t, np.exp(-t)), spec)["verdict"] == "fail"
+    # a constant error never settles
+    never = verification.metrics(_result(t, np.ones_like(t)),
+                                 verification.Specification(settle_tol=0.5))
+    assert never["settling_time"] is None and never["verdict"] == "fail"
+
+
+def test_cli_pendulum_seed_figures(tmp_path: Path) -> None:
+    # Figs. 3 and 4 of section 4.6 of seed 001 through `robocert simulate`.
+    out = tmp_path / "kp01"
+    assert main(["simulate", str(TASKS / "pendulum_pd_ff.toml"), "--out", str(out)]) == 0
+    data = json.loads((out / "simulation.json").read_text())
+    for key in ("t_end", "final", "max_tracking_error", "settling_time",
+                "max_sigma_error_before", "max_sigma_error_after", "diverged", "verdict"):
+        assert key in data
+    assert data["final"]["q"][0] == pytest.approx(69.44, abs=0.01)    # seed: 69.44
+    assert data["final_error"][0] == pytest.approx(-67.87, abs=0.01)  # seed: -67.87
+    assert data["settling_time"] is None and data["verdict"] == "fail"
+    assert {"simulation.npz", "simulation.png", "report.md"} <= {p.name for p in out.iterdir()}
+    out10 = tmp_path / "kp10"
+    assert main(["simulate", str(TASKS / "pendulum_pd_ff.toml"), "--out", str(out10),
+                 "--set", "simulate.Kp=10"]) == 0
+    data = json.loads((out10 / "simulation.json").read_text())
+    assert data["final"]["q"][0] == pytest.approx(np.pi / 2, abs=1e-6)
+    assert data["verdict"] == "pass"
+
+
+def test_pendulum_sin_and_feedforward(tmp_path: Path) -> None:
+    # Fig. 5 (Kp = 0.1): the error regulates around 2 pi (seed: "around 6.3");
+    # Fig. 6 (Kp = 5): the error vanishes.
+    for sets, check in ((["simulate.Kp=0.1"], lambda m: abs(np.mean(m["tail"]) - 2 * np.pi)
+                         < 0.1),
+                        (["simulate.Kp=5"], lambda m: m["steady_state_error"] < 1e-6)):
+        task = load_task(TASKS / "pendulum_pd_ff_sin.toml", sets)
+        robot = task.robot()
+        setup = verification.setup_from_task(robot, task, tmp_path)
+        res, summary = verification.verify(setup)
+        summary["tail"] = -res.error[res.t > 80.0, 0]
+        assert check(summary), sets
+    # open-loop feedforward, q_d = 0: the free pendulum keeps swinging with amplitude 1 rad
+    task = load_task(TASKS / "pendulum_ff.toml")
+    res, summary = verification.verify(verification.setup_from_task(task.robot(), task,
+                                                                    tmp_path))
+    assert np.max(np.abs(res.q[res.t > 15.0, 0])) == pytest.approx(1.0, abs=1e-4)
+    assert summary["verdict"] == "fail" and summary["within_guarantee"] is None
+
+
+def test_refusal_and_override(tmp_path: Path) -> None:
+    task_file = tmp_path / "pd.toml"
+    task_file.write_text(f'robot = "{ROBOTS / "pendulum.toml"}"\n[simulate]\n'
+                         'controller = "pd_gravity"\nKp = 5.0\nKv = 1.0\nq_d = [30.0]\n'
+                         'q0 = [0.0]\nt_end = 2.0\nf_s = 200.0\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    cert = {"robot": "pendulum", "bounds": {"beta": {"value": 10.0, "proven": True,
+                                                     "scope": "global"}}}
+    (out / "certificate.json").write_text(json.dumps(cert))
+    task = load_task(task_file)
+    with pytest.raises(ControllerGainError, match=r"k_pi > beta.*lambda_min\(Kp\)=5.0, "
+                                                  r"beta=10.0"):
+        verification.run(task.robot(), task, out, out)
+    assert main(["simulate", str(task_file), "--out", str(out)]) == 2
+    assert main(["simulate", str(task_file), "--out", str(out), "--set",
+                 "simulate.override=true"]) == 0
+    data = json.loads((out / "simulation.json").read_text())
+    assert data["within_guarantee"] is False and data["override"] is True
+    assert "OUTSIDE the guarantee" in (out / "report.md").read_text()
+    bad = load_task(task_file, ["simulate.Kq=3"])
+    with pytest.raises(TaskFileError, match="field 'Kq': unknown key"):
+        verification.run(bad.robot(), bad, out, out)
+    bad = load_task(task_file, ["simulate.q_d=\"cosine\""])
+    with pytest.raises(TaskFileError, match="field 'q_d': expected a set point list"):
+        verification.run(bad.robot(), bad, out, out)
+    bad = load_task(task_file, ["simulate.q_d=\"trajectory\""])
+    with pytest.raises(TaskFileError, match="trajectory file .* not found"):
+        verification.run(bad.robot(), bad, out, out)
+
+
+def test_dc_motor_seed_section_5_6(tmp_path: Path) -> None:
+    # Seed: q has converged to q_d by t = 100 and the parameter errors go to zero.
+    task = load_task(TASKS / "dc_motor_adaptive.toml")
+    motor = load_dc_motor(task.robot_path)
+    summary = verification.run(motor, task, tmp_path, tmp_path)
+    res = SimulationResult.load(tmp_path / "simulation.npz")
+    k100 = np.searchsorted(res.t, 100.0)
+    assert abs(res.error[k100, 0]) < 0.05                      # 2.4 % of the initial 2
+    assert np.max(np.abs(res.z[-1] - motor.theta)) < 0.02       # from (2, 2)
+    assert summary["within_guarantee"] is True and summary["verdict"] == "pass"
+    assert (tmp_path / "simulation_parameters.png").is_file()
+
+
+def test_rpdr_point_to_point(tmp_path: Path) -> None:
+    # Section 4.3.2 of seed 000: settles in about 0.3 s. Here (no friction, 40000-count
+    # encoders, filtered velocity) the 2 % band is entered at 0.29 s.
+    task = load_task(TASKS / "rpdr_point_to_point.toml")
+    summary = verification.run(task.robot(), task, tmp_path, tmp_path)
+    assert 0.25 < summary["settling_time"] < 0.32
+    np.testing.assert_allclose(summary["final"]["q"], np.radians([-90.0, -100.0]),
+                               atol=np.radians(0.02))
+    assert summary["within_guarantee"] is True and summary["verdict"] == "pass"
+    assert (tmp_path / "simulation_sigma.png").is_file()
+
+
+def test_rpdr_pick_and_place(tmp_path: Path) -> None:
+    # Section 4.3.3 of seed 000: "completed the motion in under 0.3 s". The move to
+    # (-90, -100) enters the 1.2 deg band after 0.29 s; the return move to (-150, -160)
+    # takes 0.49 s here: with the same Kp, Kv and no friction model, gravity helps the
+    # first move and opposes the second (the seed does not separate the two legs).
+    task = load_task(TASKS / "rpdr_pick_place.toml", ["simulate.t_end=2.0",
+                                                       "simulate.f_s=2000.0"])
+    res, _ = verification.verify(verification.setup_from_task(task.robot(), task,
+                                                               tmp_path))
+    err = np.max(np.abs(res.error), axis=1)
+    legs = []
+    for start, target in ((0.0, [-90.0, -100.0]), (1.0, [-150.0, -160.0])):
+        k = np.searchsorted(res.t, start + 1.0) - 1
+        np.testing.assert_allclose(res.q[k], np.radians(target), atol=np.radians(0.1))
+        out = (res.t >= start) & (res.t < start + 1.0) & (err > np.radians(1.2))
+        legs.append(res.t[out].max() - start)
+    assert legs[0] < 0.3
+    assert 0.4 < legs[1] < 0.6
+
+
+def _circle(robot, duration: float = 0.5, dt: float = 2e-4):  # type: ignore[no-untyped-def]
+    """The circle of section 5.6 (diameter 6 in, centre 10 in above the axes midpoint;
+    see rpdr_circle.toml) with a rest-to-rest quintic timing, by Newton on
+    [phi; end_effector - p] = 0 (independent of the planner)."""
+    qf = ca.SX.sym("qf", robot.n_full)
+    big = ca.vertcat(robot.sym.phi(qf), robot.sym.end_effector(qf))
+    fj = ca.Function("fj", [qf], [big, ca.jacobian(big, qf)])
+    t = np.arange(0.0, duration + dt / 2, dt)
+    s = t / duration
+    th = -np.pi / 2 + 2 * np.pi * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
+    x = np.array(robot.reference, dtype=float)
+    rows = []
+    for p in np.column_stack([0.1524 + 0.0762 * np.cos(th), 0.254 + 0.0762 * np.sin(th)]):
+        for _ in range(20):
+            f, jac = (np.asarray(a) for a in fj(x))
+            f = f.ravel() - np.concatenate([np.zeros(robot.n_full - robot.n), p])
+            if np.linalg.norm(f) < 1e-13:
+                break
+            x = x - np.linalg.solve(jac, f)
+        rows.append(x.copy())
+    qfs = np.array(rows)
+    dq = np.gradient(qfs[:, :2], t, axis=0, edge_order=2)
+    return SampledReference(t, qfs[:, :2], dq, np.gradient(dq, t, axis=0, edge_order=2), qfs)
+
+
+def test_rpdr_circle_initiation_periods() -> None:
+    # Section 5.8 of seed 000, Kp = 900, Kd = 60, f_s = 1 kHz, m = 8.
+    # Seed: final errors ~1e-6 rad at T_i = 1 ms, still < e = 5e-4 at 10 ms.
+    # Here (double precision, exact model): ~1e-15 and ~1e-11; the error before the
+    # iterations grows with T_i roughly like ||dq'|| T_i.
+    robot = load_robot(ROBOTS / "rpdr.toml")
+    ref = _circle(robot)
+    ctrl = InverseDynamics(robot, 900.0, 60.0)
+    before, after = {}, {}
+    for ti in (1e-3, 1e-2):
+        res = simulate(robot, ctrl, ref, 0.55, ref.q[0], f_s=1000.0,
+                       sigma=SigmaSchedule(ti, 8), integrator="rk")
+        assert not res.diverged
+        before[ti] = np.nanmax(np.abs(res.sigma_error_before))
+        after[ti] = np.nanmax(np.abs(res.sigma_error_after))
+        assert np.max(np.abs(res.error)) < np.radians(0.1)
+        dqf = np.max(np.abs(np.gradient(ref.q_full[:, 2:], ref.t, axis=0)))
+        assert before[ti] <= dqf * ti * 1.05
+    assert after[1e-3] < 1e-12 and after[1e-2] < 1e-9 < 5e-4
+    assert before[1e-2] > 5 * before[1e-3]
