@@ -6,47 +6,32 @@ Prints the wall time of the first ``simulate`` call (which builds the sample
 step Function) and the median over repeated calls
 (the step function is cached), with the ratio simulated time / wall time.
 
-    PYTHONPATH=. python -m benchmarks.simulate [--repeats 7]
+    python benchmarks/simulate.py [--repeats 7]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from certifier.controllers import InverseDynamics
 from dynamics import load_robot
 from dynamics.simulate import SampledReference, SigmaSchedule, simulate
+from planner.paths import circle
+from planner.trajectory import timed_path
 
 ROBOT = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
 
 
-def circle_reference(robot, duration: float = 0.5, dt: float = 2e-4) -> SampledReference:  # type: ignore[no-untyped-def]
-    """Diameter 6 in, centre 10 in above the midpoint of the joint axes, quintic timing."""
-    qf = ca.SX.sym("qf", robot.n_full)
-    big = ca.vertcat(robot.sym.phi(qf), robot.sym.end_effector(qf))
-    fj = ca.Function("fj", [qf], [big, ca.jacobian(big, qf)])
-    t = np.arange(0.0, duration + dt / 2, dt)
-    s = t / duration
-    th = -np.pi / 2 + 2 * np.pi * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
-    x = np.array(robot.reference, dtype=float)
-    rows = []
-    for p in np.column_stack([0.1524 + 0.0762 * np.cos(th), 0.254 + 0.0762 * np.sin(th)]):
-        for _ in range(20):
-            f, jac = (np.asarray(a) for a in fj(x))
-            f = f.ravel() - np.concatenate([np.zeros(robot.n_full - robot.n), p])
-            if np.linalg.norm(f) < 1e-13:
-                break
-            x = x - np.linalg.solve(jac, f)
-        rows.append(x.copy())
-    qfs = np.array(rows)
-    dq = np.gradient(qfs[:, :2], t, axis=0, edge_order=2)
-    return SampledReference(t, qfs[:, :2], dq, np.gradient(dq, t, axis=0, edge_order=2), qfs)
+def circle_reference(robot) -> SampledReference:  # type: ignore[no-untyped-def]
+    """Diameter 6 in, centre 10 in above the midpoint of the joint axes, rest to rest in 0.5 s."""
+    path = circle((0.1524, 0.254), 0.0762, start_angle=-math.pi / 2)
+    return SampledReference.from_trajectory(timed_path(robot, path, 0.5, dt=2e-4))
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ Members (seed 000 = Gunawardana thesis, seed 001 = Rueda Meza thesis):
 * :class:`InverseDynamics` - computed torque (section 5.8 of seed 000); with an
   exact model the error obeys e'' + K_d e' + K_p e = 0, stable for positive
   definite gains; for closed chains Theorem 5.2 (eqs. 5.23-5.24) also needs
-  T_i <= Ti_max and m >= m of the domain certificate.
+  ||qdot|| <= r / T_i (T_i <= Ti_max) and m >= m of the domain certificate.
 * :class:`TomeiAdaptivePD` - Tomei's adaptive PD (section 1.1 of seed 000) with
   the regressor E(q) of g; eqs. 1.5-1.6 via :mod:`certifier.gains`.
 * :class:`PDAdaptiveFeedforward` - PD plus adaptive feedforward for the DC
@@ -286,25 +286,30 @@ class InverseDynamics(Controller):
     def guarantee(self, T_i: float | None = None, m: int | None = None,
                   domain: dict[str, Any] | None = None, qdot_peak: float | None = None,
                   **_: Any) -> Guarantee:
-        """Closed chains: Theorem 5.2 needs T_i <= Ti_max and m >= m_cert of the domain
-        certificate (and ||qdot|| <= r / T_i along the reference, eq. 5.23)."""
-        cond = "T_i <= Ti_max and m >= m_cert (Theorem 5.2, eqs. 5.23-5.24)"
+        """Closed chains: Theorem 5.2 needs ||qdot|| <= r / T_i (eq. 5.23) and m >= m_cert
+        (eq. 5.24). With the reference's peak speed known, eq. 5.23 is checked on it;
+        otherwise on the certificate's assumed ||qdot||max, i.e. T_i <= Ti_max."""
+        cond = "m >= m_cert (eq. 5.24) and "
         if not hasattr(self.robot, "n_full"):
             return Guarantee("Kp, Kd positive definite", True,
                              {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
                               "lambda_min(Kd)": float(np.linalg.eigvalsh(self.Kd)[0])},
                              "exact model: linear error dynamics, exponentially stable")
         if domain is None or T_i is None or m is None:
-            return Guarantee(cond, None, {}, "no domain certificate (run robocert certify)")
+            return Guarantee(cond + "||qdot|| <= r / T_i (eq. 5.23)", None, {},
+                             "no domain certificate (run robocert certify)")
         ti_max, m_cert, r = float(domain["Ti_max"]), int(domain["m"]), float(domain["r"])
-        values: dict[str, Any] = {"T_i": float(T_i), "Ti_max": ti_max, "m": int(m),
-                                  "m_cert": m_cert, "r": r}
-        holds = T_i <= ti_max * (1 + 1e-12) and m >= m_cert
+        values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r}
+        holds = m >= m_cert
         if qdot_peak is not None:
             values["qdot_peak"] = float(qdot_peak)
             values["r_over_T_i"] = r / float(T_i)
-            holds = holds and qdot_peak <= r / T_i
-            cond += " and max ||qdot_d|| <= r / T_i"
+            holds = holds and qdot_peak <= r / T_i * (1 + 1e-12)
+            cond += "max ||qdot_d|| <= r / T_i (Theorem 5.2, eq. 5.23 on the reference)"
+        else:
+            values["Ti_max"] = ti_max
+            holds = holds and T_i <= ti_max * (1 + 1e-12)
+            cond += "T_i <= Ti_max = r / ||qdot||max (Theorem 5.2, eq. 5.23)"
         return Guarantee(cond, bool(holds), values,
                          "the iteration (5.3) then reaches the tolerance e of the certificate")
 

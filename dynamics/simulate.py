@@ -285,6 +285,11 @@ class SampledReference(Reference):
             return cls(data["t"], data["q"], data["dq"], data["ddq"],
                        data["q_full"] if "q_full" in data else None)
 
+    @classmethod
+    def from_trajectory(cls, traj: Any) -> SampledReference:
+        """From a :class:`planner.trajectory.Trajectory` (t, q, dq, ddq, q_full)."""
+        return cls(traj.t, traj.q, traj.dq, traj.ddq, traj.q_full)
+
     def _interp(self, arr: np.ndarray, t: np.ndarray, hold_rest: bool) -> np.ndarray:
         out = np.column_stack([np.interp(t, self.t, arr[:, j]) for j in range(arr.shape[1])])
         if hold_rest:

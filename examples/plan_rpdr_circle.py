@@ -2,17 +2,19 @@
 
 1. constant speed over 0.5 s (the seed's choice; it read ||qdot|| < 6 rad/s off a plot),
 2. minimum time with ||qdot|| <= r / T_i at f_i = 1 kHz (r from the domain certificate),
-3. the same with the motors' continuous torque (100 oz-in through 38/9 sprockets).
+3. the same with the motors' continuous torque (100 oz-in through 38/9 sprockets,
+   from the robot file).
 
 Prints the numbers side by side, for the circle centre at the printed 9 in and at
 10 in (which reproduces the printed joint ranges and fits the seed's D').
 
-    PYTHONPATH=. python examples/plan_rpdr_circle.py
+    python examples/plan_rpdr_circle.py
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -26,25 +28,24 @@ from robocert.tasks import load_task
 
 
 def main() -> None:
-    task = load_task("examples/tasks/rpdr_circle.toml")
+    task = load_task(Path(__file__).resolve().parent / "tasks" / "rpdr_circle.toml")
     robot = task.robot()
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
     dom = (cert.domain.lower, cert.domain.upper)
     v_max = cert.r * 1000.0
     print(f"certificate: r = {cert.r:.5f} rad (seed 0.0066), v_max = r f_i = {v_max:.4f} rad/s")
     ik = ClosedChainIK(robot)
-    torque = 0.706 * 4.222
     for label, yc in (("9 in", 0.2286), ("10 in", 0.254)):
         path, smp = ik.joint_path(circle((0.1524, yc), 0.0762, start_angle=-math.pi / 2))
         d = np.degrees(smp.q_full)
         ranges = zip(d.min(0), d.max(0), strict=True)
         print(f"\ncentre {label}: joint ranges (deg) "
               + ", ".join(f"[{lo:.1f}, {hi:.1f}]" for lo, hi in ranges))
+        free = [math.inf, math.inf]  # no torque limit
         rows = [("0.5 s constant speed", dict(mode="duration", duration=0.5, profile="uniform"),
-                 limits_from_robot(robot, v_norm=math.inf)),
-                ("min time, r/T_i", {}, limits_from_robot(robot, v_norm=v_max)),
-                ("min time, r/T_i + torque", {},
-                 limits_from_robot(robot, v_norm=v_max, torque=[torque, torque]))]
+                 limits_from_robot(robot, v_norm=math.inf, torque=free)),
+                ("min time, r/T_i", {}, limits_from_robot(robot, v_norm=v_max, torque=free)),
+                ("min time, r/T_i + torque", {}, limits_from_robot(robot, v_norm=v_max))]
         for name, opts, lim in rows:
             try:
                 p = plan_path(robot, path, lim, domain=dom, **opts)

@@ -252,3 +252,21 @@ def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> 
     lower, upper = (np.zeros(0), np.zeros(0)) if domain is None else domain
     return Trajectory(t, q, dq, ddq, qf, dqf, ee,
                       plan.limits.v_norm, np.asarray(lower), np.asarray(upper), names)
+
+
+def timed_path(robot: Any, cartesian: Any, duration: float, dt: float = 1e-3,
+               limits: Any = None, profile: str = "scaled") -> Trajectory:
+    """An end-effector path of a closed chain timed to ``duration`` seconds and sampled.
+
+    Inverse kinematics with branch continuity (:class:`planner.ik.ClosedChainIK`),
+    the minimum-time parameterisation slowed to ``duration`` (rest to rest) or a
+    constant speed (``profile="uniform"``), then samples every ``dt`` seconds.
+    """
+    from planner.guarantee import plan_path
+    from planner.ik import ClosedChainIK
+    from planner.timing import limits_from_robot
+
+    path, _ = ClosedChainIK(robot).joint_path(cartesian)
+    plan = plan_path(robot, path, limits if limits is not None else limits_from_robot(robot),
+                     mode="duration", duration=duration, profile=profile)
+    return sample_plan(robot, plan, dt=dt)

@@ -96,9 +96,13 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     assert ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0).holds is True
     late = ctrl.guarantee(T_i=1e-2, m=8, domain=dom, qdot_peak=6.0)
     assert late.holds is False
-    with pytest.raises(ControllerGainError, match=r"T_i <= Ti_max and m >= m_cert "
-                                                  r"\(Theorem 5.2.*T_i=0.01, Ti_max=0.0011"):
+    with pytest.raises(ControllerGainError, match=r"m >= m_cert \(eq. 5.24\) and max "
+                                                  r"\|\|qdot_d\|\| <= r / T_i.*T_i=0.01"):
         enforce(late)
+    # Without the reference's speed, eq. 5.23 is checked with the certificate's Ti_max.
+    slow = ctrl.guarantee(T_i=2e-3, m=8, domain=dom)
+    assert slow.holds is False and slow.values["Ti_max"] == 1.1e-3
+    assert ctrl.guarantee(T_i=1e-3, m=8, domain=dom).holds is True
     assert ctrl.guarantee(T_i=1e-3, m=7, domain=dom).holds is False
     assert ctrl.guarantee(T_i=1e-3, m=8).holds is None
 
