@@ -1,6 +1,6 @@
 """The ``robocert`` command line: parses arguments and calls the packages.
 
-    robocert demo                                   models of the example robots
+    robocert demo [--out DIR]                       models and the pipeline on the examples
     robocert certify FILE --out DIR [--set k=v]     certificate.json + report.md
     robocert plan TASK --out DIR [--set k=v]        trajectory.npz/.csv + plan.json
     robocert simulate TASK --out DIR [--set k=v]    simulation.npz/.json + plots
@@ -25,9 +25,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robocert", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="print the models of the bundled example robots")
+    demo = sub.add_parser("demo", help="the bundled examples, from model to verified controller")
     demo.add_argument("--robots", nargs="*", type=Path, default=None,
-                      help="robot files (default: the PUMA 560 and the RR arm)")
+                      help="robot files to print (default: the PUMA 560 and the RR arm)")
+    demo.add_argument("--out", type=Path, default=Path("out") / "demo",
+                      help="output folder of the pipeline runs (default: out/demo)")
+    demo.add_argument("--models-only", action="store_true",
+                      help="only print the models, run no pipeline")
 
     for name, text in (("certify", "certify a robot (serial bounds or parallel domain)"),
                        ("plan", "plan a certified trajectory for a task"),
@@ -45,9 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "demo":
-            from dynamics.demo import run_demo
+            from robocert.demo import run_demo
 
-            run_demo(args.robots)
+            run_demo(args.robots, None if args.models_only else args.out)
             return 0
         from robocert.tasks import load_task
 

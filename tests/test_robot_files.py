@@ -122,6 +122,6 @@ def test_cli_bad_input_exits_2_without_traceback(tmp_path: Path,
 
 
 def test_cli_demo_prints_models(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo"]) == 0
+    assert main(["demo", "--models-only"]) == 0
     text = capsys.readouterr().out
     assert "PUMA 560" in text and "RR arm" in text and "Christoffel" in text

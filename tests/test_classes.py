@@ -1,0 +1,89 @@
+"""Classes BD / BGJ (section 2.2, Definition 3.2 of the Gunawardana thesis) and witnesses."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from certifier.classes import classify, decide_zero_vector
+from dynamics import load_robot
+from dynamics.description import Link, SerialDescription
+from dynamics.serial import SerialRobot
+from robocert.errors import CertificateError
+
+# (file, BD, BGJ): Fig. 1.2 / 3.2 break both, Fig. 2.2 / 3.3 have parallel axes (3.2a),
+# Fig. 3.4 has a vertical revolute axis (3.2b), RR, PUMA and the pendulum are all revolute.
+EXPECTED = [("rr", True, True), ("puma560", True, True), ("pendulum", True, True),
+            ("rp_fig1_2", False, False), ("rp_fig2_2", True, True), ("rp_fig3_2", False, False),
+            ("rp_fig3_3", True, True), ("rp_fig3_4", False, True)]
+
+
+@pytest.mark.parametrize(("name", "bd", "bgj"), EXPECTED)
+def test_classes_of_examples(robots_dir, name, bd, bgj):
+    cl = classify(load_robot(robots_dir / f"{name}.toml"))
+    assert (cl.bd, cl.bgj) == (bd, bgj)
+    d = cl.to_dict()
+    assert d["BD"] is bd and d["BGJ"] is bgj
+    assert (d["BD_witness"] is None) == bd and (d["BGJ_witness"] is None) == bgj
+
+
+def test_decision_methods(robots_dir):
+    # Parallel slide: the CasADi cross product is a structural zero.
+    assert "symbolic" in classify(load_robot(robots_dir / "rp_fig3_3.toml")).method
+    # Slide along the arm: decided on the interpolation grid, witness where not parallel.
+    cl = classify(load_robot(robots_dir / "rp_fig1_2.toml"))
+    pair = cl.pairs[0]
+    assert pair.parallel.method == "trigonometric interpolation"
+    assert not pair.parallel.zero and pair.parallel.magnitude == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", ["rp_fig1_2", "rp_fig3_2", "rp_fig3_4"])
+def test_bd_witness_exceeds_threshold(robots_dir, name):
+    robot = load_robot(robots_dir / f"{name}.toml")
+    for thr in (10.0, 1e4):
+        w = classify(robot, c_threshold=thr).bd_witness
+        q, qd = np.array(w["q"]), np.array(w["qdot"])
+        ratio = np.linalg.norm(robot.C(q, qd), 2) / np.linalg.norm(qd)
+        assert ratio == pytest.approx(w["value"]) and ratio > thr
+        assert w["joints"] == [1, 2]
+
+
+@pytest.mark.parametrize("name", ["rp_fig1_2", "rp_fig3_2"])
+def test_bgj_witness_exceeds_threshold(robots_dir, name):
+    robot = load_robot(robots_dir / f"{name}.toml")
+    w = classify(robot, c_threshold=5e3).bgj_witness
+    norm = np.abs(np.linalg.eigvalsh(robot.dg(np.array(w["q"])))).max()
+    assert norm == pytest.approx(w["value"]) and norm > 5e3
+
+
+def test_interpolation_decides_non_structural_zero(robots_dir):
+    robot = load_robot(robots_dir / "rr.toml")
+    q = robot.symbols.q
+    # cos(q1 + q2) - cos q1 cos q2 + sin q1 sin q2 is zero for every q, not structurally.
+    ident = ca.vertcat(ca.cos(q[0] + q[1]) - ca.cos(q[0]) * ca.cos(q[1])
+                       + ca.sin(q[0]) * ca.sin(q[1]), 0, 0)
+    dec = decide_zero_vector(robot, ident, degree=2)
+    assert dec.zero and dec.method == "trigonometric interpolation" and dec.grid_points == 25
+    # sin(q1) cos(q2) vanishes on many points but not identically: a witness is returned.
+    expr = ca.vertcat(ca.sin(q[0]) * ca.cos(q[1]), 0, 0)
+    dec = decide_zero_vector(robot, expr, degree=2)
+    assert not dec.zero
+    assert abs(np.sin(dec.witness[0]) * np.cos(dec.witness[1])) == pytest.approx(dec.magnitude)
+
+
+def test_oblique_twist_is_outside_bd():
+    links = (Link("a", "R", 0.0, 0.0, 0.0, 0.0, 1.0, np.array([0.3, 0, 0]), 0.01 * np.eye(3)),
+             Link("b", "P", 0.37, 0.2, 0.0, 0.0, 1.0, np.array([0, 0, 0.1]), 0.01 * np.eye(3),
+                  limits=(-1.0, 1.0)))
+    robot = SerialRobot(SerialDescription("oblique", links, np.array([0.0, 0.0, -9.81])))
+    cl = classify(robot)
+    # z_1 is vertical, so the robot is BGJ by condition 3.2b although it is not BD.
+    assert not cl.bd and cl.bgj
+
+
+def test_prismatic_axis_expression_rejected(robots_dir):
+    robot = load_robot(robots_dir / "rp_fig1_2.toml")
+    q = robot.symbols.q
+    with pytest.raises(CertificateError, match="depends on prismatic joint 2"):
+        decide_zero_vector(robot, ca.vertcat(q[1], 0, 0), degree=1)
