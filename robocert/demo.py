@@ -37,7 +37,8 @@ def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> No
     rr = Path(out) / "rr"
     cert = stages.certify(load_task(_EXAMPLES / "robots" / "rr.toml"), rr)
     bounds = ", ".join(f"{k} = {v['value']:.4g}" for k, v in cert["bounds"].items())
-    print(f"RR arm certificate ({rr}): classes {cert['classes']}, {bounds}")
+    cls = cert["classes"]
+    print(f"RR arm certificate ({rr}): BD = {cls['BD']}, BGJ = {cls['BGJ']}, {bounds}")
     circle = Path(out) / "rpdr_circle"
     task = load_task(_EXAMPLES / "tasks" / "rpdr_circle.toml")
     dom = stages.certify(task, circle)
