@@ -23,6 +23,7 @@ from robocert.errors import (
 # the seed's D' of section 5.7 (deg) and the certificate's r at f_i = 1 kHz (rad/s)
 D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))
 V_MAX = 3.0748
+FREE = [np.inf, np.inf]  # no torque limit
 TORQUE = 0.706 * 4.222   # N m, 100 oz-in motor through the 38/9 sprockets
 
 
@@ -67,7 +68,7 @@ def test_short_line_is_bang_bang(rr):
 
 def test_min_time_circle_norm_bound_dense(rpdr, circle_path):
     jp, _ = circle_path
-    plan = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX), domain=D_SEED)
+    plan = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE), domain=D_SEED)
     # independent dense sampling of the continuous trajectory
     t = np.linspace(0.0, plan.duration, 20001)
     s, sd, _ = plan.timing.at(t)
@@ -85,7 +86,7 @@ def test_min_time_circle_norm_bound_dense(rpdr, circle_path):
 
 def test_requested_duration(rpdr, circle_path):
     jp, _ = circle_path
-    lim = limits_from_robot(rpdr, v_norm=V_MAX)
+    lim = limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE)
     with pytest.raises(InfeasibleDurationError, match="shorter than the minimum time") as info:
         plan_path(rpdr, jp, lim, mode="duration", duration=0.5, domain=D_SEED)
     t_min = plan_path(rpdr, jp, lim, domain=D_SEED).duration
@@ -99,14 +100,16 @@ def test_seed_half_second_circle(rpdr, circle_path):
     """Constant speed over 0.5 s (section 5.7): ||qdot|| = ||q_s|| L / T, with q_s from the
     differentiated constraints at the IK samples; the seed read 6.0 rad/s off its plot."""
     jp, smp = circle_path
-    plan = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=7.0), mode="duration",
-                     duration=0.5, profile="uniform", domain=D_SEED)
+    plan = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=7.0, torque=FREE),
+                     mode="duration", duration=0.5, profile="uniform", domain=D_SEED)
     exact = np.linalg.norm(smp.q_full_s[:, :2], axis=1).max() * smp.s[-1] / 0.5
     assert plan.verification.qdot_norm_attained == pytest.approx(exact, rel=1e-4)
     assert 5.4 < exact < 5.7   # 6.03 with the centre at 9 in (see the report)
-    with pytest.raises(LimitViolationError, match=r"torque\[1\] exceeds its limit"):
-        plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=7.0, torque=[TORQUE, TORQUE]),
-                  mode="duration", duration=0.5, profile="uniform", domain=D_SEED)
+    # The robot file's motors (100 oz-in through 38/9 sprockets) cannot do it continuously.
+    assert limits_from_robot(rpdr).torque == pytest.approx([TORQUE, TORQUE])
+    with pytest.raises(LimitViolationError, match=r"torque\[1\] exceeds its limit 2\.98"):
+        plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=7.0), mode="duration", duration=0.5,
+                  profile="uniform", domain=D_SEED)
 
 
 def test_torque_limited_circle(rpdr, circle_path):
