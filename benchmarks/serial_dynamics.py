@@ -10,7 +10,8 @@ the batched cost per configuration over 10 000 configurations
 (a C loop in the generated library, one thread and two), and the first build time (code generation
 plus compilation) with an empty cache. Ratios < 1 mean robocert is faster.
 
-Run: ``python benchmarks/dynamics.py``
+Run: ``python benchmarks/serial_dynamics.py`` (named so that it does not shadow the
+``dynamics`` package for the other scripts in this folder).
 """
 
 from __future__ import annotations
@@ -62,7 +63,8 @@ def main() -> None:
              lambda: pin.computeGeneralizedGravity(model, data, q)),
             ("D", lambda: robot.D(q), robot.fast("D"), (q,), lambda: pin.crba(model, data, q)),
             ("inverse dynamics", lambda: robot.inverse_dynamics(q, dq, ddq),
-             robot.fast("inverse_dynamics"), (q, dq, ddq), lambda: pin.rnea(model, data, q, dq, ddq)),
+             robot.fast("inverse_dynamics"), (q, dq, ddq),
+             lambda: pin.rnea(model, data, q, dq, ddq)),
         )
         for label, method, fast, args, ref in pairs:
             for buf, a in zip(fast._in, args, strict=True):

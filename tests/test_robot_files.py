@@ -48,7 +48,8 @@ def test_good_file_units_and_inertia_forms(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("edit", "match"),
     [
-        (("mass = 1.0\n", ""), r"robot\.toml: link 1 \(arm\): field 'mass': missing required field"),
+        (("mass = 1.0\n", ""),
+         r"robot\.toml: link 1 \(arm\): field 'mass': missing required field"),
         (("mass = 1.0", 'mass = "heavy"'), r"field 'mass': expected a number, got str"),
         (("mass = 1.0", "mass = -1.0"), r"field 'mass': must be >= 0, got -1\.0"),
         (("mass = 1.0", "mass = nan"), r"field 'mass': must be finite, got nan"),
@@ -63,7 +64,8 @@ def test_good_file_units_and_inertia_forms(tmp_path: Path) -> None:
          r"field 'inertia': 9 numbers must be given as a 3x3 nested list"),
         (("theta = 0.0", "theta = 0.0\nlimits = [10.0, -10.0]"),
          r"field 'limits': lower 10\.0 > upper -10\.0"),
-        (("theta = 0.0", "theta = 0.0\nrotor_inertia = -0.1"), r"field 'rotor_inertia': must be >= 0"),
+        (("theta = 0.0", "theta = 0.0\nrotor_inertia = -0.1"),
+         r"field 'rotor_inertia': must be >= 0"),
     ],
 )
 def test_link_errors_name_file_link_and_field(tmp_path: Path, edit: tuple[str, str],
