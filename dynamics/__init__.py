@@ -34,4 +34,8 @@ def load_robot(path: str | Path, compiled: bool = True) -> Any:
         from dynamics.closed import ClosedChainRobot, parse_closed_chain
 
         return ClosedChainRobot(parse_closed_chain(data, str(path)), compiled=compiled)
+    if kind == "dc_motor":
+        from dynamics.plants import parse_dc_motor
+
+        return parse_dc_motor(data, str(path), compiled=compiled)
     return SerialRobot(parse_serial(data, str(path)), compiled=compiled)

@@ -56,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from robocert.tasks import load_task
 
         task = load_task(args.file, args.overrides)
-        from certifier import stages
+        from robocert import stages
 
         getattr(stages, args.command)(task, args.out)
     except RobocertError as exc:

@@ -30,7 +30,7 @@ def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> No
     print_models(paths)
     if out is None:
         return
-    from certifier import stages
+    from robocert import stages
     from robocert.io import read_json
     from robocert.tasks import load_task
 
