@@ -53,8 +53,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             run_demo(args.robots, None if args.models_only else args.out)
             return 0
+        from robocert.io import check_output_dir
         from robocert.tasks import load_task
 
+        check_output_dir(args.out)
         task = load_task(args.file, args.overrides)
         from robocert import stages
 

@@ -17,8 +17,14 @@ never need to parse messages.
     ├── IntervalError              interval enclosure of an expression failed
     │   └── UnsupportedOperationError  operation with no sound enclosure
     ├── PlanningError              a trajectory cannot be made to satisfy its limits
+    │   ├── UnreachablePathError   a path point is outside the workspace
+    │   ├── BranchSwitchError      the path needs a change of working / assembly mode
+    │   ├── DomainExitError        the path leaves the certified box D'
+    │   ├── InfeasibleDurationError  the requested duration is below the minimum time
+    │   └── LimitViolationError    a limit fails on the continuous trajectory
     ├── ControllerGainError        gains violate the certified stability condition
-    └── SimulationError            the closed loop could not be integrated
+    ├── SimulationError            the closed loop could not be integrated
+    └── OutputError                an output folder cannot be written
 """
 
 from __future__ import annotations
@@ -41,6 +47,12 @@ __all__ = [
     "PlanningError",
     "ControllerGainError",
     "SimulationError",
+    "UnreachablePathError",
+    "BranchSwitchError",
+    "DomainExitError",
+    "InfeasibleDurationError",
+    "LimitViolationError",
+    "OutputError",
 ]
 
 
@@ -180,6 +192,18 @@ class ControllerGainError(RobocertError):
 
 class SimulationError(RobocertError):
     """The closed-loop simulation failed."""
+
+
+class OutputError(RobocertError):
+    """An output folder cannot be created or written.
+
+    Attributes:
+        path: the folder asked for.
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = str(path)
+        super().__init__(f"{path}: cannot write the outputs here: {reason}")
 
 
 class UnreachablePathError(PlanningError):

@@ -7,6 +7,7 @@ error the staging folder is removed and the destination is left as it was.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -19,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["output_dir", "write_json", "read_json", "to_jsonable"]
+from robocert.errors import OutputError
+
+__all__ = ["output_dir", "check_output_dir", "write_json", "read_json", "to_jsonable"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -63,27 +66,59 @@ def read_json(path: str | Path) -> Any:
         return json.load(fh)
 
 
+def _check_writable(dest: Path) -> list[Path]:
+    """Check ``dest`` can become an output folder; return the parents that must be created."""
+    if dest.exists() and not dest.is_dir():
+        raise OutputError(dest, "it is a file, not a folder")
+    missing = []
+    parent = dest.parent
+    while not parent.exists():
+        missing.append(parent)
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(dest, f"{parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(dest, f"{parent} is not writable")
+    return missing
+
+
+def check_output_dir(dest: str | Path) -> None:
+    """Fail early (before any computation) when ``dest`` cannot be written."""
+    _check_writable(Path(dest))
+
+
 @contextmanager
 def output_dir(dest: str | Path) -> Iterator[Path]:
     """Stage a stage's outputs; move them into ``dest`` only if the block succeeds.
 
     Yields the staging folder: write every output there. Files already in
     ``dest`` that the stage does not write are kept (so ``plan`` can add to the
-    folder holding the certificate).
+    folder holding the certificate). On failure the staging folder and any
+    parent folders created for it are removed.
+
+    Raises:
+        OutputError: ``dest`` is a file, or its parent cannot be written.
     """
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
+    created = _check_writable(dest)
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
+    except OSError as exc:
+        raise OutputError(dest, exc.strerror or str(exc)) from None
+    done = False
     try:
         yield stage
         dest.mkdir(parents=True, exist_ok=True)
         for item in sorted(stage.iterdir()):
             target = dest / item.name
-            if item.is_dir():
-                if target.exists():
-                    shutil.rmtree(target)
-                os.replace(item, target)
-            else:
-                os.replace(item, target)
+            if item.is_dir() and target.exists():
+                shutil.rmtree(target)
+            os.replace(item, target)
+        done = True
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if not done:
+            for folder in created:  # innermost first
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
