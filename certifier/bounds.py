@@ -4,7 +4,10 @@ Gunawardana thesis), each as a :class:`BoundResult` that keeps apart
 * ``value``: the number the certificate asserts and later stages use;
 * ``attained``: the extreme actually reached at ``witness`` (found by seeded multi-start
   IPOPT, started from the best of a seeded random sample);
-* ``proven``: True only when ``value`` follows from a sound argument.
+* ``proven``: True only when ``value`` follows from a sound argument;
+* ``upper`` / ``lower``: the proven end of the enclosure, ``upper`` for the maximised
+  quantities (sigma2, gamma, beta, c4) and ``lower`` for the minimised one (sigma1); the
+  other one is None.
 
 Sound arguments used (all evaluated in floating point, with a relative margin of 1e-9):
 
@@ -92,7 +95,10 @@ class BoundResult:
         method: how ``value`` was obtained.
         proven: ``value`` follows from a sound argument.
         formula: the seed's closed form, where one exists.
-        upper: the proven end of the enclosure (equals ``value`` when proven).
+        upper: proven upper bound of a maximised quantity (sigma2, gamma, beta, c4;
+            equals ``value`` when proven); None for sigma1.
+        lower: proven lower bound of a minimised quantity (sigma1: lambda_min(D(q))
+            over W; equals ``value`` when proven); None for the maximisation bounds.
         gap: relative distance |value - attained| / |attained|.
         status: optimisation status, e.g. ``"12/12 starts converged"``.
         scope: ``"global"`` (uniform on R^n), ``"local"`` (inside the prismatic limits)
@@ -109,6 +115,7 @@ class BoundResult:
     proven: bool
     formula: float | None = None
     upper: float | None = None
+    lower: float | None = None
     gap: float | None = None
     status: str = ""
     scope: str = "global"
@@ -125,6 +132,8 @@ class BoundResult:
             out["formula"] = self.formula
         if self.upper is not None:
             out["upper"] = self.upper
+        if self.lower is not None:
+            out["lower"] = self.lower
         if self.gap is not None:
             out["gap"] = self.gap
         if self.limits:
@@ -563,7 +572,7 @@ class Sigma1Bound(Bound):
         if best > 0:
             return BoundResult("sigma1", best, att["attained"], att["witness"],
                                f"proven lower bound ({best_name.replace('_', ' ')}); attained "
-                               "by multi-start IPOPT", True, upper=best,
+                               "by multi-start IPOPT", True, lower=best,
                                gap=_gap(best, att["attained"]), status=att["status"],
                                details=details)
         if not att["converged"]:

@@ -54,10 +54,22 @@ __all__ = [
     "axis_fixed",
     "up_vector",
     "classify",
+    "interpolation_method",
+    "SYMBOLIC",
+    "PARALLEL_TOL",
 ]
 
 #: Tolerance on |cross product| of unit vectors below which a grid value counts as zero.
 PARALLEL_TOL = 1e-9
+
+#: ``method`` of a decision read off the expression graph (exact, no arithmetic).
+SYMBOLIC = "structural zero of the symbolic cross product"
+
+
+def interpolation_method(degree: int, tol: float = PARALLEL_TOL) -> str:
+    """``method`` of a decision on the interpolation grid (degree <= ``degree`` per joint)."""
+    return (f"trigonometric polynomial of degree <= {degree} per joint, exactly determined by "
+            f"a {2 * degree + 1}-point-per-joint grid, floating-point threshold {tol:g}")
 
 
 @dataclass(frozen=True)
@@ -66,7 +78,9 @@ class ParallelDecision:
 
     Attributes:
         zero: True when the expression vanishes for every configuration.
-        method: ``"symbolic"`` (structural zero) or ``"trigonometric interpolation"``.
+        method: how it was decided, in words: :data:`SYMBOLIC` (structural zero of the
+            CasADi expression), or the interpolation text of :func:`interpolation_method`
+            (grid size per joint and the floating-point threshold).
         witness: a configuration (rad) where the expression is not zero, else None.
         magnitude: the norm of the expression at the witness (0 when ``zero``).
         grid_points: number of interpolation nodes evaluated (0 for symbolic).
@@ -101,7 +115,7 @@ def decide_zero_vector(robot: SerialRobot, expr: ca.SX, degree: int,
     """
     q = robot.symbols.q
     if all(expr[i].is_zero() for i in range(expr.numel())):
-        return ParallelDecision(True, "symbolic", None, 0.0, 0)
+        return ParallelDecision(True, SYMBOLIC, None, 0.0, 0)
     deps = [k for k in range(robot.n) if ca.depends_on(expr, q[k])]
     for k in deps:
         if not robot.desc.links[k].revolute:
@@ -116,9 +130,10 @@ def decide_zero_vector(robot: SerialRobot, expr: ca.SX, degree: int,
     values = np.asarray(fun.map(grid.shape[0])(grid.T)).T
     norms = np.linalg.norm(values, axis=1)
     worst = int(np.argmax(norms))
+    method = interpolation_method(degree, tol)
     if norms[worst] <= tol:
-        return ParallelDecision(True, "trigonometric interpolation", None, 0.0, grid.shape[0])
-    return ParallelDecision(False, "trigonometric interpolation",
+        return ParallelDecision(True, method, None, 0.0, grid.shape[0])
+    return ParallelDecision(False, method,
                             tuple(float(v) for v in grid[worst]), float(norms[worst]),
                             grid.shape[0])
 

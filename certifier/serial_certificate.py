@@ -172,15 +172,12 @@ def _axis_unit(robot: SerialRobot, k: int) -> tuple[float, str]:
 
 def _plot(robot: SerialRobot, res: BoundResult, lo: np.ndarray, hi: np.ndarray, fn: Any,
           ylabel: str, path: Path, title: str) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from robocert.plotting import figure, save
 
     witness = np.array(res.witness, dtype=float)
     k, t, vals = _slice_axis(robot, lo, hi, witness, fn)
     scale, unit = _axis_unit(robot, k)
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = figure(figsize=(6.4, 4.0))
     ax.plot(t * scale, vals, "k-", label="true value along the slice")
     if res.value is not None:
         tag = "proven" if res.proven else "NOT proven"
@@ -197,9 +194,7 @@ def _plot(robot: SerialRobot, res: BoundResult, lo: np.ndarray, hi: np.ndarray, 
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path, dpi=110)
     return path.name
 
 
@@ -264,16 +259,21 @@ def _report(cert: dict[str, Any], results: dict[str, BoundResult], plots: dict[s
                       + f": {w['quantity']} = {w['value']:.6g} > {w['threshold']:g}. "
                       + w["explanation"] + ".", ""]
     lines += ["## Bounds", "",
-              "| bound | value (asserted) | proven | scope | attained | gap | closed form |",
-              "|---|---|---|---|---|---|---|"]
+              "| bound | value (asserted) | proven | proven end | scope | attained | gap | "
+              "closed form |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, b in cert["bounds"].items():
-        lines.append(f"| {name} | {_fmt(b.get('value'))} | {_fmt(b.get('proven'))} | "
+        end = (f"lower {_fmt(b['lower'])}" if b.get("lower") is not None else
+               f"upper {_fmt(b['upper'])}" if b.get("upper") is not None else "-")
+        lines.append(f"| {name} | {_fmt(b.get('value'))} | {_fmt(b.get('proven'))} | {end} | "
                      f"{b.get('scope')} | {_fmt(b.get('attained'))} | {_fmt(b.get('gap'))} | "
                      f"{_fmt(b.get('formula'))} |")
     lines += ["", "Units: sigma1, sigma2 in kg m^2 (kg for prismatic rows), gamma in kg m^2, "
               "beta and c4 in N m / rad. `attained` is the extreme actually reached at the "
               "witness (largest; smallest for sigma1); `value` is what the certificate "
-              "asserts and later stages use.", ""]
+              "asserts and later stages use; `proven end` is the proven side of the "
+              "enclosure: a lower bound for sigma1 (minimised), an upper bound for the "
+              "others (maximised).", ""]
     for name, b in cert["bounds"].items():
         lines.append(f"* **{name}**: {b['method']}. Status: {b.get('status', '')}.")
         if b.get("witness") is not None:

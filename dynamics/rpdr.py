@@ -256,14 +256,12 @@ def plot_singularity_map(p: RPDRParams, path: str | Path, n_grid: int = 361,
                          region_deg: tuple = REGION_D_DEG) -> Path:
     """Write a PNG in the style of Fig. 4.4: |det psi_q'| over q1, q2 for both
     assembly modes, the type-1 curve, the type-2 points and the region D."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
+    from robocert.plotting import figure, save
+
     data = rpdr_singularity_map(p, n_grid)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.4), constrained_layout=True)
+    fig, axes = figure(1, 2, figsize=(12, 5.4))
     ext = (-180.0, 180.0, -180.0, 180.0)
     (r1, r2) = region_deg
     for ax, key, sign in zip(axes, ("det_plus", "det_minus"), ("+", "-"), strict=True):
@@ -285,10 +283,7 @@ def plot_singularity_map(p: RPDRParams, path: str | Path, n_grid: int = 361,
     fig.colorbar(img, ax=axes, label="|det psi_q'| / (a3 a4) = |sin(q1+q3-q2-q4)|")
     fig.suptitle("RPDR singularities: red = type 1 (n odd, workspace boundary), "
                  "magenta = type 2 (n even, elbows coincide); grey = no assembly")
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=110)
 
 
 class RPDRSigma:

@@ -32,14 +32,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from dynamics.backend import FastFunction
-from dynamics.description import Link, SerialDescription, load_toml, parse_serial
+from dynamics.description import Link, SerialDescription
 
 __all__ = ["SerialRobot", "SerialSymbols", "link_parameters", "PARAMS_PER_LINK"]
 
@@ -399,9 +398,3 @@ class _Namespace:
 
     def __repr__(self) -> str:
         return f"Functions({', '.join(self.__dict__)})"
-
-
-def load_serial(path: str | Path, compiled: bool = True) -> SerialRobot:
-    """Load a serial robot description file and build its model."""
-    data = load_toml(path)
-    return SerialRobot(parse_serial(data, str(path)), compiled=compiled)

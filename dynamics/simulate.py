@@ -518,15 +518,12 @@ class SimulationResult:
 
     def plot(self, path: str | Path, degrees: bool = True) -> Path:
         """q (dashed) against q_d (solid), the error and the inputs, one column per joint."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from robocert.plotting import figure, save
 
         scale = 180.0 / math.pi if degrees else 1.0
         unit = "deg" if degrees else "rad"
         n = self.q.shape[1]
-        fig, axes = plt.subplots(3, n, figsize=(4.5 * n, 7.5), squeeze=False, sharex=True)
+        fig, axes = figure(3, n, figsize=(4.5 * n, 7.5), squeeze=False, sharex=True)
         for j in range(n):
             ax = axes[0, j]
             ax.plot(self.t, scale * self.q_d[:, j], "k-", lw=1.2, label=f"$q_{j + 1}^d$")
@@ -541,10 +538,7 @@ class SimulationResult:
         for ax in axes.ravel():
             ax.grid(True, alpha=0.3)
         fig.suptitle(str(self.meta.get("title", self.meta.get("controller", ""))))
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return Path(path)
+        return save(fig, path, dpi=110)
 
 
 # ---------------------------------------------------------------------------- simulate

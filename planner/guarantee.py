@@ -21,9 +21,14 @@ happens between the dense samples:
   dense sample (Newton from the q' spline, same branch), and each coordinate
   is bounded between samples by the smaller of the Lipschitz bound with
   |q'_s,j| <= (|q'_s,j(a)| + |q'_s,j(b)| + h M')/2 and the chord bound
-  max(q'_a, q'_b) + M' h^2 / 8, M' the larger end value of |q'_ss,j| of the
-  q' spline (exact for serial robots, where q' = q is the spline itself; for
-  closed chains the spline's curvature stands in for that of sigma(q(s))).
+  max(q'_a, q'_b) + M' h^2 / 8, M' the larger end value of |q'_ss,j|. For
+  serial robots q' = q is the cubic spline, q_ss is linear on a piece and the
+  margin is a proven bound. For closed chains q'_s = rho q_s (eq. 1.9) and
+  q'_ss = rho q_ss + rhodot(q', q'_s) q_s (eq. 4.19 with s for t) are exact at
+  the samples, but sigma(q(s)) has no linear q'_ss, so its end values only
+  estimate M' on the piece: that margin is approximate
+  (:attr:`Verification.domain_margin_proven` is False), accurate to O(h^3)
+  q'_sss (pieces are short: ``subdivisions`` per toppra interval).
 * no singularity: det psi_q' keeps the sign of the robot's assembly mode.
 * torques tau = D qddot + C qdot + g (eq. 4.10) are evaluated at the dense
   samples; between samples an allowance of |second difference| / 8 is added
@@ -55,7 +60,8 @@ from planner.timing import (
 )
 from robocert.errors import BranchSwitchError, DomainExitError, LimitViolationError, PlanningError
 
-__all__ = ["Dense", "Verification", "Failure", "Plan", "dense_samples", "verify", "plan_path"]
+__all__ = ["Dense", "Verification", "Failure", "Plan", "sigma_along", "dense_samples", "verify",
+           "plan_path"]
 
 _TIGHTEN = 1e-3
 #: Relative reduction of the acceleration and torque limits handed to toppra on the
@@ -120,6 +126,10 @@ class Verification:
         torque_upper: torque_attained plus the between-sample allowance (n,).
         domain_margin_min: smallest distance of q'(t) to the faces of D' (rad/m;
             bound including the gaps), inf without a domain.
+        domain_margin_proven: True when domain_margin_min is a proven lower bound
+            (serial robots, or no domain); False for closed chains, where the
+            curvature of sigma(q(s)) between samples is estimated from its end
+            values (see the module docstring).
         det_psi_min: smallest |det psi_q'| at the samples (closed chains), else None.
         failures: the failed checks, worst first per constraint.
         n_samples: number of dense samples.
@@ -135,33 +145,39 @@ class Verification:
     det_psi_min: float | None
     failures: list[Failure] = field(default_factory=list)
     n_samples: int = 0
+    domain_margin_proven: bool = True
 
     @property
     def ok(self) -> bool:
         return not self.failures
 
 
-def _sigma_dense(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
-    """q' = sigma(q) at many points by batched Newton steps on psibar (eq. 4.7) from ``guess``.
+def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    """q' = sigma(q) at many points of a path, on the branch of ``guess`` (rad / m).
 
-    The guess (the q' spline through the inverse-kinematics samples) is within
-    ~1e-8 rad, so a few quadratically convergent steps reach rounding level; a
-    point that does not converge, or moves far from its guess (another branch),
-    is refused.
+    Batched Newton on psibar (eq. 4.7; :func:`dynamics.sigma.newton_batch`) from
+    ``guess`` (the q' spline through the inverse-kinematics samples, within
+    ~1e-8 rad, so a few quadratically convergent steps reach rounding level).
+
+    Args:
+        robot: closed-chain robot.
+        q: actuated coordinates, shape (M, n).
+        guess: q' near sigma(q) on the wanted branch, shape (M, n').
+
+    Returns:
+        q', shape (M, n').
+
+    Raises:
+        BranchSwitchError: a point does not converge (residual > 1e-10), or its
+            solution is more than 1e-3 (rad / m) from its guess (another branch).
     """
-    n, nf = robot.n, robot.n_full
-    qf = np.array(guess, dtype=float)
-    qf[:, :n] = q
-    phi_f, jac_f = robot.fast("phi"), robot.fast("psi_jac")
-    res = np.inf * np.ones(len(q))
-    for _ in range(6):
-        phi = np.asarray(phi_f.batch(qf)).reshape(len(q), nf - n)
-        res = np.linalg.norm(phi, axis=1)
-        if not np.max(res) > 1e-12:
-            break
-        jac = np.asarray(jac_f.batch(qf)).reshape(len(q), nf, nf)[:, :nf - n, n:]
-        qf[:, n:] -= np.linalg.solve(jac, phi[..., None])[..., 0]
-    bad = ~(res <= 1e-10) | (np.linalg.norm(qf - guess, axis=1) > 1e-3)
+    from dynamics.sigma import newton_batch
+
+    q = np.asarray(q, dtype=float).reshape(-1, robot.n)
+    guess = np.asarray(guess, dtype=float).reshape(len(q), robot.n_full)
+    sol = newton_batch(robot, q, guess, tol=1e-12, max_iter=6)
+    res, qf = sol.residual, sol.q_full
+    bad = ~(res <= 1e-10) | ~(np.linalg.norm(qf - guess, axis=1) <= 1e-3)
     if bad.any():
         k = int(np.argmax(bad))
         raise BranchSwitchError(
@@ -196,10 +212,13 @@ def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int
     if full is None:
         qf, qfs, qfss, det = q, qs, qss, None
     else:
-        qf = _sigma_dense(robot, q, full[0])
-        rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(s), robot.n_full, robot.n)
+        qf = sigma_along(robot, q, full[0])
+        nf, n = robot.n_full, robot.n
+        rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(s), nf, n)
         qfs = np.einsum("kij,kj->ki", rho, qs)
-        qfss = path.full(s, 2)
+        # d^2/ds^2 sigma(q(s)) = rho q_ss + (d rho / ds) q_s, d rho / ds = rhodot(q', q'_s)
+        rhod = np.asarray(robot.fast("rhodot").batch(qf, qfs)).reshape(len(s), nf, n)
+        qfss = np.einsum("kij,kj->ki", rho, qss) + np.einsum("kij,kj->ki", rhod, qs)
         det = np.asarray(robot.fast("det_psi_jac").batch(qf)).ravel()
     return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det,
                  idx[:-1])
@@ -335,7 +354,8 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                 where=float(d.t[k]), excess=float(abs(d.det_psi[k])))
         det_min = float(np.min(np.abs(d.det_psi)))
     ver = Verification(float(np.max(vn_upper)), vn_att, np.max(v_up, axis=0),
-                       np.max(a_up, axis=0), t_att, t_up, margin, det_min, failures, len(d.s))
+                       np.max(a_up, axis=0), t_att, t_up, margin, det_min, failures, len(d.s),
+                       domain is None or d.det_psi is None)
     return ver, d
 
 

@@ -21,8 +21,12 @@ The [plan] section (angles in degrees, lengths in metres, times in seconds)::
 
 Segments are planned leg by leg, at rest at every corner (pick and place,
 section 4.3 of the Gunawardana thesis). Closed-chain robots take D' and r from
-DIR/certificate.json, computing the certificate first when it is missing;
-serial robots use their joint limits as the box.
+DIR/certificate.json, computing the certificate first when it is missing; a
+certificate found there must have been computed for this task's robot file and
+[certify]/[domain] settings (its ``source`` block, :mod:`robocert.provenance`),
+else the plan is refused. Serial robots use their joint limits as the box.
+plan.json records whether r, hence v_max, is proven (``r_proven``,
+``v_max_proven``) and whether the D' margin is (``domain_margin_proven``).
 
 Writes trajectory.npz (t, q, dq, ddq, q_full, dq_full, ee; SI units and
 radians), trajectory.csv, plan.json and trajectory_*.png.
@@ -40,11 +44,12 @@ from planner.guarantee import Plan, plan_path
 from planner.paths import JointPath, circle, segment, via_points
 from planner.timing import Limits, actuated_links, limits_from_robot
 from planner.trajectory import Trajectory, sample_plan
-from robocert.errors import BranchSwitchError, TaskFileError
+from robocert.errors import BranchSwitchError, CertificateError, TaskFileError
 from robocert.io import read_json, write_json
+from robocert.provenance import check_source, source_block
 
 __all__ = ["PLAN_KEYS", "run", "build_paths", "read_limits", "domain_and_rate",
-           "concatenate"]
+           "certified_rate", "concatenate"]
 
 PLAN_KEYS = ("path", "center", "radius", "normal", "start_angle", "turns", "clockwise",
              "points", "points_q", "via", "mode", "duration", "profile", "f_i", "v_max",
@@ -153,7 +158,14 @@ def domain_and_rate(robot: Any, task: Any, stage_dir: Path,
     """(D' as (lower, upper) or None, certificate dict) for the robot of ``task``.
 
     Closed chains read ``dest_dir/certificate.json``, or certify the task's
-    [domain] first (and write certificate.json into ``stage_dir``).
+    [domain] first (and write certificate.json, with its ``source`` block, into
+    ``stage_dir``).
+
+    Raises:
+        CertificateError: the certificate in ``dest_dir`` was computed for another
+            robot file or other [certify]/[domain] settings (see
+            :func:`robocert.provenance.check_source`).
+        TaskFileError: the file is not a domain certificate.
     """
     if not _is_closed(robot):
         lo, hi = robot.lower, robot.upper
@@ -162,17 +174,46 @@ def domain_and_rate(robot: Any, task: Any, stage_dir: Path,
     cert_path = Path(dest_dir) / "certificate.json"
     if cert_path.is_file():
         cert = read_json(cert_path)
+        check_source(cert, task, cert_path)
     else:
         from certifier import domain as cd
 
         cert_obj = cd.certify_domain(robot, cd.DomainSpec.from_task(task, robot))
-        cert = {"task": task.source, **cert_obj.to_dict()}
+        cert = {"task": task.source, **cert_obj.to_dict(), "source": source_block(task)}
         write_json(Path(stage_dir) / "certificate.json", cert)
     if "r" not in cert or "domain" not in cert:
         raise TaskFileError(cert_path, "", "r", "not a domain certificate (no 'r' or 'domain')")
     dom = (np.asarray(cert["domain"]["lower"], dtype=float),
            np.asarray(cert["domain"]["upper"], dtype=float))
     return dom, cert
+
+
+def _cert_proven(cert: dict[str, Any]) -> bool:
+    """The certificate's top-level ``proven``, else c1 and c2 both proven."""
+    if "proven" in cert:
+        return bool(cert["proven"])
+    return all(bool((cert.get(c) or {}).get("proven", False)) for c in ("c1", "c2"))
+
+
+def certified_rate(cert: dict[str, Any], key: str, path: str | Path) -> float:
+    """``cert[key]`` (``"r"`` in rad or ``"qdot_max"`` in rad/s) as a float.
+
+    JSON has no infinity: the certificate writes r = inf (and then qdot_max =
+    r / T_i = inf) as null. r is infinite exactly when c2 = 0 (psi_q' constant,
+    eq. 5.3 exact after one step; :func:`certifier.domain.radii`), so null with
+    c2 = 0 is read as unbounded; null with c2 != 0 is refused.
+
+    Raises:
+        CertificateError: the value is missing or null while c2 is not 0.
+    """
+    val = cert.get(key)
+    if val is not None:
+        return float(val)
+    c2 = (cert.get("c2") or {}).get("value")
+    if c2 is not None and float(c2) == 0.0:
+        return math.inf
+    raise CertificateError(f"{path}: '{key}' is null but c2 = {c2!r} is not 0, so it is not "
+                           "an unbounded radius; the certificate is unusable, certify again")
 
 
 def concatenate(parts: list[Trajectory]) -> Trajectory:
@@ -202,6 +243,7 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     reader.check_keys(PLAN_KEYS, ("path",))
     stage_dir = Path(stage_dir)
     domain, cert = domain_and_rate(robot, task, stage_dir, dest_dir)
+    cert_src = Path(dest_dir) / "certificate.json"
     if reader.has("v_max") and reader.has("f_i"):
         raise reader.fail("v_max", "give either v_max or f_i, not both")
     if reader.has("v_max"):
@@ -209,11 +251,16 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     elif reader.has("f_i"):
         if not cert:
             raise reader.fail("f_i", "needs a domain certificate (closed-chain robot) for r")
-        v_max, v_from = float(cert["r"]) * reader.number("f_i", positive=True), "r * f_i"
+        v_max = certified_rate(cert, "r", cert_src) * reader.number("f_i", positive=True)
+        v_from = "r * f_i"
     elif cert:
-        v_max, v_from = float(cert["qdot_max"]), "certificate qdot_max"
+        v_max, v_from = certified_rate(cert, "qdot_max", cert_src), "certificate qdot_max"
     else:
         v_max, v_from = math.inf, "none"
+    # v_max is proven when it comes from a certificate whose c1, c2 (hence r) are proven;
+    # a v_max given in [plan] is the user's number (None: nothing to prove)
+    r_proven = _cert_proven(cert) if cert else None
+    v_max_proven = r_proven if v_from in ("r * f_i", "certificate qdot_max") else None
     limits = read_limits(robot, reader, v_max)
     mode = reader.string("mode", "min_time", ("min_time", "duration"))
     profile = reader.string("profile", "scaled", ("scaled", "uniform"))
@@ -240,11 +287,12 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "task": task.source, "robot": robot.name, "path": reader.string("path"),
         "legs": len(plans), "mode": mode, "profile": profile if mode == "duration" else None,
         "duration": sum(p.duration for p in plans), "t_min": t_min,
-        "v_max": v_max, "v_max_from": v_from,
-        "r": cert.get("r"), "f_i": reader.optional_number("f_i"),
+        "v_max": v_max, "v_max_from": v_from, "v_max_proven": v_max_proven,
+        "r": cert.get("r"), "r_proven": r_proven, "f_i": reader.optional_number("f_i"),
         "qdot_norm_max": max(v.qdot_norm_upper for v in vers),
         "qdot_norm_attained": max(v.qdot_norm_attained for v in vers),
         "domain_margin_min": min(v.domain_margin_min for v in vers),
+        "domain_margin_proven": all(v.domain_margin_proven for v in vers),
         "torque_max": np.max([v.torque_attained for v in vers], axis=0),
         "torque_upper": np.max([v.torque_upper for v in vers], axis=0),
         "torque_limit": limits.torque,
@@ -257,7 +305,12 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "units": "rad, rad/s, s, N m",
         "notes": ["qdot_norm_max is a proven bound over continuous time; qdot_norm_attained "
                   "the largest sampled value; torque_max is sampled (torque_upper adds the "
-                  "between-sample allowance)"],
+                  "between-sample allowance)",
+                  "domain_margin_min is a proven bound when domain_margin_proven is true "
+                  "(serial robots); for closed chains the curvature of sigma(q(s)) between "
+                  "dense samples is estimated from its exact values at the samples",
+                  "v_max_proven: v_max comes from a certificate whose r is a proven bound "
+                  "(null: v_max was given in [plan] or there is no certificate)"],
         "plots": [p.name for p in pngs],
     }
     write_json(stage_dir / "plan.json", summary)

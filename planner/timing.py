@@ -32,6 +32,8 @@ safety), so x(s) is exactly linear on every interval.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -45,9 +47,25 @@ from robocert.errors import InfeasibleDurationError, PlanningError
 
 __all__ = ["Limits", "PathData", "Timing", "limits_from_robot", "path_grid", "path_data",
            "parameterize", "actuated_links", "check_duration", "uniform_timing",
-           "velocity_xbound", "second_order_terms"]
+           "velocity_xbound", "second_order_terms", "quiet_toppra"]
 
-logging.getLogger("toppra").setLevel(logging.ERROR)
+
+
+@contextmanager
+def quiet_toppra() -> Iterator[None]:
+    """Silence toppra's warnings (logger ``toppra`` at ERROR) inside the block only.
+
+    toppra logs a warning for every grid point where its LP is tight; the
+    failures that matter are reported through its return code. The logger's
+    previous level is restored on exit, so the caller's logging set-up is kept.
+    """
+    logger = logging.getLogger("toppra")
+    previous = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(previous)
 
 
 @dataclass(frozen=True)
@@ -281,8 +299,9 @@ def parameterize(robot: Any, path: JointPath, data: PathData, limits: Limits,
     if not cons:
         raise PlanningError("no finite velocity, acceleration or torque limit: the minimum "
                             "time is zero", constraint="limits")
-    inst = ta.TOPPRA(cons, path, gridpoints=data.s, solver_wrapper="seidel")
-    _, sd, _ = inst.compute_parameterization(sd_start, sd_end)
+    with quiet_toppra():
+        inst = ta.TOPPRA(cons, path, gridpoints=data.s, solver_wrapper="seidel")
+        _, sd, _ = inst.compute_parameterization(sd_start, sd_end)
     code = inst.problem_data.return_code
     if code != ta.ParameterizationReturnCode.Ok or sd is None or not np.all(np.isfinite(sd)):
         raise PlanningError(f"toppra found no time parameterisation of the {path.label} "

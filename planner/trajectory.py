@@ -164,10 +164,7 @@ class Trajectory:
     def plot(self, out_dir: str | Path, prefix: str = "trajectory") -> list[Path]:
         """Write PNGs: joint positions (q' against D'), velocities with the v_max line,
         ||qdot|| against v_max, and the end-effector path (when known). Returns the paths."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from robocert.plotting import figure, save
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -175,7 +172,7 @@ class Trajectory:
         files: list[Path] = []
         deg = np.degrees
 
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = figure(figsize=(7, 4))
         for j, nm in enumerate(names):
             line, = ax.plot(self.t, deg(self.q_full[:, j]), label=nm)
             if self.lower.size:
@@ -183,9 +180,9 @@ class Trajectory:
                 ax.axhline(deg(self.upper[j]), color=line.get_color(), ls=":", lw=0.8)
         ax.set(xlabel="t [s]", ylabel="q' [deg]", title="joint positions (dotted: D')")
         ax.legend(fontsize=7)
-        files.append(self._save(fig, out / f"{prefix}_positions.png"))
+        files.append(save(fig, out / f"{prefix}_positions.png", dpi=110))
 
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = figure(figsize=(7, 4))
         for j in range(self.n):
             ax.plot(self.t, self.dq[:, j], label=f"qdot{j + 1}")
         if np.isfinite(self.v_max):
@@ -193,35 +190,26 @@ class Trajectory:
                 ax.axhline(sign * self.v_max, color="k", ls="--", lw=0.8)
         ax.set(xlabel="t [s]", ylabel="rad/s", title="actuated joint velocities (dashed: v_max)")
         ax.legend(fontsize=7)
-        files.append(self._save(fig, out / f"{prefix}_velocities.png"))
+        files.append(save(fig, out / f"{prefix}_velocities.png", dpi=110))
 
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = figure(figsize=(7, 4))
         ax.plot(self.t, self.qdot_norm, label="||qdot||")
         if np.isfinite(self.v_max):
             ax.axhline(self.v_max, color="r", ls="--", label="v_max = r / T_i")
         ax.set(xlabel="t [s]", ylabel="rad/s", title="||qdot|| against r / T_i (eq. 5.23)")
         ax.legend(fontsize=7)
-        files.append(self._save(fig, out / f"{prefix}_qdot_norm.png"))
+        files.append(save(fig, out / f"{prefix}_qdot_norm.png", dpi=110))
 
         if self.ee.size:
-            fig, ax = plt.subplots(figsize=(5, 5))
+            fig, ax = figure(figsize=(5, 5))
             ax.plot(self.ee[:, 0], self.ee[:, 1], label="end effector")
             ax.plot(self.ee[0, 0], self.ee[0, 1], "go", label="start")
             ax.plot(0.0, 0.0, "k^", label="joint axes")
             ax.set(xlabel="x [m]", ylabel="y [m]", title="end-effector path")
             ax.set_aspect("equal")
             ax.legend(fontsize=7)
-            files.append(self._save(fig, out / f"{prefix}_workspace.png"))
+            files.append(save(fig, out / f"{prefix}_workspace.png", dpi=110))
         return files
-
-    @staticmethod
-    def _save(fig: Any, path: Path) -> Path:
-        import matplotlib.pyplot as plt
-
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return path
 
 
 def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> Trajectory:
@@ -229,7 +217,7 @@ def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> 
 
     q' is solved by Newton from the plan's q' spline (same branch) and qdot' = rho qdot.
     """
-    from planner.guarantee import _sigma_dense
+    from planner.guarantee import sigma_along
 
     timing, path = plan.timing, plan.path
     t = np.arange(0.0, timing.duration, dt)
@@ -244,7 +232,7 @@ def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> 
         frames = np.asarray(robot.fast("frames").batch(q)).reshape(len(t), 4, -1)
         ee = frames[:, :3, -1]
     else:
-        qf = _sigma_dense(robot, q, full[0])
+        qf = sigma_along(robot, q, full[0])
         rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(t), robot.n_full, robot.n)
         dqf = np.einsum("kij,kj->ki", rho, dq)
         ee = np.asarray(robot.fast("end_effector").batch(qf)).reshape(len(t), -1)

@@ -30,11 +30,17 @@ def test_classes_of_examples(robots_dir, name, bd, bgj):
 
 def test_decision_methods(robots_dir):
     # Parallel slide: the CasADi cross product is a structural zero.
-    assert "symbolic" in classify(load_robot(robots_dir / "rp_fig3_3.toml")).method
+    cl = classify(load_robot(robots_dir / "rp_fig3_3.toml"))
+    assert cl.pairs[0].parallel.method == "structural zero of the symbolic cross product"
+    assert "structural zero of the symbolic cross product" in cl.method
     # Slide along the arm: decided on the interpolation grid, witness where not parallel.
     cl = classify(load_robot(robots_dir / "rp_fig1_2.toml"))
     pair = cl.pairs[0]
-    assert pair.parallel.method == "trigonometric interpolation"
+    # the cross product of two axes has degree <= 2 per joint: 5 nodes per joint
+    assert pair.parallel.method == ("trigonometric polynomial of degree <= 2 per joint, exactly "
+                                    "determined by a 5-point-per-joint grid, floating-point "
+                                    "threshold 1e-09")
+    assert pair.parallel.method in cl.method
     assert not pair.parallel.zero and pair.parallel.magnitude == pytest.approx(1.0)
 
 
@@ -64,7 +70,7 @@ def test_interpolation_decides_non_structural_zero(robots_dir):
     ident = ca.vertcat(ca.cos(q[0] + q[1]) - ca.cos(q[0]) * ca.cos(q[1])
                        + ca.sin(q[0]) * ca.sin(q[1]), 0, 0)
     dec = decide_zero_vector(robot, ident, degree=2)
-    assert dec.zero and dec.method == "trigonometric interpolation" and dec.grid_points == 25
+    assert dec.zero and "5-point-per-joint grid" in dec.method and dec.grid_points == 25
     # sin(q1) cos(q2) vanishes on many points but not identically: a witness is returned.
     expr = ca.vertcat(ca.sin(q[0]) * ca.cos(q[1]), 0, 0)
     dec = decide_zero_vector(robot, expr, degree=2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from planner.ik import ClosedChainIK
 from planner.paths import circle, via_points
 from planner.timing import limits_from_robot
 from robocert.errors import (
+    BranchSwitchError,
+    CertificateError,
     DomainExitError,
     InfeasibleDurationError,
     LimitViolationError,
@@ -166,3 +169,127 @@ def test_cli_straight_segment_between_working_modes(tmp_path, capsys):
                  "--set", "plan.points_q=[[-150.0,-160.0],[-90.0,-100.0]]"])
     assert code == 2
     assert "different working modes" in capsys.readouterr().err
+
+
+def test_sigma_along_matches_newton_and_refuses_other_branch(rpdr, circle_path):
+    from dynamics.sigma import newton
+    from planner.guarantee import sigma_along
+
+    jp, _ = circle_path
+    s = np.linspace(*jp.path_interval, 7)
+    guess = jp.full_guess(s)[0]
+    qf = sigma_along(rpdr, jp(s), guess)
+    for k in range(len(s)):
+        ref = newton(rpdr, jp(s)[k], guess[k]).q_full
+        np.testing.assert_allclose(qf[k], ref, atol=1e-11)
+        assert np.linalg.norm(rpdr.phi(qf[k])) < 1e-10
+    # a guess 0.05 rad off in the passive joints: Newton lands back on the path's q',
+    # 0.05 rad from its guess, which is refused as a jump
+    off = guess.copy()
+    off[3, 2:] += 0.05
+    with pytest.raises(BranchSwitchError, match="leaves the path's branch at sample 3.*jumped"):
+        sigma_along(rpdr, jp(s), off)
+
+
+def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
+    """q'_ss = rho q_ss + rhodot(q', q'_s) q_s against central differences of sigma(q(s))."""
+    from planner.guarantee import dense_samples, sigma_along
+    from planner.ik import attach_full
+    from planner.timing import uniform_timing
+
+    # a straight line of the actuated joints: q(s) is exactly linear, so sigma(q(s)) is
+    # smooth in s (no spline knots) and the differences are accurate
+    line = attach_full(rpdr, via_points([[-150.0, -160.0], [-120.0, -110.0]], degrees=True))
+    s_end = line.path_interval[1]
+    d = dense_samples(rpdr, line, uniform_timing(np.linspace(0.0, s_end, 41), 1.0), 2)
+    k = np.arange(2, len(d.s) - 2, 5)
+    h = 1e-4
+
+    def sig(e: float) -> np.ndarray:
+        return sigma_along(rpdr, line(d.s[k] + e), line.full_guess(d.s[k] + e)[0])
+
+    lo, mid, hi = sig(-h), sig(0.0), sig(h)
+    np.testing.assert_allclose(d.q_full_s[k], (hi - lo) / (2 * h), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(d.q_full_ss[k], (hi - 2 * mid + lo) / h ** 2, rtol=0, atol=1e-4)
+    assert np.abs(d.q_full_ss[k, 2:]).max() > 0.3   # the passive joints do curve (rad)
+
+    # for a closed chain the between-sample part of the D' margin is an estimate ...
+    jp, _ = circle_path
+    plan = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE),
+                     domain=D_SEED, n_grid=200)
+    ver = plan.verification
+    assert not ver.domain_margin_proven
+    # ... that stays below the margin of 20001 samples of the continuous trajectory
+    ss = np.linspace(*jp.path_interval, 20001)
+    qf = sigma_along(rpdr, jp(ss), jp.full_guess(ss)[0])
+    low, high = D_SEED
+    dense_margin = float(np.min(np.minimum(high - qf, qf - low)))
+    assert dense_margin - 1e-4 <= ver.domain_margin_min <= dense_margin
+
+
+def test_serial_domain_margin_is_proven(rr):
+    lim = limits_from_robot(rr, v_norm=1.5, acceleration=[4.0, 4.0])
+    box = (np.array([-0.5, -1.0]), np.array([1.5, 0.5]))
+    plan = plan_path(rr, via_points([[0.0, 0.0], [1.2, -0.5]]), lim, domain=box)
+    assert plan.verification.domain_margin_proven
+    # q = (0, 0) + s (1.2, -0.5) / 1.3: closest face is q1 = 1.5 at the end, 0.3 away
+    assert plan.verification.domain_margin_min == pytest.approx(0.3, abs=1e-9)
+
+
+def test_toppra_log_level_is_restored(rr):
+    import logging
+
+    logger = logging.getLogger("toppra")
+    before = logger.level
+    try:
+        logger.setLevel(logging.DEBUG)
+        plan_path(rr, via_points([[0.0, 0.0], [0.3, 0.4]]),
+                  limits_from_robot(rr, v_norm=10.0, acceleration=[5.0, 5.0]), n_grid=50)
+        assert logger.level == logging.DEBUG
+    finally:
+        logger.setLevel(before)
+
+
+def test_cli_plan_checks_certificate_source(tmp_path, capsys):
+    from robocert.cli import main
+
+    out = tmp_path / "shared"
+    assert main(["certify", "examples/tasks/rpdr_circle.toml", "--out", str(out)]) == 0
+    assert main(["plan", "examples/tasks/rpdr_pick_place.toml", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "certificate.json: was computed with other [certify], [domain] settings" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (out / "plan.json").exists()
+
+
+def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsys):
+    from robocert.cli import main
+
+    task = "examples/tasks/rpdr_pick_place.toml"
+    assert main(["plan", task, "--out", str(tmp_path)]) == 0
+    cert = json.loads((tmp_path / "certificate.json").read_text())
+    assert cert["source"]["robot_file"].endswith("examples/robots/rpdr.toml")
+    first = json.loads((tmp_path / "plan.json").read_text())
+    proven = cert.get("proven", cert["c1"]["proven"] and cert["c2"]["proven"])
+    assert first["v_max_proven"] is proven and first["r_proven"] is proven
+    assert first["domain_margin_proven"] is False
+    # the certificate now in the folder matches this task: used as it is
+    assert main(["plan", task, "--out", str(tmp_path)]) == 0
+    again = json.loads((tmp_path / "plan.json").read_text())
+    assert again["v_max"] == first["v_max"] == pytest.approx(cert["r"] * 1000.0, rel=1e-12)
+    # r written as null (JSON has no inf) is unbounded only when c2 = 0
+    cert["r"] = None
+    (tmp_path / "certificate.json").write_text(json.dumps(cert))
+    capsys.readouterr()
+    assert main(["plan", task, "--out", str(tmp_path)]) == 2
+    assert re.search(r"certificate\.json: 'r' is null but c2 = [0-9.e+-]+ is not 0",
+                     capsys.readouterr().err)
+
+
+def test_certified_rate_reads_null_as_unbounded_only_for_c2_zero():
+    from planner.run import certified_rate
+
+    assert certified_rate({"r": 0.0031}, "r", "c.json") == 0.0031
+    assert certified_rate({"r": None, "c2": {"value": 0.0}}, "r", "c.json") == math.inf
+    with pytest.raises(CertificateError, match=r"c\.json: 'qdot_max' is null but c2 = 2\.5"):
+        certified_rate({"qdot_max": None, "c2": {"value": 2.5}}, "qdot_max", "c.json")

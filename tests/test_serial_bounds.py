@@ -211,6 +211,14 @@ def test_puma_sigma_beta_sound_by_sampling():
     assert res["beta"].formula == pytest.approx(48.017, abs=1e-3)
     assert res["beta"].attained <= res["beta"].value <= res["beta"].formula
     assert res["sigma1"].proven and 0 < res["sigma1"].value <= res["sigma1"].attained
+    # sigma1 is minimised: its proven end is a lower bound; the maximised ones have upper
+    assert res["sigma1"].upper is None and res["sigma1"].lower == res["sigma1"].value
+    assert res["sigma1"].lower <= float(np.linalg.eigvalsh(robot.D(q[0]))[0])
+    d = res["sigma1"].to_dict()
+    assert "upper" not in d and d["lower"] == res["sigma1"].value
+    for name in ("sigma2", "beta"):
+        assert res[name].lower is None and res[name].upper >= res[name].attained
+        assert "lower" not in res[name].to_dict()
 
 
 def test_not_proven_sigma1_is_labelled_and_checked():

@@ -40,6 +40,10 @@ def test_rr_certificate_files_and_determinism(tmp_path):
     assert cert["control"]["pd_gravity_compensation"]["global"]
     report = (tmp_path / "a" / "report.md").read_text()
     assert "**BD**" in report and "gamma.png" in report
+    s1 = cert["bounds"]["sigma1"]
+    assert s1["lower"] == s1["value"] <= s1["attained"] and "upper" not in s1
+    assert cert["bounds"]["sigma2"]["upper"] == cert["bounds"]["sigma2"]["value"]
+    assert f"| sigma1 | {s1['value']:.6g} | yes | lower {s1['lower']:.6g} |" in report
     for png in cert["plots"].values():
         assert (tmp_path / "a" / png).read_bytes()[:4] == b"\x89PNG"
 
