@@ -54,6 +54,7 @@ from robocert.errors import ControllerGainError, ModelError
 __all__ = [
     "Guarantee",
     "enforce",
+    "domain_proven",
     "Controller",
     "PDGravity",
     "ComputedFeedforward",
@@ -75,16 +76,19 @@ class Guarantee:
             or the numbers it needs are unavailable.
         values: the numbers compared.
         note: what the condition buys, or why it was not checked.
+        proven: False when the bounds the condition uses are not proven (then ``holds``
+            is never True: a passed comparison with unproven numbers certifies nothing).
     """
 
     condition: str
     holds: bool | None
     values: dict[str, Any] = field(default_factory=dict)
     note: str = ""
+    proven: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return {"condition": self.condition, "holds": self.holds, "values": self.values,
-                "note": self.note}
+                "note": self.note, "proven": self.proven}
 
 
 def enforce(guarantee: Guarantee, override: bool = False) -> Guarantee:
@@ -187,17 +191,33 @@ class PDGravity(Controller):
         return u, ca.SX.zeros(0, 1)
 
     def guarantee(self, beta: float | None = None, beta_note: str = "",
-                  **_: Any) -> Guarantee:
-        """k_pi > beta (eq. 1.5, Theorem 4.1), beta = bound of ||dg/dq||."""
+                  beta_proven: bool = True, **_: Any) -> Guarantee:
+        """k_pi > beta (eq. 1.5, Theorem 4.1), beta = bound of ||dg/dq||.
+
+        Args:
+            beta: the bound of ||dg/dq||_2 (N m / rad).
+            beta_note: where beta comes from (for the report).
+            beta_proven: False when beta is only an attained value (a lower estimate of
+                the maximum). Then the condition is not certified (``holds`` None) when
+                lambda_min(K_P) exceeds it, and fails (``holds`` False) when it does not,
+                since every proven bound is at least as large as an attained value.
+        """
         if beta is None:
             return Guarantee(PD_CONDITION, None, {}, "no beta available (certify first)")
         try:
             check_pd_gravity(self.Kp, float(beta), self.n)
         except ControllerGainError as exc:
-            return Guarantee(exc.condition, False, exc.values, beta_note)
+            note = beta_note if beta_proven else (
+                f"{beta_note}; beta is a lower estimate, so every proven bound is at least as "
+                "large and fails the condition too")
+            return Guarantee(exc.condition, False, exc.values, note, beta_proven)
         lam = float(np.linalg.eigvalsh(self.Kp)[0])
-        return Guarantee(PD_CONDITION, True, {"lambda_min(Kp)": lam, "beta": float(beta)},
-                         beta_note)
+        values = {"lambda_min(Kp)": lam, "beta": float(beta)}
+        if not beta_proven:
+            return Guarantee(PD_CONDITION, None, values,
+                             f"not certified: beta is not a proven bound ({beta_note}); "
+                             "the comparison is for information only", False)
+        return Guarantee(PD_CONDITION, True, values, beta_note)
 
     def gains(self) -> dict[str, Any]:
         return {"Kp": self.Kp, "Kv": self.Kv, "u_offset": self.u_offset}
@@ -260,6 +280,14 @@ class PDComputedFeedforward(Controller):
         return {"Kp": self.Kp, "Kv": self.Kv}
 
 
+def domain_proven(domain: dict[str, Any]) -> bool:
+    """Whether a domain certificate dict rests on proven c1 and c2 (its ``proven``, else
+    ``c1.proven`` and ``c2.proven``; a missing flag counts as not proven)."""
+    if "proven" in domain:
+        return bool(domain["proven"])
+    return bool(domain.get("c1", {}).get("proven") and domain.get("c2", {}).get("proven"))
+
+
 class InverseDynamics(Controller):
     """u = D(q) v + C(q, qd) qd + g(q), v = qdd_d + K_d (qd_d - qd) + K_p (q_d - q).
 
@@ -285,10 +313,23 @@ class InverseDynamics(Controller):
 
     def guarantee(self, T_i: float | None = None, m: int | None = None,
                   domain: dict[str, Any] | None = None, qdot_peak: float | None = None,
-                  **_: Any) -> Guarantee:
+                  qdot_source: str = "the reference's peak speed", **_: Any) -> Guarantee:
         """Closed chains: Theorem 5.2 needs ||qdot|| <= r / T_i (eq. 5.23) and m >= m_cert
-        (eq. 5.24). With the reference's peak speed known, eq. 5.23 is checked on it;
-        otherwise on the certificate's assumed ||qdot||max, i.e. T_i <= Ti_max."""
+        (eq. 5.24), with r and m of a proven domain certificate.
+
+        Args:
+            T_i: initiation period of the real-time sigma (s); m: its iterations.
+            domain: the domain certificate (dict of :mod:`certifier.domain`): ``Ti_max``,
+                ``m``, ``r`` and whether c1 and c2 are proven (top-level ``proven``, else
+                ``c1.proven`` and ``c2.proven``; missing flags count as not proven).
+            qdot_peak: max ||qdot_d|| of the reference (rad/s); eq. 5.23 is checked on it,
+                otherwise on the certificate's assumed ||qdot||max, i.e. T_i <= Ti_max.
+            qdot_source: which speed ``qdot_peak`` is (named in the condition text).
+
+        The condition is checked before the run; the simulated speed is checked against
+        r / T_i again after it (:func:`certifier.verification.verify`). With c1 or c2
+        not proven, ``holds`` is None (r, Ti_max and m are then estimates).
+        """
         cond = "m >= m_cert (eq. 5.24) and "
         if not hasattr(self.robot, "n_full"):
             return Guarantee("Kp, Kd positive definite", True,
@@ -299,17 +340,24 @@ class InverseDynamics(Controller):
             return Guarantee(cond + "||qdot|| <= r / T_i (eq. 5.23)", None, {},
                              "no domain certificate (run robocert certify)")
         ti_max, m_cert, r = float(domain["Ti_max"]), int(domain["m"]), float(domain["r"])
-        values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r}
+        values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r,
+                                  "r_over_T_i": r / float(T_i)}
         holds = m >= m_cert
         if qdot_peak is not None:
             values["qdot_peak"] = float(qdot_peak)
-            values["r_over_T_i"] = r / float(T_i)
             holds = holds and qdot_peak <= r / T_i * (1 + 1e-12)
-            cond += "max ||qdot_d|| <= r / T_i (Theorem 5.2, eq. 5.23 on the reference)"
+            cond += (f"max ||qdot_d|| <= r / T_i, ||qdot_d|| from {qdot_source} "
+                     "(Theorem 5.2, eq. 5.23)")
         else:
             values["Ti_max"] = ti_max
             holds = holds and T_i <= ti_max * (1 + 1e-12)
-            cond += "T_i <= Ti_max = r / ||qdot||max (Theorem 5.2, eq. 5.23)"
+            cond += ("T_i <= Ti_max = r / ||qdot||max, ||qdot||max assumed by the certificate "
+                     "(Theorem 5.2, eq. 5.23)")
+        if not domain_proven(domain):
+            return Guarantee(cond, None, values,
+                             "not certified: c1 and/or c2 of the domain certificate are not "
+                             "proven, so r, Ti_max and m are estimates; the comparison is for "
+                             "information only", False)
         return Guarantee(cond, bool(holds), values,
                          "the iteration (5.3) then reaches the tolerance e of the certificate")
 

@@ -31,6 +31,8 @@ the procedure of section 5.5:
 
 r decreases with c1 and c2, so r, T_i and m are computed from ``value`` (the proven
 upper bound when the proof succeeds, else the attained value with ``proven`` false).
+The certificate's own ``proven`` is true only when c1 and c2 both are; otherwise it is
+issued as an estimate, marked so in certificate.json and report.md.
 
 A box holding a singular configuration of the manifold (psi_q' singular), or no point
 of it, is refused with :class:`robocert.errors.DomainRefusedError` and a witness.
@@ -42,6 +44,7 @@ file gives the box in degrees (metres).
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,7 +66,7 @@ from robocert.io import write_json
 
 __all__ = [
     "Box",
-    "Bound",
+    "DomainBound",
     "DomainSpec",
     "DomainCertificate",
     "certify_domain",
@@ -117,7 +120,7 @@ class Box:
 
 
 @dataclass(frozen=True)
-class Bound:
+class DomainBound:
     """A maximum over the domain: what was reached and what is asserted.
 
     Attributes:
@@ -253,10 +256,10 @@ class DomainSpec:
                    n_starts=reader.integer("starts", 8, minimum=1),
                    seed=reader.integer("seed", 0, minimum=0),
                    n_grid=reader.integer("grid", 41, minimum=2),
-                   rel_gap=_gap(reader), source=task.source)
+                   rel_gap=_read_gap(reader), source=task.source)
 
 
-def _gap(reader: Any) -> float:
+def _read_gap(reader: Any) -> float:
     gap = reader.number("gap", 0.002, positive=True)
     if gap >= 1.0:
         raise reader.fail("gap", f"must be < 1 (relative gap of the proof), got {gap}")
@@ -291,17 +294,18 @@ class DomainCertificate:
         time_s: wall time of :func:`certify_domain` (s).
         timings: wall time of each step (s).
         notes: remarks (e.g. e not small against r', proof not run).
+        proven (property): c1 and c2 both proven, i.e. r, Ti_max and m are certified.
     """
 
     robot: str
     domain: Box
     zeta1: float
     e: float
-    c1: Bound
-    c2: Bound
+    c1: DomainBound
+    c2: DomainBound
     B: np.ndarray
     B_attained: np.ndarray
-    c2_domain: Bound
+    c2_domain: DomainBound
     B_domain: np.ndarray
     c2_box: Box
     zeta2: float
@@ -328,6 +332,12 @@ class DomainCertificate:
         """The initiation period to use (s): the given T_i, or r / qdot_max."""
         return self.Ti_max
 
+    @property
+    def proven(self) -> bool:
+        """True when both c1 and c2 are proven upper bounds, so that r, Ti_max and m are
+        certified; False when either rests on an attained (local) value only."""
+        return bool(self.c1.proven and self.c2.proven)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (radians, seconds, hertz; file units next to the boxes)."""
         c2 = self.c2.to_dict()
@@ -335,7 +345,7 @@ class DomainCertificate:
                    "box": self.c2_box.to_dict(self.revolute),
                    "on_domain": {**self.c2_domain.to_dict(), "B": self.B_domain}})
         return {
-            "kind": self.kind, "robot": self.robot,
+            "kind": self.kind, "robot": self.robot, "proven": self.proven,
             "units": "rad, rad/s, s, Hz (file units: deg for revolute, m for prismatic)",
             "domain": self.domain.to_dict(self.revolute),
             "c1": self.c1.to_dict(), "c2": c2, "zeta1": self.zeta1, "zeta2": self.zeta2,
@@ -461,12 +471,12 @@ def _c1_proof(robot: Any, box: Box, rel_gap: float, seed: int) -> tuple[Any, str
                  f"(gap {100 * res.gap:.2f}%)")
 
 
-def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> Bound:
+def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainBound:
     box = spec.box
     att, wit, status = c1_attained(robot, box, sample, spec.n_starts, spec.seed)
     _singular_check(robot, wit, 1.0 / att, "minimum of sigma_min over the manifold")
     if not spec.prove:
-        return Bound(att, att, wit, False, None, status + "; no proof run (prove = false)")
+        return DomainBound(att, att, wit, False, None, status + "; no proof run (prove = false)")
     res, proof_status = _c1_proof(robot, box, spec.rel_gap, spec.seed)
     if res.witness is not None and res.attained > att:
         att, wit = res.attained, res.witness
@@ -475,7 +485,7 @@ def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> Bound:
     if not proven:
         proof_status += " (no finite bound: c1 not proven)"
     value = float(upper) if proven else att
-    return Bound(value, att, wit, proven, float(upper) if proven else None,
+    return DomainBound(value, att, wit, proven, float(upper) if proven else None,
                  f"{status}; {proof_status}")
 
 
@@ -536,14 +546,14 @@ def _b_matrix(robot: Any, funcs: dict[tuple[int, int], ca.Function], box: Box,
     return b_up, b_att, proven, status
 
 
-def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str) -> Bound:
+def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str) -> DomainBound:
     att = float(np.linalg.norm(b_att, 2))
     if proven:
         from certifier.interval import norm2_upper_nonneg
 
         upper = float(norm2_upper_nonneg(b[None, :, :])[0])
-        return Bound(upper, att, None, True, upper, status)
-    return Bound(float(np.linalg.norm(b, 2)), att, None, False, None, status)
+        return DomainBound(upper, att, None, True, upper, status)
+    return DomainBound(float(np.linalg.norm(b, 2)), att, None, False, None, status)
 
 
 # ------------------------------------------------------------------------ certificate
@@ -693,6 +703,10 @@ def report_section(cert: DomainCertificate, png_name: str | None = None) -> str:
                  f"{cert.m} ({cert.m_bound:.3f})", f"{a['m']} ({a['m_bound']:.3f})"))
     lines = [
         "## Domain of validity of q' = sigma(q) (Theorems 5.1-5.2)", "",
+        ("Status: **proven** (c1 and c2 are proven upper bounds; r, Ti_max and m are "
+         "certified)." if cert.proven else
+         "Status: **NOT proven** (c1 and/or c2 are attained values only; r, Ti_max and m "
+         "are estimates, not a certificate)."), "",
         f"Robot: {cert.robot}. zeta1 = {cert.zeta1:g}, e = {cert.e:g} rad, "
         + (f"||qdot|| <= {cert.qdot_max:g} rad/s (given)." if cert.given == "qdot_max"
            else f"Ti = {1e3 * cert.Ti_max:g} ms (given)."),
@@ -762,11 +776,9 @@ def plot_manifold(robot: Any, cert: DomainCertificate, sample: ManifoldSample,
     Left: the first two actuated coordinates; right: the first two passive ones (when
     there are two of each), in file units, with the box D' drawn.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
+
+    from robocert.plotting import figure, save
 
     rev = revolute_mask(robot)
     pts = _file_units(sample.points.T, rev[:, None]).T
@@ -774,8 +786,7 @@ def plot_manifold(robot: Any, cert: DomainCertificate, sample: ManifoldSample,
     pairs = [(0, 1)] if robot.n >= 2 else [(0, robot.n)]
     if robot.n_full - robot.n >= 2:
         pairs.append((robot.n, robot.n + 1))
-    fig, axes = plt.subplots(1, len(pairs), figsize=(6.2 * len(pairs), 5.2),
-                             constrained_layout=True, squeeze=False)
+    fig, axes = figure(1, len(pairs), figsize=(6.2 * len(pairs), 5.2), squeeze=False)
     wit = None if cert.c1.witness is None else _file_units(cert.c1.witness, rev)
     for ax, (i, j) in zip(axes[0], pairs, strict=True):
         sc = ax.scatter(pts[:, i], pts[:, j], c=sample.inv_norm, s=9, cmap="viridis")
@@ -790,10 +801,7 @@ def plot_manifold(robot: Any, cert: DomainCertificate, sample: ManifoldSample,
     fig.colorbar(sc, ax=axes[0].tolist(), label="||psi_q'(q')^-1||_2")
     fig.suptitle(f"{robot.name}: constraint manifold phi(q') = 0 inside D' "
                  f"(c1 = {cert.c1.value:.3f}, {'proven' if cert.c1.proven else 'not proven'})")
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=100)
 
 
 # ------------------------------------------------------------------------------- CLI
@@ -814,6 +822,16 @@ def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSp
 
 def run(robot: Any, task: Any, stage_dir: Path) -> dict[str, Any]:
     """``robocert certify`` for a closed-chain robot: certificate.json, report.md and
-    domain_manifold.png in ``stage_dir``; returns the certificate as a dict."""
+    domain_manifold.png in ``stage_dir``; returns the certificate as a dict.
+
+    When c1 or c2 is not proven the certificate is still written (with
+    ``proven = false``) and one warning line goes to stderr.
+    """
     spec = DomainSpec.from_task(task, robot)
-    return write_outputs(robot, task, certify_domain(robot, spec), spec, stage_dir)
+    cert = certify_domain(robot, spec)
+    data = write_outputs(robot, task, cert, spec, stage_dir)
+    if not cert.proven:
+        which = " and ".join(k for k, b in (("c1", cert.c1), ("c2", cert.c2)) if not b.proven)
+        print(f"robocert: warning: {task.source}: {which} not proven; certificate.json has "
+              "proven = false (r, Ti_max and m rest on attained values)", file=sys.stderr)
+    return data

@@ -20,6 +20,7 @@ condition and the numbers compared.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,13 +43,27 @@ TOMEI_CONDITION = "delta > max{2 sigma2/sqrt(sigma1 lm(Kp)), [lM(Kd)^2/(2 lm(Kp)
 
 
 def certified_value(cert: dict[str, Any], name: str, require_proven: bool = True,
-                    require_global: bool = True) -> float:
+                    require_global: bool = True, task: Any = None,
+                    path: str | Path = "certificate.json") -> float:
     """The ``value`` of bound ``name`` of a certificate dict, refusing unusable ones.
 
+    Args:
+        cert: the certificate (the parsed certificate.json).
+        name: the bound, e.g. ``"beta"``.
+        require_proven, require_global: refuse unproven / local bounds.
+        task: when given, the certificate must have been computed for this task's robot
+            and settings (:func:`robocert.provenance.check_source`).
+        path: where ``cert`` was read from (messages).
+
     Raises:
-        CertificateError: the bound is missing, has no value, is not proven (when
+        CertificateError: the certificate belongs to another robot or other settings
+            (with ``task``), or the bound is missing, has no value, is not proven (when
             ``require_proven``) or is only local (when ``require_global``).
     """
+    if task is not None:
+        from robocert.provenance import check_source
+
+        check_source(cert, task, path)
     bound = cert.get("bounds", {}).get(name)
     robot = cert.get("robot", "?")
     if bound is None or bound.get("value") is None:
@@ -133,15 +148,17 @@ def check_tomei(delta: float, sigma1: float, sigma2: float, gamma: float, beta: 
     return dmin
 
 
-def tomei_delta(cert: dict[str, Any], kp: Any, kd: Any, margin: float = 0.1) -> float:
+def tomei_delta(cert: dict[str, Any], kp: Any, kd: Any, margin: float = 0.1,
+                task: Any = None) -> float:
     """delta = (1 + margin) x the eq. 1.6 threshold, from a certificate's proven uniform bounds.
 
     Raises:
-        CertificateError: a needed bound is missing, not proven or not global.
+        CertificateError: the certificate is not for ``task`` (when given), or a needed
+            bound is missing, not proven or not global.
         ControllerGainError: K_P fails eq. 1.5.
     """
     n = int(cert["n"])
-    s1, s2 = certified_value(cert, "sigma1"), certified_value(cert, "sigma2")
+    s1, s2 = certified_value(cert, "sigma1", task=task), certified_value(cert, "sigma2")
     gam, beta = certified_value(cert, "gamma"), certified_value(cert, "beta")
     check_pd_gravity(kp, beta, n)
     return (1 + margin) * tomei_delta_min(s1, s2, gam, kp, kd, n)

@@ -2,11 +2,14 @@
 
 :func:`run` reads the task's ``[simulate]`` section, builds the controller of
 :mod:`certifier.controllers`, checks its certified condition against the
-certificate written by ``robocert certify`` in the output folder (refusing
-gains that violate it unless ``override = true``), simulates the closed loop
-(:func:`dynamics.simulate.simulate`), measures the run (:func:`metrics`),
-judges it against the stated specification and writes ``simulation.npz``,
-``simulation.json``, plots and a section of ``report.md``.
+certificate written by ``robocert certify`` in the output folder (refused
+unless it was computed for this robot and settings, :mod:`robocert.provenance`;
+gains that violate the condition are refused unless ``override = true``; a
+condition evaluated with unproven bounds is reported as not certified),
+simulates the closed loop (:func:`dynamics.simulate.simulate`), measures the
+run (:func:`metrics`), checks eq. 5.23 again on the simulated speed for
+Theorem 5.2, judges the run against the stated specification and writes
+``simulation.npz``, ``simulation.json``, plots and a section of ``report.md``.
 
 ``[simulate]`` keys (angles in ``angle_unit``, degrees by default; gains SI):
 
@@ -61,6 +64,7 @@ from dynamics.simulate import (
 )
 from robocert.errors import CertificateError, SimulationError, TaskFileError
 from robocert.io import read_json, write_json
+from robocert.provenance import check_source
 
 __all__ = ["SIMULATE_KEYS", "Specification", "Setup", "setup_from_task", "metrics",
            "verify", "report_section", "plot_figures", "run"]
@@ -95,7 +99,11 @@ class Specification:
 
 @dataclass
 class Setup:
-    """Everything a verification run needs, parsed from a task (or built in Python)."""
+    """Everything a verification run needs, parsed from a task (or built in Python).
+
+    ``qdot_limit`` (rad/s): r / T_i of the domain certificate when the guarantee rests on
+    Theorem 5.2; the simulated ||qdot|| is checked against it after the run (eq. 5.23).
+    """
 
     robot: Any
     controller: ctl.Controller
@@ -111,20 +119,11 @@ class Setup:
     seed_note: str = ""
     degrees: bool = True
     certificate: str | None = None
+    qdot_limit: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 
 # ------------------------------------------------------------------------------ parsing
-def _gain(r: Any, key: str, n: int, default: Any = None) -> Any:
-    if not r.has(key):
-        if default is None:
-            raise r.fail(key, "missing required field")
-        return default
-    if isinstance(r.table[key], list):
-        return r.vector(key, (1, n))
-    return r.number(key)
-
-
 def _angles(r: Any, key: str, n: int, scale: float) -> np.ndarray:
     if isinstance(r.table.get(key), list):
         vals = r.vector(key, (1, n))
@@ -170,12 +169,19 @@ def _reference(r: Any, task: Any, n: int, scale: float, dest: Path) -> Reference
                         f"\"trajectory\", got {val!r}")
 
 
-def _certificate(dest: Path) -> dict[str, Any] | None:
+def _certificate(dest: Path, task: Any) -> dict[str, Any] | None:
+    """certificate.json of the output folder, refused unless it was computed for the
+    robot and [certify]/[domain] settings of ``task`` (:mod:`robocert.provenance`)."""
     path = dest / "certificate.json"
-    return read_json(path) if path.is_file() else None
+    if not path.is_file():
+        return None
+    cert = read_json(path)
+    check_source(cert, task, path)
+    return cert
 
 
 def _bound(cert: dict[str, Any] | None, name: str) -> tuple[float | None, str]:
+    """(value, note) of a proven, global bound of ``cert``; (None, why) otherwise."""
     if cert is None:
         return None, "no certificate.json in the output folder (run robocert certify)"
     from certifier.gains import certified_value
@@ -184,6 +190,40 @@ def _bound(cert: dict[str, Any] | None, name: str) -> tuple[float | None, str]:
         return certified_value(cert, name), f"{name} from certificate.json (proven, global)"
     except CertificateError as exc:
         return None, str(exc)
+
+
+def _plan_speed(r: Any, robot: Any, dest: Path) -> float | None:
+    """The planner's proven bound of max ||qdot_d|| (plan.json), when the reference is the
+    trajectory.npz that ``robocert plan`` wrote next to it for this robot."""
+    path = dest / "plan.json"
+    if r.has("trajectory") or r.table.get("q_d", "trajectory") != "trajectory" \
+            or not path.is_file():
+        return None
+    plan = read_json(path)
+    if plan.get("robot") != robot.name or plan.get("qdot_norm_max") is None:
+        return None
+    return float(plan["qdot_norm_max"])
+
+
+def _gain(r: Any, key: str, n: int, default: Any = None, *, pd: bool = False,
+          law: str = "") -> Any:
+    """A gain of [simulate]: a number or a list of 1 or n numbers (diagonal), checked
+    finite (and positive definite when ``pd``) with errors naming the task file."""
+    if not r.has(key):
+        if default is None:
+            raise r.fail(key, "missing required field")
+        return default
+    if isinstance(r.table[key], list):
+        vec = r.vector(key, (1, n))
+        val: Any = float(vec[0]) if vec.size == 1 else vec
+    else:
+        val = r.number(key)
+    if pd:
+        lam = float(np.min(val))
+        if not lam > 0.0:
+            raise r.fail(key, f"must be positive definite (lambda_min = {lam:g}) for the "
+                              f"{law} law")
+    return val
 
 
 def sampled_beta(robot: Any, points: np.ndarray, grid: int = 15) -> float:
@@ -207,8 +247,16 @@ def sampled_beta(robot: Any, points: np.ndarray, grid: int = 15) -> float:
 def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     """Parse ``[simulate]`` of ``task`` for ``robot`` and check the controller's condition.
 
+    Gains are validated here (finite; positive definite where the law needs it), so a bad
+    value names the task file (or ``--set``), ``[simulate]`` and the field. The condition
+    uses bounds of ``dest_dir/certificate.json`` only when that certificate was computed
+    for this robot and settings; a bound that is not proven (the sampled beta of a closed
+    chain, a domain certificate with c1 or c2 unproven) leaves the run not certified.
+
     Raises:
         TaskFileError: a key is unknown, missing or invalid.
+        CertificateError: certificate.json of ``dest_dir`` belongs to another robot or
+            other [certify]/[domain] settings.
         ControllerGainError: the gains violate the certified condition (no override).
     """
     r = task.reader("simulate")
@@ -225,7 +273,7 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     dq0 = _angles(r, "dq0", n, scale) if r.has("dq0") else t0_ref[1][0]
     t_default = float(ref.t[-1]) + 0.1 if isinstance(ref, SampledReference) else None
     t_end = r.number("t_end", t_default, positive=True)
-    cert = _certificate(dest)
+    cert = _certificate(dest, task)
     # ---- controller and its condition
     bounds: dict[str, Any] = {}
     note = ""
@@ -234,7 +282,7 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
             pts = ref.at(np.linspace(0.0, t_end, 50))[0] if not isinstance(
                 ref, SetPointSchedule) else ref.points
             beta = sampled_beta(robot, np.vstack([pts, q0]))
-            bounds["beta"] = beta
+            bounds.update(beta=beta, beta_proven=False)
             note = ("beta attained on a grid of the box spanned by q0 and the set points "
                     "(a lower estimate, not proven)")
         else:
@@ -244,16 +292,19 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
                 bounds[b] = _bound(cert, b)[0]
     if name == "pd_gravity":
         controller: ctl.Controller = ctl.PDGravity(
-            robot, _gain(r, "Kp", n), _gain(r, "Kv", n),
+            robot, _gain(r, "Kp", n), _gain(r, "Kv", n, pd=True, law=name),
             u_offset=_gain(r, "u_offset", n, 0.0))
     elif name == "feedforward":
         controller = ctl.ComputedFeedforward(robot)
     elif name == "pd_feedforward":
-        controller = ctl.PDComputedFeedforward(robot, _gain(r, "Kp", n), _gain(r, "Kv", n))
+        controller = ctl.PDComputedFeedforward(robot, _gain(r, "Kp", n, pd=True, law=name),
+                                               _gain(r, "Kv", n, pd=True, law=name))
     elif name == "inverse_dynamics":
-        controller = ctl.InverseDynamics(robot, _gain(r, "Kp", n), _gain(r, "Kd", n))
+        controller = ctl.InverseDynamics(robot, _gain(r, "Kp", n, pd=True, law=name),
+                                         _gain(r, "Kd", n, pd=True, law=name))
     elif name == "tomei":
-        controller = ctl.TomeiAdaptivePD(robot, _gain(r, "Kp", n), _gain(r, "Kd", n),
+        controller = ctl.TomeiAdaptivePD(robot, _gain(r, "Kp", n, pd=True, law=name),
+                                         _gain(r, "Kd", n, pd=True, law=name),
                                          r.number("delta", positive=True),
                                          r.number("adaptation", positive=True),
                                          p0_scale=r.number("p0_scale", 1.0))
@@ -267,7 +318,8 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
         else:
             raise r.fail("theta0", "missing (the plant does not expose its parameters)")
         controller = ctl.PDAdaptiveFeedforward(
-            robot, r.number("Kp"), r.number("Kv"), r.number("gamma"), r.number("lambda"),
+            robot, r.number("Kp", positive=True), r.number("Kv", positive=True),
+            r.number("gamma", positive=True), r.number("lambda"),
             theta0, K_min=r.optional_number("K_min", positive=True),
             tau_max=r.optional_number("tau_max", positive=True))
     # ---- sampling and real-time sigma
@@ -290,11 +342,20 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise r.fail("T_i", f"must be a whole multiple of 1/f_s = {1.0 / f_s} s, got "
                                 f"{sigma.T_i}")
+    qdot_limit = None
     if name == "inverse_dynamics" and closed:
         dom = cert if cert is not None and cert.get("kind") == "parallel" else None
-        dqd = ref.at(np.linspace(0.0, t_end, 2001))[1]
+        peak = _plan_speed(r, robot, dest)
+        if peak is not None:
+            source = "the planner's proven bound qdot_norm_max (plan.json)"
+        else:
+            dqd = ref.at(np.linspace(0.0, t_end, 2001))[1]
+            peak = float(np.max(np.linalg.norm(dqd, axis=1)))
+            source = "the reference sampled at 2001 instants (attained)"
         bounds.update(T_i=sigma.T_i if sigma else None, m=sigma.m if sigma else None,
-                      domain=dom, qdot_peak=float(np.max(np.linalg.norm(dqd, axis=1))))
+                      domain=dom, qdot_peak=peak, qdot_source=source)
+        if dom is not None and sigma is not None:
+            qdot_limit = float(dom["r"]) / sigma.T_i
     override = r.boolean("override", False)
     guarantee = controller.guarantee(**bounds, beta_note=note)
     if note and not guarantee.note:
@@ -325,7 +386,8 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
         torque_max=r.optional_number("torque_max", positive=True))
     return Setup(robot, controller, ref, t_end, q0, dq0, opts, spec, guarantee, override,
                  r.string("title", task.name), r.string("seed_note", ""), unit == "deg",
-                 None if cert is None else str(dest / "certificate.json"))
+                 None if cert is None else str(dest / "certificate.json"),
+                 qdot_limit=qdot_limit)
 
 
 def _scaled(r: Any, key: str, scale: float) -> float | None:
@@ -396,14 +458,32 @@ def _nanmax(a: np.ndarray) -> float | None:
     return float(np.nanmax(a))
 
 
+POST_RUN_SPEED = "eq. 5.23 after the run"
+
+
 def verify(setup: Setup) -> tuple[SimulationResult, dict[str, Any]]:
-    """Simulate a :class:`Setup` and measure it; returns (result, summary dict)."""
+    """Simulate a :class:`Setup` and measure it; returns (result, summary dict).
+
+    With ``setup.qdot_limit`` set, the check ``POST_RUN_SPEED`` (max ||qdot|| over the
+    recorded samples of the run <= r / T_i, eq. 5.23) is added to ``checks`` with
+    ``"kind": "guarantee"``: it does not change the verdict on the specification, but
+    when it fails the run is outside the guarantee (``within_guarantee`` False), whatever
+    the check before the run said.
+    """
     info = {"title": setup.title, "gains": setup.controller.gains(),
             "guarantee": setup.guarantee.to_dict(), "override": setup.override}
     res = simulate(setup.robot, setup.controller, setup.reference, setup.t_end, setup.q0,
                    setup.dq0, meta=info, **setup.sim_options)
     summary = metrics(res, setup.spec)
     holds = setup.guarantee.holds
+    if setup.qdot_limit is not None:
+        peak = float(np.max(np.linalg.norm(res.dq, axis=1)))
+        ok = bool(peak <= setup.qdot_limit * (1 + 1e-12))
+        summary["checks"][POST_RUN_SPEED] = {
+            "value": peak, "limit": setup.qdot_limit, "holds": ok, "kind": "guarantee",
+            "condition": "max ||qdot|| of the simulated run (recorded samples) <= r / T_i"}
+        if not ok:
+            holds = False
     summary.update({
         "controller": setup.controller.name, "title": setup.title,
         "gains": setup.controller.gains(), "guarantee": setup.guarantee.to_dict(),
@@ -432,13 +512,28 @@ def _fmt(x: Any, scale: float = 1.0, digits: int = 4) -> str:
     return txt if arr.size == 1 else f"({txt})"
 
 
+def _status(summary: dict[str, Any]) -> str:
+    """Where the run stands with respect to the controller's certified condition."""
+    g = summary["guarantee"]
+    post = summary["checks"].get(POST_RUN_SPEED)
+    if post is not None and not post["holds"]:
+        return ("OUTSIDE the guarantee: the simulated ||qdot|| exceeded r / T_i (eq. 5.23, "
+                "post-run check)")
+    within = summary["within_guarantee"]
+    if within:
+        return "within the guarantee"
+    if within is False:
+        return "OUTSIDE the guarantee (override)"
+    if not g.get("proven", True):
+        return "not certified: the bound the condition uses is not proven"
+    return "no certified condition checked"
+
+
 def report_section(summary: dict[str, Any], pngs: list[str], degrees: bool = True) -> str:
     """The ``## Simulation`` section of report.md."""
     sc, unit = (180.0 / math.pi, "deg") if degrees else (1.0, "rad")
     g = summary["guarantee"]
-    within = summary["within_guarantee"]
-    status = ("within the guarantee" if within else "OUTSIDE the guarantee (override)"
-              if within is False else "no certified condition checked")
+    status = _status(summary)
     lines = [f"## Simulation: {summary['title']}", "",
              f"Controller `{summary['controller']}`, gains "
              + ", ".join(f"{k} = {_fmt(v)}" for k, v in summary["gains"].items()) + ".",
@@ -460,8 +555,13 @@ def report_section(summary: dict[str, Any], pngs: list[str], degrees: bool = Tru
              f"{_fmt(summary['max_sigma_error_after'])} rad |",
              f"| diverged | {summary['diverged']} {summary['stop_reason']} |", "",
              "Checks: " + "; ".join(f"{k}: {'ok' if c['holds'] else 'FAILED'}"
-                                    for k, c in summary["checks"].items())
+                                    for k, c in summary["checks"].items()
+                                    if c.get("kind") != "guarantee")
              + f". Verdict: **{summary['verdict']}**."]
+    for k, c in summary["checks"].items():
+        if c.get("kind") == "guarantee":
+            lines += ["", f"Post-run check ({k}): {c['condition']}: {c['value']:.4g} <= "
+                          f"{c['limit']:.4g} rad/s -> {'ok' if c['holds'] else 'FAILED'}."]
     if summary.get("seed_note"):
         lines += ["", f"Seed: {summary['seed_note']}"]
     lines += [""] + [f"![{p}]({p})" for p in pngs] + [""]
@@ -474,17 +574,14 @@ def plot_figures(res: SimulationResult, out_dir: Path, degrees: bool = True,
     layout of Figs. 5.5-5.7 of seed 000; for adaptive laws simulation_parameters.png
     (parameter errors and the error state trajectory, Figs. 5-6 of section 5.6 of seed 001).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from robocert.plotting import figure, save
 
     out_dir = Path(out_dir)
     names = [res.plot(out_dir / "simulation.png", degrees).name]
     sc = 180.0 / math.pi if degrees else 1.0
     unit = "deg" if degrees else "rad"
     if res.sigma_error_before.shape[1] == 2 and res.q.shape[1] == 2:
-        fig, ax = plt.subplots(3, 2, figsize=(10, 9))
+        fig, ax = figure(3, 2, figsize=(10, 9))
         for j in range(2):
             ax[0, j].plot(res.t, sc * res.q_d[:, j], "k-", label="desired")
             ax[0, j].plot(res.t, sc * res.q[:, j], "r--", label="actual")
@@ -499,12 +596,10 @@ def plot_figures(res: SimulationResult, out_dir: Path, degrees: bool = True,
             a.set_title(f"({letter})", fontsize=9)
             a.grid(True, alpha=0.3)
             a.set_xlabel("t [s]")
-        fig.tight_layout()
-        fig.savefig(out_dir / "simulation_sigma.png", dpi=110)
-        plt.close(fig)
+        save(fig, out_dir / "simulation_sigma.png", dpi=110)
         names.append("simulation_sigma.png")
     if res.z.shape[1] and theta_true is not None and res.z.shape[1] == len(theta_true):
-        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        fig, ax = figure(1, 2, figsize=(10, 4))
         for j in range(res.z.shape[1]):
             ax[0].plot(res.t, res.z[:, j] - theta_true[j], label=f"theta~{j + 1}")
         ax[0].set_xlabel("t [s]")
@@ -516,9 +611,7 @@ def plot_figures(res: SimulationResult, out_dir: Path, degrees: bool = True,
         ax[1].set_ylabel(f"q~' [{unit}/s]")
         for a in ax:
             a.grid(True, alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out_dir / "simulation_parameters.png", dpi=110)
-        plt.close(fig)
+        save(fig, out_dir / "simulation_parameters.png", dpi=110)
         names.append("simulation_parameters.png")
     return names
 

@@ -163,6 +163,19 @@ def load_toml(path: str | Path, error: type[RobotFileError] = RobotFileError) ->
         raise error(path, "", "", "is a directory, expected a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(path, "", "", f"not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise error(path, "", "", f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                                  f"offset {exc.start}); TOML files must be UTF-8") from None
+    except OSError as exc:
+        raise error(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
+
+
+def _count_words(lengths: tuple[int, ...]) -> str:
+    """``(3,)`` -> "3 numbers", ``(1, 1)`` -> "1 number", ``(3, 6, 9)`` -> "3, 6 or 9 numbers"."""
+    uniq = list(dict.fromkeys(lengths))
+    words = [str(k) for k in uniq]
+    text = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+    return text + (" number" if uniq == [1] else " numbers")
 
 
 class FieldReader:
@@ -225,14 +238,13 @@ class FieldReader:
         val = self.table[fld]
         lengths = (length,) if isinstance(length, int) else length
         if not isinstance(val, list):
-            raise self.fail(fld, f"expected a list of {' or '.join(map(str, lengths))} numbers, "
+            raise self.fail(fld, f"expected a list of {_count_words(lengths)}, "
                                  f"got {type(val).__name__}")
         flat: list[Any] = []
         for entry in val:
             flat.extend(entry if isinstance(entry, list) else [entry])
         if len(flat) not in lengths:
-            raise self.fail(fld, f"expected {' or '.join(map(str, lengths))} numbers, "
-                                 f"got {len(flat)}")
+            raise self.fail(fld, f"expected {_count_words(lengths)}, got {len(flat)}")
         for entry in flat:
             if isinstance(entry, bool) or not isinstance(entry, int | float):
                 raise self.fail(fld, f"expected numbers, got {entry!r}")

@@ -3,6 +3,7 @@ and closed loops against closed forms and an independent scipy model."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +19,15 @@ from certifier.controllers import (
     TomeiAdaptivePD,
     enforce,
 )
+from certifier.domain import DomainSpec, certify_domain
 from dynamics import load_robot
 from dynamics.plants import DCMotor, load_dc_motor
 from dynamics.simulate import SetPoint, Sinusoid, simulate
 from robocert.errors import ControllerGainError, ModelError, RobotFileError
+from robocert.tasks import load_task
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
+TASKS = ROBOTS.parent / "tasks"
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +67,16 @@ def test_pd_gravity_refused_and_override(pendulum) -> None:  # type: ignore[no-u
         enforce(bad)
     assert enforce(bad, override=True).holds is False
     assert PDGravity(pendulum, 9.0, 1.0).guarantee().holds is None
+    # An unproven beta (an attained value, i.e. a lower estimate of the maximum) certifies
+    # nothing when Kp exceeds it, and still refutes Kp below it (every proven bound is
+    # at least as large).
+    est = PDGravity(pendulum, 11.0, 1.0).guarantee(beta=10.0, beta_note="sampled",
+                                                   beta_proven=False)
+    assert est.holds is None and est.proven is False and est.note.startswith("not certified")
+    assert est.values == {"lambda_min(Kp)": 11.0, "beta": 10.0}
+    enforce(est)
+    low = PDGravity(pendulum, 9.0, 1.0).guarantee(beta=10.0, beta_proven=False)
+    assert low.holds is False and "lower estimate" in low.note
 
 
 def test_pd_gravity_puma_and_rr_reach_set_point() -> None:
@@ -90,10 +104,14 @@ def test_inverse_dynamics_closed_form(rr) -> None:  # type: ignore[no-untyped-de
 
 
 def test_inverse_dynamics_theorem_5_2() -> None:
+    # The seed's printed constants (r = 0.0066 rad, Ti_max = 1.1 ms, m = 8), taken as a
+    # proven certificate only to exercise the comparisons; the real ones follow below.
     robot = load_robot(ROBOTS / "rpdr.toml")
     ctrl = InverseDynamics(robot, 900.0, 60.0)
-    dom = {"Ti_max": 1.1e-3, "m": 8, "r": 0.0066}
-    assert ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0).holds is True
+    dom = {"Ti_max": 1.1e-3, "m": 8, "r": 0.0066, "proven": True}
+    ok = ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0, qdot_source="the test")
+    assert ok.holds is True and "||qdot_d|| from the test" in ok.condition
+    assert ok.values["r_over_T_i"] == pytest.approx(6.6)
     late = ctrl.guarantee(T_i=1e-2, m=8, domain=dom, qdot_peak=6.0)
     assert late.holds is False
     with pytest.raises(ControllerGainError, match=r"m >= m_cert \(eq. 5.24\) and max "
@@ -102,9 +120,49 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     # Without the reference's speed, eq. 5.23 is checked with the certificate's Ti_max.
     slow = ctrl.guarantee(T_i=2e-3, m=8, domain=dom)
     assert slow.holds is False and slow.values["Ti_max"] == 1.1e-3
+    assert "assumed by the certificate" in slow.condition
     assert ctrl.guarantee(T_i=1e-3, m=8, domain=dom).holds is True
     assert ctrl.guarantee(T_i=1e-3, m=7, domain=dom).holds is False
     assert ctrl.guarantee(T_i=1e-3, m=8).holds is None
+    # a domain dict without proven flags counts as not proven
+    bare = ctrl.guarantee(T_i=1e-3, m=8, domain={"Ti_max": 1.1e-3, "m": 8, "r": 0.0066})
+    assert bare.holds is None and bare.proven is False
+
+
+@pytest.fixture(scope="module")
+def rpdr_certificates():  # type: ignore[no-untyped-def]
+    """Domain certificates of the box of rpdr_circle.toml, proven and with prove = false."""
+    task = load_task(TASKS / "rpdr_circle.toml")
+    robot = task.robot()
+    spec = DomainSpec.from_task(task, robot)
+    return (robot, certify_domain(robot, spec).to_dict(),
+            certify_domain(robot, dataclasses.replace(spec, prove=False)).to_dict())
+
+
+def test_inverse_dynamics_with_real_certificates(  # type: ignore[no-untyped-def]
+        rpdr_certificates) -> None:
+    # Recomputed: r = 0.003075 rad and m = 7 (the seed prints 0.0066 and 8, see
+    # tests/test_domain.py), so at T_i = 1 ms eq. 5.23 allows ||qdot|| <= 3.07 rad/s,
+    # not the 6 rad/s the seed assumes.
+    robot, proven, unproven = rpdr_certificates
+    assert proven["proven"] is True and unproven["proven"] is False
+    r, m_cert = proven["r"], proven["m"]
+    c1, c2 = proven["c1"]["value"], proven["c2"]["value"]
+    assert r == pytest.approx(0.5 * 0.5 / (c1 ** 2 * c2), rel=1e-12)          # eq. 5.19
+    assert r == pytest.approx(0.003075, abs=2e-6) and m_cert == 7
+    ctrl = InverseDynamics(robot, 900.0, 60.0)
+    assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=3.0).holds is True
+    assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=6.0).holds is False
+    assert ctrl.guarantee(T_i=1e-3, m=m_cert - 1, domain=proven, qdot_peak=1.0).holds is False
+    # Ti_max = r / 6 rad/s = 0.51 ms: the 1 ms of section 5.8 fails the certificate's speed
+    assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven).holds is False
+    assert ctrl.guarantee(T_i=5e-4, m=m_cert, domain=proven).holds is True
+    # prove = false: c1 and c2 are attained values, so the same numbers certify nothing
+    g = ctrl.guarantee(T_i=1e-3, m=m_cert, domain=unproven, qdot_peak=1.0)
+    assert g.holds is None and g.proven is False
+    assert "c1 and/or c2 of the domain certificate are not proven" in g.note
+    assert g.values["r"] == unproven["r"]
+    enforce(g)
 
 
 def test_tomei_condition_numbers(rr) -> None:  # type: ignore[no-untyped-def]

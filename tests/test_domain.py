@@ -10,17 +10,20 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from certifier.domain import (
+    DomainBound,
     DomainCertificate,
     DomainSpec,
     certify_domain,
     iterations,
     radii,
+    report_section,
     seed_consistency,
 )
 from dynamics import load_robot
@@ -253,6 +256,23 @@ def test_same_spec_same_certificate_and_unproven_mode(robot) -> None:
     assert a.given == "Ti" and a.Ti == 1e-3
     assert a.qdot_max == pytest.approx(a.r / 1e-3)
     assert any("not proven" in note for note in a.notes)
+    assert a.proven is False and a.to_dict()["proven"] is False
+    assert isinstance(a.c1, DomainBound)
+    assert "Status: **NOT proven**" in report_section(a)
+
+
+def test_cli_warns_when_not_proven(tmp_path: Path, capsys, cert: DomainCertificate) -> None:
+    assert cert.proven is True and cert.to_dict()["proven"] is True
+    assert "Status: **proven**" in report_section(cert)
+    out = tmp_path / "out"
+    assert main(["certify", str(TASK), "--out", str(out), "--set", "domain.prove=false"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert re.fullmatch(r"robocert: warning: .*rpdr_circle\.toml: c1 and c2 not proven; "
+                        r"certificate\.json has proven = false .*\n", err)
+    data = json.loads((out / "certificate.json").read_text())
+    assert data["proven"] is False and data["c1"]["proven"] is False
+    assert "Status: **NOT proven**" in (out / "report.md").read_text()
 
 
 # ------------------------------------------------------------------ task validation
@@ -314,13 +334,24 @@ def test_spec_api_validation() -> None:
 
 
 # ------------------------------------------------------------------------------ CLI
-def test_cli_bad_override_exit_code_2_one_line(tmp_path: Path, capsys) -> None:
-    code = main(["certify", str(TASK), "--out", str(tmp_path / "out"),
-                 "--set", "domain.Ti=0.001"])
+@pytest.mark.parametrize(("sets", "message"), [
+    (["domain.Ti=0.001"], r"^--set: \[domain\]: field 'Ti': give either qdot_max or Ti"),
+    (["domain.zeta1=\"half\""], r"^--set: \[domain\]: field 'zeta1': expected a number, got str"),
+    (["domain.lower=[40, 150, 95, -151]"],
+     r"\[domain\]: field 'upper': entry 1: lower 40 >= upper 30"),
+    (["domain.colour=1"], r"^--set: \[domain\]: field 'colour': unknown key"),
+    (["domain.upper=[30, 210]"], r"^--set: \[domain\]: field 'upper': expected 4 numbers, got 2"),
+])
+def test_cli_bad_domain_exit_code_2_one_line(tmp_path: Path, capsys, sets: list[str],
+                                             message: str) -> None:
+    out = tmp_path / "out"
+    code = main(["certify", str(TASK), "--out", str(out),
+                 *[a for s in sets for a in ("--set", s)]])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.count("\n") == 1 and "field 'Ti': give either qdot_max or Ti" in err
-    assert not (tmp_path / "out").exists()
+    assert err.count("\n") == 1 and err.startswith("robocert: error: ")
+    assert re.search(message, err.removeprefix("robocert: error: "))
+    assert not out.exists()
 
 
 def test_cli_certify_writes_certificate_report_and_png(tmp_path: Path,

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dynamics import load_robot
+from dynamics.description import FieldReader
 from robocert.cli import main
 from robocert.errors import RobotFileError, TaskFileError
 from robocert.tasks import load_task
@@ -89,6 +90,37 @@ def test_file_level_errors(tmp_path: Path) -> None:
         load_robot(write(tmp_path, "wheels = 4\n" + GOOD_LINK))
     with pytest.raises(RobotFileError, match=r"base: field 'rpy': expected 3 numbers"):
         load_robot(write(tmp_path, GOOD_LINK + "[base]\nrpy = [0, 0]\n"))
+
+
+def test_unreadable_files(tmp_path: Path) -> None:
+    # Latin-1 bytes (0xe9 = e acute) are not UTF-8: a clear error, no UnicodeDecodeError.
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes('name = "bras articul\u00e9"\n'.encode("latin-1") + GOOD_LINK.encode())
+    with pytest.raises(RobotFileError, match=r"latin\.toml: not UTF-8 text \(byte 0xe9 at "
+                                             r"offset 20\); TOML files must be UTF-8"):
+        load_robot(latin)
+    with pytest.raises(TaskFileError, match=r"latin\.toml: not UTF-8 text"):
+        load_task(latin)
+    # a path below a regular file: an OSError other than "not found"
+    with pytest.raises(RobotFileError, match=r"latin\.toml/x\.toml: cannot be read \(Not a "
+                                             r"directory\)"):
+        load_robot(latin / "x.toml")
+    with pytest.raises(RobotFileError, match=r"is a directory, expected a TOML file"):
+        load_robot(tmp_path)
+
+
+@pytest.mark.parametrize(("lengths", "value", "match"), [
+    ((1, 1), [1.0, 2.0], r"field 'k': expected 1 number, got 2$"),
+    (1, "x", r"field 'k': expected a list of 1 number, got str$"),
+    ((3, 6), [1.0], r"field 'k': expected 3 or 6 numbers, got 1$"),
+    ((3, 6, 9, 6), [1.0], r"field 'k': expected 3, 6 or 9 numbers, got 1$"),
+    (2, [1.0], r"field 'k': expected 2 numbers, got 1$"),
+])
+def test_vector_length_messages(lengths: int | tuple[int, ...], value: object,
+                                match: str) -> None:
+    reader = FieldReader("f.toml", "item", {"k": value})
+    with pytest.raises(RobotFileError, match=r"^f\.toml: item: " + match):
+        reader.vector("k", lengths)
 
 
 def test_overrides_are_validated() -> None:

@@ -13,10 +13,11 @@ import pytest
 from certifier import verification
 from certifier.controllers import InverseDynamics
 from dynamics import load_robot
-from dynamics.plants import load_dc_motor
+from dynamics.plants import DCMotor
 from dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
 from robocert.cli import main
-from robocert.errors import ControllerGainError, TaskFileError
+from robocert.errors import CertificateError, ControllerGainError, TaskFileError
+from robocert.provenance import source_block
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,10 +99,14 @@ def test_refusal_and_override(tmp_path: Path) -> None:
                          'q0 = [0.0]\nt_end = 2.0\nf_s = 200.0\n')
     out = tmp_path / "out"
     out.mkdir()
+    task = load_task(task_file)
     cert = {"robot": "pendulum", "bounds": {"beta": {"value": 10.0, "proven": True,
                                                      "scope": "global"}}}
     (out / "certificate.json").write_text(json.dumps(cert))
-    task = load_task(task_file)
+    with pytest.raises(CertificateError, match=r"certificate\.json: has no 'source' block"):
+        verification.run(task.robot(), task, out, out)
+    cert["source"] = source_block(task)
+    (out / "certificate.json").write_text(json.dumps(cert))
     with pytest.raises(ControllerGainError, match=r"k_pi > beta.*lambda_min\(Kp\)=5.0, "
                                                   r"beta=10.0"):
         verification.run(task.robot(), task, out, out)
@@ -124,15 +129,19 @@ def test_refusal_and_override(tmp_path: Path) -> None:
 
 def test_dc_motor_seed_section_5_6(tmp_path: Path) -> None:
     # Seed: q has converged to q_d by t = 100 and the parameter errors go to zero.
-    task = load_task(TASKS / "dc_motor_adaptive.toml")
-    motor = load_dc_motor(task.robot_path)
-    summary = verification.run(motor, task, tmp_path, tmp_path)
+    # through the CLI, so that the robot file is loaded by task.robot() -> load_robot
+    # (kind = "dc_motor")
+    assert main(["simulate", str(TASKS / "dc_motor_adaptive.toml"), "--out",
+                 str(tmp_path)]) == 0
+    motor = load_task(TASKS / "dc_motor_adaptive.toml").robot()
+    assert isinstance(motor, DCMotor)
+    summary = json.loads((tmp_path / "simulation.json").read_text())
     res = SimulationResult.load(tmp_path / "simulation.npz")
     k100 = np.searchsorted(res.t, 100.0)
     assert abs(res.error[k100, 0]) < 0.05                      # 2.4 % of the initial 2
     assert np.max(np.abs(res.z[-1] - motor.theta)) < 0.02       # from (2, 2)
     assert summary["within_guarantee"] is True and summary["verdict"] == "pass"
-    assert (tmp_path / "simulation_parameters.png").is_file()
+    assert (tmp_path / "simulation_parameters.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_rpdr_point_to_point(tmp_path: Path) -> None:
@@ -143,8 +152,20 @@ def test_rpdr_point_to_point(tmp_path: Path) -> None:
     assert 0.25 < summary["settling_time"] < 0.32
     np.testing.assert_allclose(summary["final"]["q"], np.radians([-90.0, -100.0]),
                                atol=np.radians(0.02))
-    assert summary["within_guarantee"] is True and summary["verdict"] == "pass"
-    assert (tmp_path / "simulation_sigma.png").is_file()
+    assert summary["verdict"] == "pass"
+    # No certificate: beta is attained on a grid (a lower estimate), so Kp = 11 > beta
+    # certifies nothing: holds and within_guarantee are None, and the report says why.
+    g = summary["guarantee"]
+    assert g["holds"] is None and g["proven"] is False and "not certified" in g["note"]
+    assert summary["within_guarantee"] is None
+    assert "not certified: the bound the condition uses is not proven" in (
+        tmp_path / "report.md").read_text()
+    # Below the lower estimate every proven bound fails too: refused.
+    low = load_task(TASKS / "rpdr_point_to_point.toml",
+                    [f"simulate.Kp={0.9 * g['values']['beta']}"])
+    with pytest.raises(ControllerGainError, match=r"k_pi > beta"):
+        verification.setup_from_task(low.robot(), low, tmp_path / "none")
+    assert (tmp_path / "simulation_sigma.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_rpdr_pick_and_place(tmp_path: Path) -> None:
@@ -212,3 +233,114 @@ def test_rpdr_circle_initiation_periods() -> None:
         assert before[ti] <= dqf * ti * 1.05
     assert after[1e-3] < 1e-12 and after[1e-2] < 1e-9 < 5e-4
     assert before[1e-2] > 5 * before[1e-3]
+
+
+@pytest.mark.parametrize(("sets", "match"), [
+    (["simulate.Kp=-1"], r"^--set: \[simulate\]: field 'Kp': must be positive definite "
+                         r"\(lambda_min = -1\) for the pd_feedforward law"),
+    (["simulate.Kv=[0.0]"], r"^--set: \[simulate\]: field 'Kv': must be positive definite"),
+    (["simulate.Kp=[1.0, 2.0]"], r"^--set: \[simulate\]: field 'Kp': expected 1 number, got 2"),
+    (["simulate.controller=inverse_dynamics", "simulate.Kd=0"],
+     r"^--set: \[simulate\]: field 'Kd': must be positive definite"),
+    (["simulate.controller=pd_gravity", "simulate.Kp=nan"],
+     r"^--set: \[simulate\]: field 'Kp': must be finite"),
+])
+def test_bad_gains_name_the_field(tmp_path: Path, sets: list[str], match: str,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    task = load_task(TASKS / "pendulum_pd_ff.toml", sets)
+    with pytest.raises(TaskFileError, match=match):
+        verification.setup_from_task(task.robot(), task, tmp_path)
+    out = tmp_path / "out"
+    assert main(["simulate", str(TASKS / "pendulum_pd_ff.toml"), "--out", str(out),
+                 *[a for s in sets for a in ("--set", s)]]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[simulate]" in err and not out.exists()
+
+
+def test_bad_gain_in_the_task_file_names_it(tmp_path: Path) -> None:
+    task_file = tmp_path / "pd.toml"
+    task_file.write_text(f'robot = "{ROBOTS / "rr.toml"}"\n[simulate]\n'
+                         'controller = "pd_gravity"\nKp = 50.0\nKv = [1.0, -2.0]\n'
+                         'q_d = [10.0, 10.0]\nt_end = 1.0\n')
+    task = load_task(task_file)
+    with pytest.raises(TaskFileError, match=r"pd\.toml: \[simulate\]: field 'Kv': must be "
+                                            r"positive definite \(lambda_min = -2\)"):
+        verification.setup_from_task(task.robot(), task, tmp_path)
+
+
+# --------------------------------------------- Theorem 5.2 before and after the run
+_RPDR_DOMAIN = ("[domain]\nlower = [-30.0, 150.0, 95.0, -151.0]\n"
+                "upper = [30.0, 210.0, 151.0, -95.0]\nzeta1 = 0.5\ne = 0.0005\n"
+                "qdot_max = 6.0\n")
+_RPDR_SIM = ('[simulate]\ncontroller = "inverse_dynamics"\nKp = 900.0\nKd = 60.0\n'
+             'f_s = 1000.0\nT_i = 0.001\nm = 8\nq_d = [0.0, 180.0]\nq0 = [1.0, 179.0]\n'
+             't_end = 0.3\nintegrator = "rk"\n')
+
+
+@pytest.fixture(scope="module")
+def rpdr_certified(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder holding the proven domain certificate of the RPDR box of section 5.7
+    (r = 0.003075 rad, m = 7) and the task that made it."""
+    out = tmp_path_factory.mktemp("rpdr_cert")
+    (out / "task.toml").write_text(f'robot = "{ROBOTS / "rpdr.toml"}"\n{_RPDR_DOMAIN}'
+                                   f'{_RPDR_SIM}')
+    assert main(["certify", str(out / "task.toml"), "--out", str(out)]) == 0
+    return out
+
+
+def test_post_run_speed_check(rpdr_certified: Path) -> None:
+    # q_d is a set point, so the check before the run sees ||qdot_d|| = 0 <= r / T_i.
+    # From 1 deg away (Kp = 900, Kd = 60: critically damped at 30 rad/s) the peak speed
+    # is about e0 * 30 / e * sqrt(2) = 0.27 rad/s < r / T_i = 3.07 rad/s: within the
+    # guarantee. From 20 deg away it is about 5.5 rad/s: the run leaves the guarantee
+    # and says so, although the check before the run passed.
+    cert = json.loads((rpdr_certified / "certificate.json").read_text())
+    assert cert["proven"] is True
+    limit = cert["r"] / 1e-3
+    task = load_task(rpdr_certified / "task.toml")
+    setup = verification.setup_from_task(task.robot(), task, rpdr_certified)
+    assert setup.guarantee.holds is True and setup.qdot_limit == pytest.approx(limit)
+    assert "reference sampled" in setup.guarantee.condition
+    res, summary = verification.verify(setup)
+    check = summary["checks"][verification.POST_RUN_SPEED]
+    assert check["value"] == pytest.approx(np.max(np.linalg.norm(res.dq, axis=1)))
+    assert 0.2 < check["value"] < 0.35 and check["holds"] is True
+    assert summary["within_guarantee"] is True
+    far = load_task(rpdr_certified / "task.toml", ["simulate.q0=[20.0, 160.0]"])
+    setup = verification.setup_from_task(far.robot(), far, rpdr_certified)
+    assert setup.guarantee.holds is True
+    res, summary = verification.verify(setup)
+    check = summary["checks"][verification.POST_RUN_SPEED]
+    assert check["value"] > limit and check["holds"] is False
+    assert summary["within_guarantee"] is False and summary["verdict"] == "pass"
+    text = verification.report_section(summary, [])
+    assert "OUTSIDE the guarantee: the simulated ||qdot|| exceeded r / T_i" in text
+    assert "Post-run check (eq. 5.23 after the run)" in text and "FAILED" in text
+
+
+def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Path,
+                                                              tmp_path: Path) -> None:
+    # With trajectory.npz and plan.json of `robocert plan` in the folder, eq. 5.23 is
+    # checked before the run on the planner's proven qdot_norm_max, not on samples.
+    robot = load_robot(ROBOTS / "rpdr.toml")
+    dest = tmp_path / "out"
+    dest.mkdir()
+    (dest / "certificate.json").write_bytes((rpdr_certified / "certificate.json").read_bytes())
+    ref = _circle(robot, duration=2.5)
+    np.savez(dest / "trajectory.npz", t=ref.t, q=ref.q, dq=ref.dq, ddq=ref.ddq,
+             q_full=ref.q_full)
+    sampled = float(np.max(np.linalg.norm(ref.dq, axis=1)))
+    (dest / "plan.json").write_text(json.dumps({"robot": robot.name,
+                                                "qdot_norm_max": 1.01 * sampled}))
+    task = load_task(rpdr_certified / "task.toml", ["simulate.q_d=\"trajectory\""])
+    task.sections["simulate"].pop("q0")      # start on the trajectory
+    setup = verification.setup_from_task(robot, task, dest)
+    g = setup.guarantee
+    assert "plan.json" in g.condition and g.values["qdot_peak"] == 1.01 * sampled
+    # the circle in 2.5 s peaks at about 1.6 rad/s < r / T_i = 3.07 rad/s
+    assert g.holds is True
+    # a certificate of other [domain] settings is refused, naming the file
+    other = load_task(rpdr_certified / "task.toml", ["domain.zeta1=0.4"])
+    with pytest.raises(CertificateError, match=r"certificate\.json: was computed with other "
+                                               r"\[certify\], \[domain\] settings"):
+        verification.setup_from_task(robot, other, dest)
