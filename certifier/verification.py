@@ -154,6 +154,14 @@ def _reference(r: Any, task: Any, n: int, scale: float, dest: Path) -> Reference
             path = (base / r.string("trajectory")).resolve()
         else:
             path = dest / "trajectory.npz"
+            plan_path = dest / "plan.json"
+            if path.is_file():
+                # The folder's trajectory must have been planned for this task's robot.
+                if not plan_path.is_file():
+                    raise CertificateError(f"{path}: no plan.json beside it, so it cannot be "
+                                           f"matched to {task.robot_path}; run robocert plan "
+                                           "into this folder again")
+                check_source(read_json(plan_path), task, plan_path)
         if not path.is_file():
             raise r.fail("q_d" if not r.has("trajectory") else "trajectory",
                          f"trajectory file {path} not found (run `robocert plan` first or "

@@ -18,6 +18,8 @@ The [plan] section (angles in degrees, lengths in metres, times in seconds)::
     acceleration_max = [..]    #   (deg/s^2), motor_torque_max (N m) and gear_ratio
     gridpoints = 1000          # toppra grid; subdivisions = 4 dense checks per interval
     sample_period = 0.001      # s, spacing of the written samples
+    speed_margin = 0.0         # plan at (1 - margin) v_max, leaving room for tracking
+                               #   errors: eq. 5.23 bounds the actual ||qdot||
 
 Segments are planned leg by leg, at rest at every corner (pick and place,
 section 4.3 of the Gunawardana thesis). Closed-chain robots take D' and r from
@@ -54,7 +56,11 @@ __all__ = ["PLAN_KEYS", "run", "build_paths", "read_limits", "domain_and_rate",
 PLAN_KEYS = ("path", "center", "radius", "normal", "start_angle", "turns", "clockwise",
              "points", "points_q", "via", "mode", "duration", "profile", "f_i", "v_max",
              "velocity_max", "acceleration_max", "motor_torque_max", "gear_ratio",
-             "gridpoints", "subdivisions", "replans", "sample_period", "ik_samples")
+             "gridpoints", "subdivisions", "replans", "sample_period", "ik_samples",
+             "speed_margin")
+
+#: Task sections a plan depends on (its ``source`` block, checked by the simulator).
+PLAN_SECTIONS = ("certify", "domain", "plan")
 
 
 def _is_closed(robot: Any) -> bool:
@@ -257,6 +263,10 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         v_max, v_from = certified_rate(cert, "qdot_max", cert_src), "certificate qdot_max"
     else:
         v_max, v_from = math.inf, "none"
+    margin = reader.number("speed_margin", 0.0, nonnegative=True)
+    if margin >= 1.0:
+        raise reader.fail("speed_margin", f"must be < 1, got {margin}")
+    v_max *= 1.0 - margin
     # v_max is proven when it comes from a certificate whose c1, c2 (hence r) are proven;
     # a v_max given in [plan] is the user's number (None: nothing to prove)
     r_proven = _cert_proven(cert) if cert else None
@@ -284,10 +294,12 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     pngs = traj.plot(stage_dir)
     vers = [p.verification for p in plans]
     summary = {
+        "source": source_block(task, PLAN_SECTIONS),
         "task": task.source, "robot": robot.name, "path": reader.string("path"),
         "legs": len(plans), "mode": mode, "profile": profile if mode == "duration" else None,
         "duration": sum(p.duration for p in plans), "t_min": t_min,
-        "v_max": v_max, "v_max_from": v_from, "v_max_proven": v_max_proven,
+        "v_max": v_max, "v_max_from": v_from, "speed_margin": margin,
+        "v_max_proven": v_max_proven,
         "r": cert.get("r"), "r_proven": r_proven, "f_i": reader.optional_number("f_i"),
         "qdot_norm_max": max(v.qdot_norm_upper for v in vers),
         "qdot_norm_attained": max(v.qdot_norm_attained for v in vers),

@@ -15,6 +15,7 @@ from certifier.controllers import InverseDynamics
 from dynamics import load_robot
 from dynamics.plants import DCMotor
 from dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
+from planner.run import PLAN_SECTIONS
 from robocert.cli import main
 from robocert.errors import CertificateError, ControllerGainError, TaskFileError
 from robocert.provenance import source_block
@@ -330,9 +331,10 @@ def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Pa
     np.savez(dest / "trajectory.npz", t=ref.t, q=ref.q, dq=ref.dq, ddq=ref.ddq,
              q_full=ref.q_full)
     sampled = float(np.max(np.linalg.norm(ref.dq, axis=1)))
-    (dest / "plan.json").write_text(json.dumps({"robot": robot.name,
-                                                "qdot_norm_max": 1.01 * sampled}))
     task = load_task(rpdr_certified / "task.toml", ["simulate.q_d=\"trajectory\""])
+    plan = {"source": source_block(task, PLAN_SECTIONS), "robot": robot.name,
+            "qdot_norm_max": 1.01 * sampled}
+    (dest / "plan.json").write_text(json.dumps(plan))
     task.sections["simulate"].pop("q0")      # start on the trajectory
     setup = verification.setup_from_task(robot, task, dest)
     g = setup.guarantee
@@ -341,6 +343,10 @@ def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Pa
     assert g.holds is True
     # a certificate of other [domain] settings is refused, naming the file
     other = load_task(rpdr_certified / "task.toml", ["domain.zeta1=0.4"])
-    with pytest.raises(CertificateError, match=r"certificate\.json: was computed with other "
-                                               r"\[certify\], \[domain\] settings"):
+    with pytest.raises(CertificateError, match=r"(certificate|plan)\.json: was computed with "
+                                               r"other \[certify\], \[domain\]"):
         verification.setup_from_task(robot, other, dest)
+    # a trajectory without the plan.json that says what it was planned for is refused
+    (dest / "plan.json").unlink()
+    with pytest.raises(CertificateError, match=r"trajectory\.npz: no plan\.json beside it"):
+        verification.setup_from_task(robot, task, dest)
