@@ -32,8 +32,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["FastFunction", "compile_function", "compile_library", "cache_dir",
-           "compiler_available"]
+__all__ = ["FastFunction", "FastEvaluators", "compile_function", "compile_library",
+           "cache_dir", "compiler_available"]
 
 _LOCK = threading.Lock()
 
@@ -150,18 +150,24 @@ class FastFunction:
     Args:
         f: the symbolic Function (dense inputs and outputs).
         compiled: try to compile to C first (see :func:`compile_function`).
+        flags: C compiler flags.
     """
 
-    def __init__(self, f: ca.Function, compiled: bool = True) -> None:
+    def __init__(self, f: ca.Function, compiled: bool = True,
+                 flags: tuple[str, ...] = ("-O2",)) -> None:
         self.symbolic = f
         f = _densified(f)
-        self.function, lib = compile_library(f) if compiled else (f, None)
+        self.function, lib = compile_library(f, flags) if compiled else (f, None)
         self.is_compiled = lib is not None
         self._batch_c = None
         if lib is not None:
             self._batch_c = getattr(ctypes.CDLL(str(lib)), f"{f.name()}_robocert_batch")
             self._batch_c.restype = ctypes.c_int
         self._buf, self._eval = self.function.buffer()
+        #: Evaluate on the bound buffers (the zero-copy path for real-time loops):
+        #: write into :attr:`inputs`, call ``evaluate()``, read :attr:`outputs`. Keep the
+        #: FastFunction alive while calling it: it owns the buffer.
+        self.evaluate = self._eval
         self._in_shapes = [self._shape(f.sparsity_in(i).shape) for i in range(f.n_in())]
         self._out_shapes = [self._shape(f.sparsity_out(i).shape) for i in range(f.n_out())]
         # Flat, contiguous buffers (column-major order of each dense matrix).
@@ -195,10 +201,6 @@ class FastFunction:
     def outputs(self) -> list[np.ndarray]:
         """Views of the bound output buffers, shaped like the outputs (overwritten per call)."""
         return self._out_views
-
-    def evaluate(self) -> None:
-        """Evaluate on the bound buffers: the zero-copy path for real-time loops."""
-        self._eval()
 
     def __call__(self, *args: Any) -> Any:
         ins = self._in
@@ -271,3 +273,21 @@ class FastFunction:
             arr = np.asarray(r).reshape(rows, npts, cols).transpose(1, 0, 2)
             outs.append(arr.reshape((npts, *shape)))
         return outs[0] if len(outs) == 1 else tuple(outs)
+
+
+class FastEvaluators:
+    """Mixin for models: ``fast(name)`` is a cached :class:`FastFunction` of ``sym.<name>``.
+
+    The model sets ``self.sym`` (named Functions) and ``self._compiled``.
+    """
+
+    sym: Any
+    _compiled: bool
+
+    def fast(self, name: str) -> FastFunction:
+        """The compiled low-overhead evaluator of ``self.sym.<name>`` (built on first use)."""
+        cache: dict[str, FastFunction] = self.__dict__.setdefault("_fast_cache", {})
+        ff = cache.get(name)
+        if ff is None:
+            ff = cache[name] = FastFunction(getattr(self.sym, name), compiled=self._compiled)
+        return ff

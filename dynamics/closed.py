@@ -65,14 +65,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from dynamics.backend import FastFunction
+from dynamics.backend import FastEvaluators
 from dynamics.description import FieldReader, SerialDescription, load_toml, parse_serial
 from dynamics.serial import SerialRobot, _Namespace, chain_kinematics
 from robocert.errors import RobotFileError, SigmaError
@@ -352,7 +351,7 @@ def _parse_closure(table: Any, file: str, index: int, chains: list[SerialDescrip
 
 
 # ------------------------------------------------------------------------------ model
-class ClosedChainRobot:
+class ClosedChainRobot(FastEvaluators):
     """A closed-chain robot: symbolic reduced dynamics and numeric evaluation.
 
     ``robot.sym`` holds named ``casadi.Function`` objects of the full
@@ -493,18 +492,6 @@ class ClosedChainRobot:
         return res.q_full
 
     # ---------------------------------------------------------------------- numeric
-    @cached_property
-    def _fast(self) -> dict[str, FastFunction]:
-        return {}
-
-    def fast(self, name: str) -> FastFunction:
-        """The compiled low-overhead evaluator of ``robot.sym.<name>`` (built on first use)."""
-        ff = self._fast.get(name)
-        if ff is None:
-            ff = FastFunction(getattr(self.sym, name), compiled=self._compiled)
-            self._fast[name] = ff
-        return ff
-
     @property
     def has_analytic_sigma(self) -> bool:
         """True when a closed-form sigma is available (``analytic`` in the file)."""

@@ -22,14 +22,13 @@ Robot file (``kind = "dc_motor"``)::
 from __future__ import annotations
 
 from collections.abc import Mapping
-from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from dynamics.backend import FastFunction
+from dynamics.backend import FastEvaluators
 from dynamics.description import FieldReader, load_toml
 from dynamics.serial import _Namespace
 
@@ -38,7 +37,7 @@ __all__ = ["DCMotor", "parse_dc_motor", "load_dc_motor"]
 _KEYS = ("name", "kind", "description", "tau", "K")
 
 
-class DCMotor:
+class DCMotor(FastEvaluators):
     """Armature-controlled DC motor tau qdd + qd = K v (eq. 5.1 of seed 001).
 
     ``robot.sym`` holds the named Functions ``D(q)``, ``C(q, dq)``, ``g(q)``,
@@ -77,18 +76,6 @@ class DCMotor:
                                [(self.K * u - dq) / self.tau], ["q", "dq", "u"], ["ddq"],
                                opts),
         )
-
-    @cached_property
-    def _fast(self) -> dict[str, FastFunction]:
-        return {}
-
-    def fast(self, name: str) -> FastFunction:
-        """The low-overhead evaluator of ``robot.sym.<name>`` (built on first use)."""
-        ff = self._fast.get(name)
-        if ff is None:
-            ff = FastFunction(getattr(self.sym, name), compiled=self._compiled)
-            self._fast[name] = ff
-        return ff
 
     @property
     def theta(self) -> np.ndarray:

@@ -35,7 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dynamics.backend import cache_dir, compile_function, compiler_available
+from dynamics.backend import FastFunction, cache_dir, compiler_available
 from dynamics.closed import ClosedChainRobot
 from robocert.errors import ModelError
 
@@ -126,16 +126,12 @@ class RealtimeSolver:
 
     def __init__(self, function: ca.Function, compiled: bool = True,
                  flags: tuple[str, ...] = ("-O3",)) -> None:
-        self.symbolic = function
-        self.function = compile_function(function, flags) if compiled else function
-        self.is_compiled = self.function is not function
-        self._buf, self._eval = self.function.buffer()
-        self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        for i, arr in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self._out):
-            self._buf.set_res(i, memoryview(arr))
+        # Keep the FastFunction alive: it owns the FunctionBuffer the buffers are bound to.
+        self._fast = fast = FastFunction(function, compiled=compiled, flags=flags)
+        self.symbolic, self.function = function, fast.function
+        self.is_compiled = fast.is_compiled
+        self._eval = fast.evaluate
+        self._in, self._out = fast.inputs, [o.reshape(-1) for o in fast.outputs]
         self._q, self._qs = self._in[0], self._in[1]
         self._qf = self._out[0]
 

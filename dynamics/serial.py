@@ -37,7 +37,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dynamics.backend import FastFunction
+from dynamics.backend import FastEvaluators
 from dynamics.description import Link, SerialDescription
 
 __all__ = ["SerialRobot", "SerialSymbols", "link_parameters", "PARAMS_PER_LINK"]
@@ -193,7 +193,7 @@ def recursive_newton_euler(desc: SerialDescription, sym: SerialSymbols, qd: Any,
     return tau
 
 
-class SerialRobot:
+class SerialRobot(FastEvaluators):
     """A serial robot with symbolic CasADi dynamics and fast numeric evaluation.
 
     Build it with :func:`dynamics.load_robot` or from a
@@ -217,7 +217,6 @@ class SerialRobot:
         self.name = desc.name
         self.n = desc.n
         self._compiled = compiled
-        self._fast_cache: dict[str, FastFunction] = {}
         q = ca.SX.sym("q", self.n)
         dq = ca.SX.sym("dq", self.n)
         ddq = ca.SX.sym("ddq", self.n)
@@ -296,14 +295,6 @@ class SerialRobot:
                            {"cse": True})
 
     # ------------------------------------------------------------------- numeric
-    def fast(self, name: str) -> FastFunction:
-        """The compiled low-overhead evaluator of ``robot.sym.<name>`` (built on first use)."""
-        ff = self._fast_cache.get(name)
-        if ff is None:
-            ff = FastFunction(getattr(self.sym, name), compiled=self._compiled)
-            self._fast_cache[name] = ff
-        return ff
-
     def _square(self, a: np.ndarray) -> np.ndarray:
         return a if self.n > 1 else a.reshape(1, 1)
 
