@@ -6,13 +6,14 @@ not timed. "plain" is toppra with a box velocity constraint on the same path and
 grid; "planner" is :func:`planner.guarantee.plan_path` (exact 2-norm bound,
 optionally torques, verification on the dense grid, re-plans if needed).
 
-    PYTHONPATH=. python -m benchmarks.plan
+    python benchmarks/plan.py
 """
 
 from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import toppra.algorithm as ta
@@ -28,12 +29,12 @@ D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151
 
 
 def main(repeats: int = 21) -> None:
-    robot = load_robot("examples/robots/rpdr.toml")
+    robot = load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml")
     path, _ = ClosedChainIK(robot).joint_path(circle((0.1524, 0.254), 0.0762,
                                                      start_angle=-math.pi / 2))
     grid = path_grid(path, 1000)
     v = 3.0748
-    cases = {"2-norm": limits_from_robot(robot, v_norm=v),
+    cases = {"2-norm": limits_from_robot(robot, v_norm=v, torque=[math.inf, math.inf]),
              "2-norm + torque": limits_from_robot(robot, v_norm=v, torque=[2.98, 2.98])}
 
     def plain() -> None:

@@ -163,7 +163,10 @@ def _batch_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
     phi_a, phi_p = jac[:, :-n, :n], jac[:, :-n, n:]
     with np.errstate(all="ignore"):
         p_inv = np.linalg.inv(phi_p)
-        bad = ~(np.linalg.cond(phi_p) <= 1e12)   # same test as psi_jac_inverse
+        # Frobenius condition number ||A||_F ||A^-1||_F >= cond_2(A): the threshold of
+        # psi_jac_inverse, a little stricter and without an SVD per point.
+        cond_f = np.linalg.norm(phi_p, axis=(1, 2)) * np.linalg.norm(p_inv, axis=(1, 2))
+        bad = ~(cond_f <= 1e12)
     p_inv[bad] = np.nan
     inv = np.zeros((len(qf), nf, nf))
     inv[:, :n, nf - n:] = np.eye(n)
