@@ -1,7 +1,10 @@
 """Wall time of the full PUMA 560 certificate against naive grid searches.
 
 Run: ``python benchmarks/certify.py [--repeats 3]``. Prints the median wall time of
-:func:`certifier.serial_certificate.certify_robot` (sigma1, sigma2, gamma, beta) and, for
+:func:`certifier.serial_certificate.certify_robot` (sigma1, sigma2, gamma, beta) with the
+branch and bound of :mod:`certifier.proven` (default settings) and without it
+(``branch_and_bound = false``), each bound's value, the argument that gave it and its gap,
+and, for
 max ||dg/dq|| and min / max eigenvalue of D, the time a tensor grid over the joints that
 matter (q2..q5 for dg, q2..q6 for D) needs to reach the attained value of the certificate
 (to 1e-4 relative), with the best value each grid found. A grid search reaches no proven
@@ -18,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from certifier.bounds import BoundOptions
 from certifier.serial_certificate import certify_robot
 from dynamics import load_robot
 
@@ -41,18 +45,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    robot = load_robot(ROBOT)
-    certify_robot(robot)  # warm-up: compile the model functions once
-    times, cert = [], None
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        cert, _ = certify_robot(robot)
-        times.append(time.perf_counter() - t0)
-    if cert is None:
+    if args.repeats < 1:
         raise SystemExit("--repeats must be >= 1")
+    robot = load_robot(ROBOT)
+    certify_robot(robot, BoundOptions(branch_and_bound=False))  # warm-up: compile once
+    cert = None
+    for bnb in (True, False):
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            cert, _ = certify_robot(robot, BoundOptions(branch_and_bound=bnb))
+            times.append(time.perf_counter() - t0)
+        print(f"full PUMA 560 certificate, branch_and_bound = {str(bnb).lower()}: median "
+              f"{statistics.median(times):.2f} s over {args.repeats} runs")
+        for name, bound in cert["bounds"].items():
+            print(f"  {name:<7} value {bound['value']:.6g}  attained {bound['attained']:.6g}  "
+                  f"gap {100 * bound['gap']:.3g} %  from {bound['details']['value_from']}")
     b = cert["bounds"]
-    print(f"full PUMA 560 certificate: median {statistics.median(times):.2f} s "
-          f"over {args.repeats} runs")
     cases = [
         ("beta = max ||dg/dq||", "dg", [1, 2, 3, 4], b["beta"]["attained"],
          lambda lam: np.abs(lam).max(), +1),

@@ -170,7 +170,7 @@ def main() -> None:
     s1, s2 = eig.sigma1, eig.sigma2
     half = t_eig / 2
     best, pts = grid_same_time(lambda p: d_eigs(p)[:, 0], lo, hi, half, sense=-1)
-    print(_row("PUMA sigma1", s1.upper, s1.attained, s1.gap, s1.status, half, best, pts,
+    print(_row("PUMA sigma1", s1.lower, s1.attained, s1.gap, s1.status, half, best, pts,
                "(lower bound)"))
     best, pts = grid_same_time(lambda p: d_eigs(p)[:, -1], lo, hi, half)
     print(_row("PUMA sigma2", s2.upper, s2.attained, s2.gap, s2.status, half, best, pts, ""))

@@ -29,6 +29,20 @@ Sound arguments used (all evaluated in floating point, with a relative margin of
   cell-centred grid, minus (plus) sum_k L_k h_k / 2, bounds it over the whole box.
 * **Closed forms.** b of Lemma 3.5 / Theorem 3.2 (eq. 3.17-3.21) and c4 of Theorem 3.3
   (eq. 3.42-3.44, 3.31).
+* **Branch and bound** (:mod:`certifier.proven`, with ``BoundOptions.branch_and_bound``):
+  interval enclosures of dg/dq (beta, c4), of D (sigma1 / sigma2) and of every Christoffel
+  symbol (c_bar of eq. 2.25, hence gamma by Theorem 2.1) over boxes of W that the search
+  has not discarded. The expansion bounds are global sums and lose where many terms
+  cannot peak together (the PUMA sigma1: 0.053 against 0.166 by branch and bound); the
+  branch and bound stops at a relative gap or a box budget and is then looser where the
+  expansion is exact (the PUMA beta and sigma2).
+
+Every proven argument is a candidate: ``value`` is the tightest of them (the smallest
+upper bound; the largest lower bound for sigma1), never beyond ``attained``;
+``details["proven_candidates"]`` and ``details["candidate_methods"]`` hold them all and
+``details["value_from"]`` names the winner. ``attained`` is the better of the multi-start
+IPOPT extreme and the branch-and-bound witness (for gamma only the former: the branch and
+bound attains Christoffel maxima, not a value of ||C(q, qdot)|| / ||qdot||).
 
 The workspace W of eq. 1.4 has revolute joints free (the functions are 2 pi periodic, so
 the box [-pi, pi] covers R) and prismatic joints within their limits. Bounds over W are
@@ -45,6 +59,7 @@ New bound computations plug in by subclassing :class:`Bound` (one ``compute`` me
 from __future__ import annotations
 
 import itertools
+import os
 import zlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -56,6 +71,7 @@ import numpy as np
 
 from certifier.classes import Classification, axes_parallel, axis_fixed, up_vector
 from certifier.multistart import MultiStartNLP, sample_box
+from certifier.proven import prove_gamma, prove_hessian_norm, prove_inertia_eigs
 from dynamics.serial import SerialRobot
 from robocert.errors import CertificateError, ModelError
 
@@ -155,6 +171,14 @@ class BoundOptions:
         sigma_margin: relative margin of a not-proven sigma1 below its attained value.
         grid_points: budget of the Lipschitz grid per quantity.
         christoffel_starts: IPOPT starts per Christoffel symbol maximum.
+        branch_and_bound: add the branch-and-bound candidates (:mod:`certifier.proven`).
+        bnb_rel_gap: relative gap at which each branch and bound stops.
+        bnb_max_boxes: box budget of each of the searches for beta (or c4), sigma1 and
+            sigma2 (a search stopped by it still gives a proven, looser bound).
+        bnb_christoffel_boxes: box budget per Christoffel symbol (gamma; one pass, no
+            refinement rounds).
+        bnb_processes: worker processes of the Christoffel searches (results do not
+            depend on it).
     """
 
     starts: int = 12
@@ -164,6 +188,11 @@ class BoundOptions:
     sigma_margin: float = 0.02
     grid_points: int = 100_000
     christoffel_starts: int = 2
+    branch_and_bound: bool = True
+    bnb_rel_gap: float = 0.01
+    bnb_max_boxes: int = 50_000
+    bnb_christoffel_boxes: int = 10_000
+    bnb_processes: int = 2
 
 
 @dataclass(frozen=True)
@@ -438,6 +467,55 @@ def _gap(value: float | None, attained: float | None) -> float | None:
     return abs(value - attained) / max(abs(attained), 1e-300)
 
 
+#: What each proven candidate is (keys of ``details["proven_candidates"]``).
+CANDIDATE_METHODS = {
+    "lemma_3_5": "closed form b of Lemma 3.5 / Theorem 3.2 (eq. 3.17-3.21)",
+    "theorem_3_3": "closed form c4 of Theorem 3.3 (eq. 3.42-3.44)",
+    "lemma_2_4_entrywise": "Lemma 2.4 on the entry-wise bounds of the exact trigonometric "
+                           "expansion",
+    "fourier_weyl": "Weyl-type bound ||M(q) - A_0|| <= sum_{m != 0} ||A_m|| of the expansion",
+    "lipschitz_grid": "cell-centred grid plus the Lipschitz margin of the expansion",
+    "expansion_christoffel": "Theorem 2.1 (eq. 2.26-2.28) with c_bar the sum of the absolute "
+                             "expansion coefficients of each Christoffel symbol",
+    "branch_and_bound": "interval branch and bound (certifier.proven)",
+}
+
+
+def _pick(cands: dict[str, float], sense: int, attained: float,
+          name: str) -> tuple[str, float]:
+    """The tightest proven candidate (sense +1: smallest upper bound, -1: largest lower
+    bound), first in ``cands`` on ties, and never tighter than ``attained``.
+
+    Raises:
+        ModelError: a candidate lies beyond ``attained`` by more than rounding (a proven
+            bound contradicted by a reached value: an unsound computation).
+    """
+    best_name = min(cands, key=lambda k: sense * cands[k])
+    best = cands[best_name]
+    if sense * (attained - best) > 1e-9 * max(1.0, abs(attained)):
+        raise ModelError(f"{name}: proven bound {best} ({best_name}) is beyond the attained "
+                         f"value {attained} (unsound computation)")
+    return best_name, (max(best, attained) if sense > 0 else min(best, attained))
+
+
+def _bnb_details(res: Any, bound: float) -> dict[str, Any]:
+    """JSON-ready summary of one branch-and-bound result (no wall time: the certificate is
+    a function of its inputs)."""
+    return {"bound": float(bound), "attained": float(res.attained), "gap": float(res.gap),
+            "status": res.status, "boxes_processed": int(res.boxes_processed),
+            "method": res.method}
+
+
+def _bnb_processes(opt: BoundOptions) -> int:
+    return max(1, min(opt.bnb_processes, os.cpu_count() or 1))
+
+
+def _candidate_details(cands: dict[str, float], winner: str) -> dict[str, Any]:
+    return {"proven_candidates": {k: float(v) for k, v in cands.items()},
+            "candidate_methods": {k: CANDIDATE_METHODS[k] for k in cands},
+            "value_from": winner}
+
+
 def _lipschitz_grid(exp: TrigExpansion, ws: Workspace, budget: int,
                     lip: list[float]) -> tuple[np.ndarray, float]:
     """Cell-centred grid over the joints the function depends on, and its margin.
@@ -553,6 +631,28 @@ def _inertia_proven(ctx: BoundContext) -> dict[str, Any]:
     return out
 
 
+def _inertia_bnb(ctx: BoundContext) -> Any:
+    """:func:`certifier.proven.prove_inertia_eigs` over W (None when switched off)."""
+    opt = ctx.options
+    if not opt.branch_and_bound:
+        return None
+    if "inertia_bnb" not in ctx.cache:
+        ws = ctx.ws_bd
+        ctx.cache["inertia_bnb"] = prove_inertia_eigs(
+            ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+            max_boxes=opt.bnb_max_boxes, seed=opt.seed)
+        ctx.progress("sigma branch and bound")
+    return ctx.cache["inertia_bnb"]
+
+
+def _merge_attained(att: dict[str, Any], res: Any, sense: int, ws: Workspace) -> dict[str, Any]:
+    """The IPOPT extreme, or the branch-and-bound one when it is further (sense +1: larger)."""
+    if res is None or res.witness is None or not sense * (res.attained - att["attained"]) > 0:
+        return att
+    return {**att, "attained": float(res.attained), "witness": ws.wrap(res.witness).tolist(),
+            "status": att["status"] + "; extreme from the branch-and-bound witness"}
+
+
 class Sigma1Bound(Bound):
     """sigma1 of eq. 1.2: a lower bound of lambda_min(D(q)) over W."""
 
@@ -562,17 +662,22 @@ class Sigma1Bound(Bound):
         att = _inertia_attained(ctx, +1, "sigma1")
         prov = _inertia_proven(ctx)
         ctx.progress("sigma1 proof")
-        best_name, best = max(prov["lower"].items(), key=lambda kv: kv[1])
-        details: dict[str, Any] = {"proven_candidates": prov["lower"],
-                                   "grid_points": prov["grid_points"],
+        cands = dict(prov["lower"])
+        bnb = _inertia_bnb(ctx)
+        details: dict[str, Any] = {"grid_points": prov["grid_points"],
                                    "grid_margin": prov["grid_margin"]}
-        if best > att["attained"] + 1e-9 * max(1.0, abs(att["attained"])):
-            raise ModelError(f"sigma1: proven lower bound {best} exceeds the attained minimum "
-                             f"{att['attained']} (unsound computation)")
+        if bnb is not None:
+            cands["branch_and_bound"] = float(bnb.sigma1.lower)
+            details["branch_and_bound"] = _bnb_details(bnb.sigma1, bnb.sigma1.lower)
+            att = _merge_attained(att, bnb.sigma1, -1, ctx.ws_bd)
+        best_name, best = _pick(cands, -1, att["attained"], "sigma1")
+        details.update(_candidate_details(cands, best_name))
         if best > 0:
             return BoundResult("sigma1", best, att["attained"], att["witness"],
-                               f"proven lower bound ({best_name.replace('_', ' ')}); attained "
-                               "by multi-start IPOPT", True, lower=best,
+                               f"proven lower bound: the largest of the proven candidates "
+                               f"(here {best_name.replace('_', ' ')}: "
+                               f"{CANDIDATE_METHODS[best_name]}); attained by multi-start "
+                               "IPOPT", True, lower=best,
                                gap=_gap(best, att["attained"]), status=att["status"],
                                details=details)
         if not att["converged"]:
@@ -605,16 +710,22 @@ class Sigma2Bound(Bound):
         att = _inertia_attained(ctx, -1, "sigma2")
         prov = _inertia_proven(ctx)
         ctx.progress("sigma2 proof")
-        best_name, best = min(prov["upper"].items(), key=lambda kv: kv[1])
-        if best < att["attained"] - 1e-9 * max(1.0, abs(att["attained"])):
-            raise ModelError(f"sigma2: proven bound {best} below attained {att['attained']}")
+        cands = dict(prov["upper"])
+        bnb = _inertia_bnb(ctx)
+        details: dict[str, Any] = {"grid_points": prov["grid_points"],
+                                   "grid_margin": prov["grid_margin"]}
+        if bnb is not None:
+            cands["branch_and_bound"] = float(bnb.sigma2.upper)
+            details["branch_and_bound"] = _bnb_details(bnb.sigma2, bnb.sigma2.upper)
+            att = _merge_attained(att, bnb.sigma2, +1, ctx.ws_bd)
+        best_name, best = _pick(cands, +1, att["attained"], "sigma2")
+        details.update(_candidate_details(cands, best_name))
         return BoundResult("sigma2", best, att["attained"], att["witness"],
-                           f"proven upper bound ({best_name.replace('_', ' ')}); attained by "
-                           "multi-start IPOPT", True, upper=best,
-                           gap=_gap(best, att["attained"]), status=att["status"],
-                           details={"proven_candidates": prov["upper"],
-                                    "grid_points": prov["grid_points"],
-                                    "grid_margin": prov["grid_margin"]})
+                           f"proven upper bound: the smallest of the proven candidates "
+                           f"(here {best_name.replace('_', ' ')}: "
+                           f"{CANDIDATE_METHODS[best_name]}); attained by multi-start IPOPT",
+                           True, upper=best, gap=_gap(best, att["attained"]),
+                           status=att["status"], details=details)
 
 
 # ------------------------------------------------------------------------------- gamma
@@ -645,22 +756,40 @@ class GammaBound(Bound):
         cbar = christoffel_sound_bounds(exp, n)
         formula = float(np.linalg.norm(p_bar(cbar), 2)) * (1 + _REL)
         maxima = self._christoffel_maxima(ctx, exp, cbar)
-        gamma_maxima = float(np.linalg.norm(p_bar(maxima), 2))
         att = self._attained(ctx)
-        if formula < att["attained"] - 1e-9 * max(1.0, att["attained"]):
-            raise ModelError(f"gamma: formula {formula} below attained {att['attained']}")
+        cands = {"expansion_christoffel": formula}
+        details: dict[str, Any] = {"witness_qdot": att["qdot"]}
+        opt = ctx.options
+        if opt.branch_and_bound:
+            res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
+                              max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
+                              processes=_bnb_processes(opt))
+            ctx.progress("gamma branch and bound")
+            cands["branch_and_bound"] = float(res.upper)
+            bnb = _bnb_details(res, res.upper)
+            bnb["attained_is"] = ("||P_bar|| of the attained Christoffel maxima (the least "
+                                  "Theorem 2.1 can give), not a value of ||C||")
+            bnb["christoffel_symbols"] = {st: sum(v == st for v in
+                                                  res.maxima.symbol_status.values())
+                                          for st in sorted(set(res.maxima.symbol_status
+                                                               .values()))}
+            details["branch_and_bound"] = bnb
+            maxima = np.maximum(maxima, res.maxima.attained)
+        best_name, best = _pick(cands, +1, att["attained"], "gamma")
+        details.update(_candidate_details(cands, best_name))
+        details.update({"gamma_from_christoffel_maxima": float(np.linalg.norm(p_bar(maxima),
+                                                                              2)),
+                        "christoffel_maxima_status": ctx.cache.get("chris_status", ""),
+                        "christoffel_bounds_max": float(cbar.max(initial=0.0)),
+                        "expansion_check_error": exp.check_error})
         return BoundResult(
-            "gamma", formula, att["attained"], att["witness"],
-            "Theorem 2.1 (gamma = ||P_bar||, eq. 2.26-2.28) with each c_bar the sum of the "
-            "absolute Fourier/Chebyshev coefficients of the Christoffel symbol (proven); "
-            "attained = max ||C(q, qdot)|| over unit qdot by multi-start IPOPT", True,
-            formula=formula, upper=formula, gap=_gap(formula, att["attained"]),
-            status=att["status"],
-            details={"witness_qdot": att["qdot"],
-                     "gamma_from_christoffel_maxima": gamma_maxima,
-                     "christoffel_maxima_status": ctx.cache.get("chris_status", ""),
-                     "christoffel_bounds_max": float(cbar.max(initial=0.0)),
-                     "expansion_check_error": exp.check_error})
+            "gamma", best, att["attained"], att["witness"],
+            f"Theorem 2.1 (gamma = ||P_bar||, eq. 2.26-2.28) with proven c_bar: the smallest "
+            f"of the proven candidates (here {best_name.replace('_', ' ')}: "
+            f"{CANDIDATE_METHODS[best_name]}); attained = max ||C(q, qdot)|| over unit qdot "
+            "by multi-start IPOPT", True,
+            formula=formula, upper=best, gap=_gap(best, att["attained"]),
+            status=att["status"], details=details)
 
     def _christoffel_maxima(self, ctx: BoundContext, exp: TrigExpansion,
                             cbar: np.ndarray) -> np.ndarray:
@@ -891,6 +1020,21 @@ def _dg_proven(ctx: BoundContext, ws: Workspace) -> dict[str, float]:
             "lipschitz_grid": float(np.abs(lam).max() * (1 + _REL) + margin)}
 
 
+def _dg_candidates(ctx: BoundContext, ws: Workspace, att: dict[str, Any],
+                   cands: dict[str, float]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Add the branch-and-bound candidate for max ||dg/dq|| over ``ws`` (when switched on)
+    to ``cands``; returns (attained, possibly from its witness, and details)."""
+    opt = ctx.options
+    if not opt.branch_and_bound:
+        return att, {}
+    res = prove_hessian_norm(ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                             max_boxes=opt.bnb_max_boxes, seed=opt.seed)
+    ctx.progress("dg/dq branch and bound")
+    cands["branch_and_bound"] = float(res.upper)
+    return _merge_attained(att, res, +1, ws), {"branch_and_bound": _bnb_details(res,
+                                                                                 res.upper)}
+
+
 class BetaBound(Bound):
     """beta of eq. 1.2: Theorem 3.2 (b of Lemma 3.5) for class BGJ robots."""
 
@@ -910,15 +1054,16 @@ class BetaBound(Bound):
                          "attained_over": "W (prismatic joints within limits)"})
         att = _dg_attained(ctx, ctx.ws_bgj, "beta")
         cands = {"lemma_3_5": b, **_dg_proven(ctx, ctx.ws_bgj)}
-        best_name, best = min(cands.items(), key=lambda kv: kv[1])
-        if best < att["attained"] - 1e-9 * max(1.0, att["attained"]):
-            raise ModelError(f"beta: proven bound {best} below attained {att['attained']}")
+        att, extra = _dg_candidates(ctx, ctx.ws_bgj, att, cands)
+        best_name, best = _pick(cands, +1, att["attained"], "beta")
         return BoundResult(
             "beta", best, att["attained"], att["witness"],
-            f"proven: smallest of b of Lemma 3.5 / Theorem 3.2 (eq. 3.17-3.21) and the "
-            f"expansion bounds (here {best_name.replace('_', ' ')}); attained = max ||dg/dq|| "
-            "by multi-start IPOPT", True, formula=b, upper=best, gap=_gap(best, att["attained"]),
-            status=att["status"], details={"proven_candidates": cands, **info})
+            f"proven: smallest of b of Lemma 3.5 / Theorem 3.2 (eq. 3.17-3.21), the "
+            f"expansion bounds and the branch and bound (here {best_name.replace('_', ' ')}: "
+            f"{CANDIDATE_METHODS[best_name]}); attained = max ||dg/dq|| by multi-start IPOPT",
+            True, formula=b, upper=best, gap=_gap(best, att["attained"]),
+            status=att["status"],
+            details={**_candidate_details(cands, best_name), **extra, **info})
 
 
 class C4Bound(Bound):
@@ -931,14 +1076,14 @@ class C4Bound(Bound):
         formula, info = theorem33_c4(ctx.robot, ws)
         att = _dg_attained(ctx, ws, "c4")
         cands = {"theorem_3_3": formula, **_dg_proven(ctx, ws)}
-        best_name, best = min(cands.items(), key=lambda kv: kv[1])
-        if best < att["attained"] - 1e-9 * max(1.0, att["attained"]):
-            raise ModelError(f"c4: proven bound {best} below attained {att['attained']}")
+        att, extra = _dg_candidates(ctx, ws, att, cands)
+        best_name, best = _pick(cands, +1, att["attained"], "c4")
         lim = ", ".join(f"{k} in [{v[0]:g}, {v[1]:g}] m" for k, v in ws.limits_dict().items())
         return BoundResult(
             "c4", best, att["attained"], att["witness"],
             f"local (valid only for {lim}): smallest of c4 of Theorem 3.3 (eq. 3.42-3.44) and "
-            f"the expansion bounds (here {best_name.replace('_', ' ')}); attained by "
-            "multi-start IPOPT", True, formula=formula, upper=best,
-            gap=_gap(best, att["attained"]), status=att["status"], scope="local",
-            limits=ws.limits_dict(), details={"proven_candidates": cands, **info})
+            f"the expansion and branch-and-bound bounds (here {best_name.replace('_', ' ')}: "
+            f"{CANDIDATE_METHODS[best_name]}); attained by multi-start IPOPT", True,
+            formula=formula, upper=best, gap=_gap(best, att["attained"]),
+            status=att["status"], scope="local", limits=ws.limits_dict(),
+            details={**_candidate_details(cands, best_name), **extra, **info})

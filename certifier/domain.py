@@ -16,14 +16,16 @@ the procedure of section 5.5:
   actuated coordinates, edges and corners included, with every assembly branch reaching
   into D'. The local optimum is only ``attained`` (a lower bound); the proven ``upper``
   comes from branch and bound with interval enclosures of psi_q' over boxes that the
-  interval enclosure of phi does not exclude (:func:`certifier.globalopt.global_max`
-  with :func:`certifier.interval.inv_norm2_upper`), which covers the whole of D'.
+  interval enclosure of phi does not exclude (:func:`certifier.proven.prove_c1`), which
+  covers the whole of D'.
 * b_ij >= ||d[psi_q']_ij / dq'|| (eq. 5.18) and c2 = ||B|| (eq. 5.17), step 5.3.
   The mean-value argument of the proof of Lemma 5.2 (eq. 5.20) runs along segments
   from q'_* to points of the ball B_r'(q'_*), which leaves D' when q'_* is near its
   boundary; the b_ij used are therefore maxima over D' grown by r'_0 in every
   coordinate, where r'_0 = zeta1 / (c1 c2(D')) >= r' (so the ball always lies in the
-  grown box). c2 over D' itself, as the seed defines it, is reported next to it.
+  grown box). c2 over D' itself, as the seed defines it, is reported next to it. The
+  proven b_ij come from :func:`certifier.proven.prove_b` (each ||grad||^2 searched over
+  the coordinates it depends on, to relative gap :data:`B_REL_GAP`).
 * r' = zeta1 / (c1 c2) (eq. 5.16), zeta2 = (1 - zeta1) r' (eq. 5.22),
   r = zeta2 / c1 = zeta1 (1 - zeta1) / (c1^2 c2) (eq. 5.19), step 5.4.
 * T_i <= r / ||qdot||_max (eq. 5.23) or ||qdot||_max = r / T_i, and the smallest
@@ -53,6 +55,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from certifier.interval import norm2_upper_nonneg
 from certifier.manifold import (
     ManifoldSample,
     closest_point,
@@ -61,6 +64,7 @@ from certifier.manifold import (
     sample_manifold,
 )
 from certifier.multistart import MultiStartNLP, sample_box
+from certifier.proven import prove_b, prove_c1
 from robocert.errors import DomainRefusedError, TaskFileError
 from robocert.io import write_json
 
@@ -97,6 +101,8 @@ SEED_5_7: dict[str, Any] = {
 SINGULAR_RTOL = 1e-7
 #: A point counts as on the manifold when ||phi(q')|| <= this (m).
 FEASIBLE_TOL = 1e-8
+#: Relative gap of each squared b_ij in the branch and bound (b_ij then has about half).
+B_REL_GAP = 1e-4
 
 
 # ------------------------------------------------------------------------------ data
@@ -130,6 +136,8 @@ class DomainBound:
         proven: True when ``upper`` is a proven upper bound of the maximum.
         upper: proven upper bound (None when no proof was run or it failed).
         status: how the optimisations ended (solver statuses, branch-and-bound status).
+        gap: (value - attained) / attained (0 when both vanish).
+        method: the arguments behind ``attained`` and ``value``.
     """
 
     value: float
@@ -138,10 +146,19 @@ class DomainBound:
     proven: bool
     upper: float | None
     status: str
+    gap: float = 0.0
+    method: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {"value": self.value, "attained": self.attained, "witness": self.witness,
-                "proven": self.proven, "upper": self.upper, "status": self.status}
+                "proven": self.proven, "upper": self.upper, "status": self.status,
+                "gap": self.gap, "method": self.method}
+
+
+def _rel_gap(value: float, attained: float) -> float:
+    if attained == 0.0:
+        return 0.0 if value == 0.0 else math.inf
+    return (value - attained) / abs(attained)
 
 
 def _file_units(q: np.ndarray, revolute: np.ndarray) -> np.ndarray:
@@ -451,33 +468,19 @@ def c1_attained(robot: Any, box: Box, sample: ManifoldSample, n_starts: int,
     return att, wit, f"IPOPT {res.status_summary()}"
 
 
-def _c1_proof(robot: Any, box: Box, rel_gap: float, seed: int) -> tuple[Any, str]:
-    from certifier.globalopt import global_max
-    from certifier.interval import IntervalFunction, inv_norm2_upper
-
-    jac_itv = IntervalFunction(robot.sym.psi_jac)
-
-    def upper_bound(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        jl, jh = jac_itv.enclose_dense(lo, hi)
-        return inv_norm2_upper(jl, jh)
-
-    def evaluate(q: np.ndarray) -> float:
-        return float(inverse_norms(robot, q[None, :])[0])
-
-    res = global_max(None, (box.lower, box.upper), constraints=robot.sym.phi,
-                     upper_bound=upper_bound, evaluate=evaluate, rel_gap=rel_gap,
-                     max_boxes=400_000, seed=seed, n_starts=2, feas_tol=FEASIBLE_TOL)
-    return res, (f"branch and bound {res.status} after {res.boxes_processed} boxes "
-                 f"(gap {100 * res.gap:.2f}%)")
-
-
 def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainBound:
     box = spec.box
     att, wit, status = c1_attained(robot, box, sample, spec.n_starts, spec.seed)
     _singular_check(robot, wit, 1.0 / att, "minimum of sigma_min over the manifold")
+    ipopt = ("attained: multi-start IPOPT on min ||psi_q' x||^2, ||x|| = 1, phi = 0 from the "
+             "covering of the manifold")
     if not spec.prove:
-        return DomainBound(att, att, wit, False, None, status + "; no proof run (prove = false)")
-    res, proof_status = _c1_proof(robot, box, spec.rel_gap, spec.seed)
+        return DomainBound(att, att, wit, False, None, status + "; no proof run (prove = false)",
+                           0.0, ipopt + "; not proven")
+    res = prove_c1(robot, (box.lower, box.upper), rel_gap=spec.rel_gap, seed=spec.seed,
+                   feas_tol=FEASIBLE_TOL)
+    proof_status = (f"branch and bound {res.status} after {res.boxes_processed} boxes "
+                    f"(gap {100 * res.gap:.2f}%)")
     if res.witness is not None and res.attained > att:
         att, wit = res.attained, res.witness
     upper = res.upper
@@ -486,7 +489,9 @@ def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainB
         proof_status += " (no finite bound: c1 not proven)"
     value = float(upper) if proven else att
     return DomainBound(value, att, wit, proven, float(upper) if proven else None,
-                 f"{status}; {proof_status}")
+                       f"{status}; {proof_status}", _rel_gap(value, att),
+                       f"{ipopt} (or the branch-and-bound witness when larger); upper: "
+                       f"certifier.proven.prove_c1 ({res.method})")
 
 
 # ------------------------------------------------------------------------------ b_ij
@@ -521,39 +526,37 @@ def _b_matrix(robot: Any, funcs: dict[tuple[int, int], ca.Function], box: Box,
               spec: DomainSpec) -> tuple[np.ndarray, np.ndarray, bool, str]:
     """(B used, B attained, proven, status) over ``box`` (eq. 5.18)."""
     nf = robot.n_full
+    if spec.prove:
+        bm = prove_b(robot, (box.lower, box.upper), rel_gap=B_REL_GAP, seed=spec.seed)
+        searched = set(bm.entry_status)
+        proven = bool(np.isfinite(bm.upper).all() and searched == set(funcs)
+                      and searched == set(bm.witness))
+        kinds = sorted(set(bm.entry_status.values()))
+        status = (f"{len(funcs)} non-constant entries of psi_q'; certifier.proven.prove_b "
+                  "branch and bound: " + ", ".join(kinds))
+        return bm.upper.copy(), bm.attained.copy(), proven, status
     b_up = np.zeros((nf, nf))
     b_att = np.zeros((nf, nf))
-    proven = spec.prove
     statuses = []
     for (i, j), f in funcs.items():
-        if spec.prove:
-            from certifier.globalopt import global_max
-
-            res = global_max(f, (box.lower, box.upper), rel_gap=1e-4, seed=spec.seed,
-                             n_starts=4, max_boxes=100_000)
-            b_att[i, j] = math.sqrt(max(res.attained, 0.0))
-            ok = bool(np.isfinite(res.upper))
-            proven = proven and ok
-            b_up[i, j] = float(np.nextafter(math.sqrt(res.upper), np.inf)) if ok else b_att[i, j]
-            statuses.append(res.status)
-        else:
-            b_att[i, j], st = _entry_local(f, box, spec.n_starts, spec.seed)
-            b_up[i, j] = b_att[i, j]
-            statuses.append(st)
+        b_att[i, j], st = _entry_local(f, box, spec.n_starts, spec.seed)
+        b_up[i, j] = b_att[i, j]
+        statuses.append(st)
     kinds = sorted(set(statuses))
-    status = (f"{len(funcs)} non-constant entries of psi_q'; "
-              + ("branch and bound: " if spec.prove else "IPOPT: ") + ", ".join(kinds))
-    return b_up, b_att, proven, status
+    status = f"{len(funcs)} non-constant entries of psi_q'; IPOPT: " + ", ".join(kinds)
+    return b_up, b_att, False, status
 
 
 def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str) -> DomainBound:
     att = float(np.linalg.norm(b_att, 2))
     if proven:
-        from certifier.interval import norm2_upper_nonneg
-
-        upper = float(norm2_upper_nonneg(b[None, :, :])[0])
-        return DomainBound(upper, att, None, True, upper, status)
-    return DomainBound(float(np.linalg.norm(b, 2)), att, None, False, None, status)
+        upper = max(float(norm2_upper_nonneg(b[None, :, :])[0]), att)
+        return DomainBound(upper, att, None, True, upper, status, _rel_gap(upper, att),
+                           "||B|| (Lemma 2.4, norm2_upper_nonneg) of the b_ij proven by "
+                           "certifier.proven.prove_b; attained: ||B|| of the b_ij reached")
+    value = float(np.linalg.norm(b, 2))
+    return DomainBound(value, att, None, False, None, status, _rel_gap(value, att),
+                       "||B|| of the b_ij reached by multi-start IPOPT; not proven")
 
 
 # ------------------------------------------------------------------------ certificate

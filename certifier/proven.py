@@ -13,8 +13,8 @@ Quantities, all over a box of joint coordinates (rad for revolute joints, m for 
   Gunawardana thesis), and :func:`prove_gamma`: gamma = ||P_bar|| (Theorem 2.1, eq. 2.26 and
   2.28) from them;
 * :func:`prove_hessian_norm`: beta >= max ||dg/dq(q)||_2 (eq. 1.2 and 3.9);
-* :func:`prove_inertia_eigs`: sigma1 <= min lambda_min(D(q)), sigma2 >= max lambda_max(D(q))
-  (eq. 1.2);
+* :func:`prove_inertia_eigs`: sigma1 <= min lambda_min(D(q)) (a :class:`ProvenMin`, field
+  ``lower``), sigma2 >= max lambda_max(D(q)) (eq. 1.2);
 * :func:`prove_c1`: c1 >= max ||psi_q'(q')^{-1}||_2 over the part of a box D' where
   phi(q') = 0 (Definition 5.1), and :func:`prove_b`: b_ij >= max ||d[psi_q']_ij / dq'|| and
   c2 >= ||B|| (eq. 5.17-5.18).
@@ -66,6 +66,7 @@ from robocert.errors import CertificateError, IntervalError
 
 __all__ = [
     "ProvenResult",
+    "ProvenMin",
     "ChristoffelMaxima",
     "GammaResult",
     "InertiaEigs",
@@ -151,17 +152,44 @@ class GammaResult(GlobalMaxResult):
 
 
 @dataclass(frozen=True)
+class ProvenMin:
+    """A proven minimum: ``lower <= min f <= attained``.
+
+    Attributes:
+        lower: proven lower bound: every point of the box has f >= lower.
+        attained: the smallest value of f evaluated, at ``witness`` (full coordinates).
+        witness: where ``attained`` was evaluated.
+        gap: (attained - lower) / max(|attained|, 1e-300), non-negative.
+        boxes_processed, time_s, status, method: as :class:`GlobalMaxResult`.
+        variables: indices (0-based) of the coordinates the search spanned.
+        quantity: what was bounded, e.g. ``"min lambda_min(D)"``.
+    """
+
+    lower: float
+    attained: float
+    witness: np.ndarray | None
+    gap: float
+    boxes_processed: int
+    time_s: float
+    status: str
+    method: str
+    variables: tuple[int, ...] = ()
+    quantity: str = ""
+
+
+@dataclass(frozen=True)
 class InertiaEigs:
     """sigma1 and sigma2 of eq. 1.2 over a box.
 
     Attributes:
-        sigma1: global_min convention: ``sigma1.upper`` is the PROVEN LOWER bound of
-            min lambda_min(D(q)) and ``sigma1.attained`` the smallest lambda_min reached
-            (``upper <= attained``), kg m^2 (kg for prismatic rows).
-        sigma2: ``sigma2.upper`` is the proven upper bound of max lambda_max(D(q)).
+        sigma1: ``sigma1.lower`` is the proven lower bound of min lambda_min(D(q)) and
+            ``sigma1.attained`` the smallest lambda_min reached (``lower <= attained``),
+            kg m^2 (kg for prismatic rows).
+        sigma2: ``sigma2.upper`` is the proven upper bound of max lambda_max(D(q)) and
+            ``sigma2.attained`` the largest lambda_max reached.
     """
 
-    sigma1: ProvenResult
+    sigma1: ProvenMin
     sigma2: ProvenResult
 
 
@@ -617,11 +645,11 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     fill = _fill_point(lo, hi)
     method = ("branch and bound over the joints the reduced D depends on; sym_eig_bounds of "
               "the centred enclosure of D per box")
-    s1 = ProvenResult(attained=r1.attained, upper=min(r1.upper, r1.attained),
-                      witness=_embed(r1.witness, variables, fill), gap=r1.gap,
-                      boxes_processed=r1.boxes_processed, time_s=r1.time_s, status=r1.status,
-                      method=method, variables=tuple(variables),
-                      quantity="min lambda_min(D) (upper = proven LOWER bound)")
+    # global_min returns its proven lower bound in the field ``upper``
+    s1 = ProvenMin(lower=min(r1.upper, r1.attained), attained=r1.attained,
+                   witness=_embed(r1.witness, variables, fill), gap=r1.gap,
+                   boxes_processed=r1.boxes_processed, time_s=r1.time_s, status=r1.status,
+                   method=method, variables=tuple(variables), quantity="min lambda_min(D)")
     s2 = _rebrand(r2, _embed(r2.witness, variables, fill), variables, "max lambda_max(D)",
                   method)
     return InertiaEigs(sigma1=s1, sigma2=s2)

@@ -14,7 +14,14 @@ bounds (:mod:`certifier.bounds`) and writes into ``out``:
 Settings, all optional, from the task's ``[certify]`` section: ``starts`` (IPOPT starts per
 problem, 12), ``seed`` (0), ``samples`` (4000), ``verify_samples`` (20000),
 ``sigma_margin`` (0.02), ``grid_points`` (100000), ``christoffel_starts`` (2),
-``c_threshold`` (1000: the number a class witness must exceed), ``plots`` (true).
+``c_threshold`` (1000: the number a class witness must exceed), ``plots`` (true), and the
+interval branch and bound (:mod:`certifier.proven`) that adds a proven candidate to each
+bound: ``branch_and_bound`` (true), ``bnb_rel_gap`` (0.01, in (0, 1)), ``bnb_max_boxes``
+(50000: box budget of the searches for beta or c4, sigma1 and sigma2),
+``bnb_christoffel_boxes`` (10000: budget per Christoffel symbol, one pass) and
+``bnb_processes`` (2). The defaults keep the full PUMA 560 certificate near 40 s on two
+cores; every bound states which argument gave its value and the gap to the attained
+extreme.
 Naming: for a robot outside class BD, sigma1, sigma2 and gamma carry no value (no uniform
 bound, Theorem 2.2) and the local bounds c1, c2, c3 of eq. 1.4 are given; outside class
 BGJ, beta carries no value and c4 (Theorem 3.3) is given, all valid only inside the
@@ -49,7 +56,8 @@ from robocert.tasks import Task
 __all__ = ["run", "read_options", "certify_robot", "CERTIFY_KEYS"]
 
 CERTIFY_KEYS = ("starts", "seed", "samples", "verify_samples", "sigma_margin", "grid_points",
-                "christoffel_starts", "c_threshold", "plots")
+                "christoffel_starts", "c_threshold", "plots", "branch_and_bound",
+                "bnb_rel_gap", "bnb_max_boxes", "bnb_christoffel_boxes", "bnb_processes")
 
 
 def read_options(task: Task) -> tuple[BoundOptions, float, bool]:
@@ -63,12 +71,19 @@ def read_options(task: Task) -> tuple[BoundOptions, float, bool]:
     margin = r.number("sigma_margin", 0.02, positive=True)
     if margin >= 0.5:
         raise r.fail("sigma_margin", f"must be < 0.5, got {margin}")
+    bnb_gap = r.number("bnb_rel_gap", 0.01, positive=True)
+    if bnb_gap >= 1.0:
+        raise r.fail("bnb_rel_gap", f"must be < 1 (a relative gap), got {bnb_gap}")
     opts = BoundOptions(
         starts=r.integer("starts", 12, minimum=1), seed=r.integer("seed", 0, minimum=0),
         samples=r.integer("samples", 4000, minimum=10),
         verify_samples=r.integer("verify_samples", 20000, minimum=100),
         sigma_margin=margin, grid_points=r.integer("grid_points", 100_000, minimum=100),
-        christoffel_starts=r.integer("christoffel_starts", 2, minimum=1))
+        christoffel_starts=r.integer("christoffel_starts", 2, minimum=1),
+        branch_and_bound=r.boolean("branch_and_bound", True), bnb_rel_gap=bnb_gap,
+        bnb_max_boxes=r.integer("bnb_max_boxes", 50_000, minimum=1),
+        bnb_christoffel_boxes=r.integer("bnb_christoffel_boxes", 10_000, minimum=1),
+        bnb_processes=r.integer("bnb_processes", 2, minimum=1))
     return opts, r.number("c_threshold", 1000.0, positive=True), r.boolean("plots", True)
 
 
@@ -85,6 +100,8 @@ def certify_robot(robot: SerialRobot, options: BoundOptions | None = None,
     options = options or BoundOptions()
     classes = classify(robot, c_threshold=c_threshold, seed=options.seed)
     total = 4 * options.starts + 1 + (0 if classes.bgj else options.starts) + 3
+    if options.branch_and_bound:
+        total += 3 + (0 if classes.bgj else 1)
     results: dict[str, BoundResult] = {}
     with Progress(total, "certify", force=show_progress) as bar:
         ctx = BoundContext(robot, classes, options, progress=lambda note: bar.update(1, note))
@@ -123,7 +140,10 @@ def certify_robot(robot: SerialRobot, options: BoundOptions | None = None,
                      "samples": options.samples, "verify_samples": options.verify_samples,
                      "sigma_margin": options.sigma_margin, "grid_points": options.grid_points,
                      "christoffel_starts": options.christoffel_starts,
-                     "c_threshold": c_threshold},
+                     "c_threshold": c_threshold,
+                     "branch_and_bound": options.branch_and_bound,
+                     "bnb_rel_gap": options.bnb_rel_gap, "bnb_max_boxes": options.bnb_max_boxes,
+                     "bnb_christoffel_boxes": options.bnb_christoffel_boxes},
     }
     return cert, results
 
@@ -282,10 +302,22 @@ def _report(cert: dict[str, Any], results: dict[str, BoundResult], plots: dict[s
                             if "witness_qdot" in b.get("details", {}) else "") + ".")
         if b.get("limits"):
             lines.append(f"  Valid only inside the prismatic limits {b['limits']} (m).")
-        cands = b.get("details", {}).get("proven_candidates")
+        det = b.get("details", {})
+        cands = det.get("proven_candidates")
         if cands:
             lines.append("  Proven candidates: " + ", ".join(f"{k} = {v:.6g}"
                                                            for k, v in cands.items()) + ".")
+        if det.get("value_from"):
+            gap = b.get("gap")
+            lines.append(f"  Value from **{det['value_from']}** "
+                         f"({det['candidate_methods'][det['value_from']]})"
+                         + (f", {100 * gap:.3g} % from the attained extreme" if gap is not None
+                            else "") + ".")
+        bnb = det.get("branch_and_bound")
+        if bnb:
+            lines.append(f"  Branch and bound: bound {bnb['bound']:.6g}, attained "
+                         f"{bnb['attained']:.6g}, its own gap {100 * bnb['gap']:.3g} %, status "
+                         f"{bnb['status']}, {bnb['boxes_processed']} boxes.")
         if "gamma_from_christoffel_maxima" in b.get("details", {}):
             d = b["details"]
             lines.append(f"  Theorem 2.1 with the Christoffel maxima found by IPOPT "
@@ -322,6 +354,11 @@ def _report(cert: dict[str, Any], results: dict[str, BoundResult], plots: dict[s
               "* Lipschitz grid: the same coefficients bound every partial derivative; the "
               "extreme over a cell-centred grid plus the Lipschitz margin bounds the extreme "
               "over the whole workspace.",
+              "* Branch and bound (when `branch_and_bound` is on): interval enclosures of "
+              "dg/dq, D and each Christoffel symbol over the boxes of the workspace that the "
+              "search did not discard give a further proven candidate per bound; it stops at "
+              "a relative gap or a box budget (still proven, then looser). Each bound's value "
+              "is the tightest proven candidate; the line 'Value from' names it.",
               "* attained: seeded multi-start IPOPT (CasADi) started at the best points of a "
               "seeded random sample; failed starts are discarded and counted in the status.",
               f"* A value marked NOT proven (if any) is an attained extreme moved by "

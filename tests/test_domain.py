@@ -92,6 +92,11 @@ def test_c1_bounds_every_sampled_point_and_is_attained(cert: DomainCertificate) 
     # the seed's c1 = 5.7 is the value near the middle of the circle, not the maximum
     assert cert.centre["inv_norm"] == pytest.approx(5.70, abs=0.01)
     assert cert.c1.attained == pytest.approx(8.0787, abs=1e-4)
+    # proven by certifier.proven.prove_c1 at the spec's rel_gap (0.2%): 8.0850
+    assert cert.c1.value == pytest.approx(8.0850, abs=2e-3)
+    assert cert.c1.gap == pytest.approx((cert.c1.value - cert.c1.attained) / cert.c1.attained,
+                                        rel=1e-12)
+    assert 0.0 <= cert.c1.gap <= 0.002 and "prove_c1" in cert.c1.method
 
 
 def test_b_ij_bound_every_sampled_derivative(cert: DomainCertificate) -> None:
@@ -112,6 +117,13 @@ def test_b_ij_bound_every_sampled_derivative(cert: DomainCertificate) -> None:
     assert np.all(b_sampled <= cert.B + 1e-8)
     assert np.allclose(b_sampled, cert.B_attained, atol=5e-3)
     assert np.linalg.norm(b_sampled, 2) <= cert.c2.value
+    for c2 in (cert.c2, cert.c2_domain):
+        assert c2.proven and c2.upper == c2.value and "prove_b" in c2.method
+        assert 0.0 <= c2.gap == pytest.approx((c2.value - c2.attained) / c2.attained, rel=1e-12)
+        assert c2.gap <= 1e-3
+    # c2 over D' (eq. 5.17-5.18) and over D' grown by r'_0 (the value used)
+    assert cert.c2_domain.value == pytest.approx(1.2166, abs=1e-3)
+    assert cert.c2.value == pytest.approx(1.2439, abs=1e-3)
     # row 1 agrees with the seed's printed B (0.39, 0.39, 0.43, 0.43) over D'
     assert np.allclose(cert.B_domain[0], [0.3925, 0.3925, 0.4311, 0.4311], atol=1e-3)
     assert np.all(cert.B_domain[2:] == 0.0)
@@ -364,7 +376,9 @@ def test_cli_certify_writes_certificate_report_and_png(tmp_path: Path,
                 "Ti_max", "f_i_min", "e", "m"):
         assert key in data
     assert set(data["domain"]) >= {"lower", "upper"}
-    assert set(data["c1"]) >= {"value", "attained", "witness", "proven"}
+    assert set(data["c1"]) >= {"value", "attained", "witness", "proven", "upper", "status",
+                               "gap", "method"}
+    assert {"gap", "method", "upper"} <= set(data["c2"])
     assert set(data["c2"]) >= {"value", "B", "proven"}
     assert data["c1"]["value"] == pytest.approx(cert.c1.value, rel=1e-12)
     assert data["m"] == cert.m

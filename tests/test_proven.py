@@ -176,7 +176,7 @@ def test_serial_bounds_against_dense_sampling(name):
     eig = prove_inertia_eigs(robot, rel_gap=1e-3)
     lam = _eig_many(robot.sym.D, n)
     vals, best = _dense(lambda p: lam(p)[:, 0], lo, hi, m, sense=-1)
-    assert sample_violations(eig.sigma1.upper, eig.sigma1.attained, vals, best,
+    assert sample_violations(eig.sigma1.lower, eig.sigma1.attained, vals, best,
                              sense=-1) == []
     vals, best = _dense(lambda p: lam(p)[:, -1], lo, hi, m)
     assert sample_violations(eig.sigma2.upper, eig.sigma2.attained, vals, best) == []

@@ -64,7 +64,11 @@ def test_rr_gamma_closed_form():
     k = 0.25 * 0.7 * 3.0
     assert np.sqrt(2 + np.sqrt(2)) == pytest.approx(1.8478, abs=1e-4)
     assert res["gamma"].value == pytest.approx(np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
-    assert res["gamma"].proven and res["gamma"].formula == res["gamma"].value
+    # the branch and bound meets the closed form inside the rounding margin of the expansion
+    assert res["gamma"].proven and res["gamma"].value <= res["gamma"].formula
+    assert res["gamma"].formula == pytest.approx(np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
+    assert res["gamma"].details["proven_candidates"]["branch_and_bound"] == pytest.approx(
+        np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
     # Christoffel bounds: c_bar = m2 a1 lc2 exactly where the symbol is +-k sin q2.
     exp = expand(robot, "christoffel", 2, robot.lower, robot.upper)
     cbar = christoffel_sound_bounds(exp, 2)
@@ -203,14 +207,20 @@ def test_wrong_bound_is_caught(name):
 
 
 def test_puma_sigma_beta_sound_by_sampling():
-    robot, cl, ctx, res = bounds_of("puma560", BoundOptions(starts=3, samples=500))
+    # a small branch-and-bound budget: its sigma1 (a proven 0.12-0.17, above the Lipschitz
+    # grid's 0.053) still wins and is checked by the dense sample with the others
+    robot, cl, ctx, res = bounds_of("puma560", BoundOptions(
+        starts=3, samples=500, bnb_max_boxes=4000, bnb_christoffel_boxes=200))
     rng = np.random.default_rng(7)
     q = rng.uniform(-np.pi, np.pi, (10000, 6))
     qd = rng.standard_normal((10000, 6))
-    assert violations(robot, {k: res[k] for k in ("sigma1", "sigma2", "beta")}, q, qd) == []
+    assert violations(robot, {k: res[k] for k in ("sigma1", "sigma2", "gamma", "beta")},
+                      q, qd) == []
     assert res["beta"].formula == pytest.approx(48.017, abs=1e-3)
     assert res["beta"].attained <= res["beta"].value <= res["beta"].formula
-    assert res["sigma1"].proven and 0 < res["sigma1"].value <= res["sigma1"].attained
+    assert res["sigma1"].proven and 0.1 < res["sigma1"].value <= res["sigma1"].attained
+    assert res["sigma1"].details["value_from"] == "branch_and_bound"
+    assert res["gamma"].attained <= res["gamma"].value <= res["gamma"].formula
     # sigma1 is minimised: its proven end is a lower bound; the maximised ones have upper
     assert res["sigma1"].upper is None and res["sigma1"].lower == res["sigma1"].value
     assert res["sigma1"].lower <= float(np.linalg.eigvalsh(robot.D(q[0]))[0])
@@ -224,8 +234,8 @@ def test_puma_sigma_beta_sound_by_sampling():
 def test_not_proven_sigma1_is_labelled_and_checked():
     """A coarse Lipschitz grid proves nothing for the PUMA: the fallback is labelled."""
     robot = load_robot(ROBOTS / "puma560.toml")
-    ctx = BoundContext(robot, classify(robot), BoundOptions(starts=3, samples=500,
-                                                            grid_points=2000))
+    ctx = BoundContext(robot, classify(robot), BoundOptions(
+        starts=3, samples=500, grid_points=2000, branch_and_bound=False))
     res = Sigma1Bound().compute(ctx)
     assert not res.proven and res.method.startswith("NOT PROVEN")
     assert res.value == pytest.approx(0.98 * res.attained)

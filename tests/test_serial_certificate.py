@@ -65,18 +65,66 @@ def test_rp_outside_classes_certificate(tmp_path):
 
 
 def test_puma_certificate(tmp_path):
+    """Default branch and bound: every bound takes the tightest proven candidate.
+
+    Numbers for the PUMA 560 file: the entry-wise expansion proves beta = 47.138, the
+    branch and bound 47.55 (budget 50000 boxes, gap 1%), the closed form of Lemma 3.5
+    48.017; the branch and bound lifts the proven sigma1 from 0.053 (Lipschitz grid) to
+    0.166 (the attained minimum is 0.1796); gamma: 2.601 by the expansion, 2.591 by one
+    budget-limited pass over the Christoffel symbols.
+    """
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false")
     cert = run(task.robot(), task, tmp_path / "puma")
     b = cert["bounds"]
     assert b["beta"]["formula"] == pytest.approx(48.017, abs=1e-3)
     # The true maximum of ||dg/dq|| lies below the closed form and the asserted value.
-    assert 46.5 < b["beta"]["attained"] <= b["beta"]["value"] <= b["beta"]["formula"]
-    for name in ("sigma1", "sigma2", "gamma"):
-        assert b[name]["scope"] == "global"
-    assert b["sigma2"]["proven"] and b["gamma"]["proven"]
-    assert b["sigma1"]["value"] <= b["sigma1"]["attained"]
-    assert b["gamma"]["attained"] <= b["gamma"]["value"]
+    assert 47.09 < b["beta"]["attained"] <= b["beta"]["value"] <= 47.139 < b["beta"]["formula"]
+    for name in ("sigma1", "sigma2", "gamma", "beta"):
+        bound = b[name]
+        assert bound["scope"] == "global" and bound["proven"]
+        det = bound["details"]
+        cands = det["proven_candidates"]
+        assert "branch_and_bound" in cands and set(det["candidate_methods"]) == set(cands)
+        bnb = det["branch_and_bound"]
+        assert bnb["status"] in ("converged", "budget") and bnb["bound"] == \
+            cands["branch_and_bound"]
+        sense = -1 if name == "sigma1" else 1
+        assert bound["value"] == (max if sense < 0 else min)(cands.values())
+        assert cands[det["value_from"]] == bound["value"]
+        assert sense * (bound["value"] - bound["attained"]) >= 0
+        assert bound["gap"] == pytest.approx(
+            abs(bound["value"] - bound["attained"]) / abs(bound["attained"]), rel=1e-12)
+        assert det["value_from"].replace("_", " ") in bound["method"]
+    assert b["beta"]["details"]["value_from"] == "lemma_2_4_entrywise"
+    assert 47.138 < b["beta"]["details"]["proven_candidates"]["branch_and_bound"] < 47.7
+    s1 = b["sigma1"]
+    assert s1["details"]["value_from"] == "branch_and_bound" and s1["lower"] == s1["value"]
+    assert 0.16 <= s1["value"] <= s1["attained"] < 0.1797
+    assert s1["details"]["proven_candidates"]["lipschitz_grid"] < 0.06
+    assert b["sigma2"]["details"]["value_from"] == "lipschitz_grid"
+    assert b["sigma2"]["attained"] <= b["sigma2"]["value"] <= 7.8392
+    g = b["gamma"]
+    assert g["details"]["value_from"] == "branch_and_bound"
+    assert g["attained"] <= g["value"] <= g["formula"] == pytest.approx(2.6013, abs=1e-4)
+    assert cert["settings"]["branch_and_bound"] is True
+    report = (tmp_path / "puma" / "report.md").read_text()
+    assert "Value from **branch_and_bound**" in report
+    assert "Value from **lemma_2_4_entrywise**" in report
+
+
+def test_puma_certificate_without_branch_and_bound(tmp_path):
+    task = task_file(tmp_path, "puma560.toml",
+                     "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false\n"
+                     "branch_and_bound = false")
+    b = run(task.robot(), task, tmp_path / "puma")["bounds"]
+    for name in ("sigma1", "sigma2", "gamma", "beta"):
+        assert "branch_and_bound" not in b[name]["details"]["proven_candidates"]
+        assert "branch_and_bound" not in b[name]["details"]
+    # without it the proven sigma1 is the Lipschitz grid's 0.053
+    assert b["sigma1"]["details"]["value_from"] == "lipschitz_grid"
+    assert b["sigma1"]["value"] == pytest.approx(0.05304, abs=1e-5)
+    assert b["gamma"]["value"] == b["gamma"]["formula"]
 
 
 def test_bad_certify_settings(tmp_path):
@@ -89,6 +137,17 @@ def test_bad_certify_settings(tmp_path):
     task = task_file(tmp_path, "rr.toml", "sigma_margin = 0.7")
     with pytest.raises(TaskFileError, match=r"field 'sigma_margin': must be < 0.5"):
         run(task.robot(), task, tmp_path / "o")
+    for body, msg in (("branch_and_bound = 1", r"field 'branch_and_bound': expected true or "
+                                               r"false"),
+                      ("bnb_rel_gap = 0.0", r"field 'bnb_rel_gap': must be > 0"),
+                      ("bnb_rel_gap = 1.5", r"field 'bnb_rel_gap': must be < 1 \(a relative"),
+                      ("bnb_max_boxes = 0", r"field 'bnb_max_boxes': must be >= 1"),
+                      ("bnb_christoffel_boxes = 2.5",
+                       r"field 'bnb_christoffel_boxes': expected an integer"),
+                      ("bnb_processes = 0", r"field 'bnb_processes': must be >= 1")):
+        task = task_file(tmp_path, "rr.toml", body)
+        with pytest.raises(TaskFileError, match=r"\[certify\]: " + msg):
+            run(task.robot(), task, tmp_path / "o")
 
 
 def test_cli_certify(tmp_path, capsys):
