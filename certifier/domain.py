@@ -67,6 +67,7 @@ from certifier.multistart import MultiStartNLP, sample_box
 from certifier.proven import prove_b, prove_c1
 from robocert.errors import DomainRefusedError, TaskFileError
 from robocert.io import write_json
+from robocert.provenance import source_block
 
 __all__ = [
     "Box",
@@ -815,7 +816,7 @@ def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSp
     stage_dir = Path(stage_dir)
     sample = sample_manifold(robot, spec.lower, spec.upper, n_grid=max(spec.n_grid, 61))
     png = plot_manifold(robot, cert, sample, stage_dir / "domain_manifold.png")
-    data = {"task": task.source, **cert.to_dict()}
+    data = {"task": task.source, **cert.to_dict(), "source": source_block(task)}
     write_json(stage_dir / "certificate.json", data)
     (stage_dir / "report.md").write_text(
         f"# Certificate: {cert.robot}\n\nTask: {task.source}\n\n"

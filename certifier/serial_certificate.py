@@ -51,6 +51,7 @@ from certifier.classes import classify
 from dynamics.serial import SerialRobot
 from robocert.io import write_json
 from robocert.progress import Progress
+from robocert.provenance import source_block
 from robocert.tasks import Task
 
 __all__ = ["run", "read_options", "certify_robot", "CERTIFY_KEYS"]
@@ -396,6 +397,7 @@ def run(robot: SerialRobot, task: Task, out: Path) -> dict[str, Any]:
     hi = np.where(revolute, np.pi, np.where(np.isfinite(robot.upper), robot.upper, 1.0))
     plots = _plots(robot, results, out, lo, hi) if plots_on else {}
     cert["plots"] = plots
+    cert["source"] = source_block(task)
     write_json(out / "certificate.json", cert)
     (out / "report.md").write_text(_report(cert, results, plots))
     return cert

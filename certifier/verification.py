@@ -63,7 +63,7 @@ from dynamics.simulate import (
     simulate,
 )
 from robocert.errors import CertificateError, SimulationError, TaskFileError
-from robocert.io import read_json, write_json
+from robocert.io import append_report_section, read_json, write_json
 from robocert.provenance import check_source
 
 __all__ = ["SIMULATE_KEYS", "Specification", "Setup", "setup_from_task", "metrics",
@@ -645,10 +645,6 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     summary["plots"] = pngs
     summary["task"] = task.source
     write_json(stage_dir / "simulation.json", summary)
-    section = report_section(summary, pngs, setup.degrees)
-    old = (dest_dir / "report.md").read_text() if (dest_dir / "report.md").is_file() else ""
-    marker = "## Simulation"
-    if marker in old:
-        old = old[:old.index(marker)].rstrip() + "\n\n"
-    (stage_dir / "report.md").write_text((old or f"# Report: {task.name}\n\n") + section)
+    append_report_section(dest_dir, stage_dir, "## Simulation",
+                          report_section(summary, pngs, setup.degrees), task.name)
     return summary

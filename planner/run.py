@@ -47,10 +47,10 @@ from planner.paths import JointPath, circle, segment, via_points
 from planner.timing import Limits, actuated_links, limits_from_robot
 from planner.trajectory import Trajectory, sample_plan
 from robocert.errors import BranchSwitchError, CertificateError, TaskFileError
-from robocert.io import read_json, write_json
+from robocert.io import append_report_section, read_json, write_json
 from robocert.provenance import check_source, source_block
 
-__all__ = ["PLAN_KEYS", "run", "build_paths", "read_limits", "domain_and_rate",
+__all__ = ["PLAN_KEYS", "run", "report_section", "build_paths", "read_limits", "domain_and_rate",
            "certified_rate", "concatenate"]
 
 PLAN_KEYS = ("path", "center", "radius", "normal", "start_angle", "turns", "clockwise",
@@ -184,9 +184,7 @@ def domain_and_rate(robot: Any, task: Any, stage_dir: Path,
     else:
         from certifier import domain as cd
 
-        cert_obj = cd.certify_domain(robot, cd.DomainSpec.from_task(task, robot))
-        cert = {"task": task.source, **cert_obj.to_dict(), "source": source_block(task)}
-        write_json(Path(stage_dir) / "certificate.json", cert)
+        cert = cd.run(robot, task, Path(stage_dir))  # certificate.json, report.md, PNG
     if "r" not in cert or "domain" not in cert:
         raise TaskFileError(cert_path, "", "r", "not a domain certificate (no 'r' or 'domain')")
     dom = (np.asarray(cert["domain"]["lower"], dtype=float),
@@ -326,4 +324,34 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "plots": [p.name for p in pngs],
     }
     write_json(stage_dir / "plan.json", summary)
+    append_report_section(dest_dir, stage_dir, "## Plan", report_section(summary), task.name)
     return summary
+
+
+def report_section(summary: dict[str, Any]) -> str:
+    """The ``## Plan`` section of report.md, from the plan.json summary."""
+
+    def num(x: Any, fmt: str = ".4g") -> str:
+        return "n/a" if x is None else format(float(x), fmt)
+
+    torque = ", ".join(num(t) for t in summary["torque_max"])
+    limit = ", ".join(num(t) for t in summary["torque_limit"])
+    proven = {True: "proven", False: "NOT proven", None: "not from a certificate"}
+    margin = (f", with a speed margin of {100 * summary['speed_margin']:g} %"
+              if summary["speed_margin"] else "")
+    lines = [
+        f"## Plan: {summary['path']} ({summary['mode'].replace('_', ' ')})", "",
+        "| quantity | value |", "|---|---|",
+        f"| duration | {num(summary['duration'])} s (minimum time {num(summary['t_min'])} s) |",
+        f"| v_max on ‖qdot‖ (eq. 5.23) | {num(summary['v_max'])} rad/s from "
+        f"{summary['v_max_from']}, {proven[summary['v_max_proven']]}{margin} |",
+        f"| max ‖qdot‖ over continuous time | <= {num(summary['qdot_norm_max'])} rad/s (bound); "
+        f"{num(summary['qdot_norm_attained'])} rad/s sampled |",
+        f"| smallest margin to the box D' | {num(summary['domain_margin_min'])} rad "
+        f"({'proven' if summary['domain_margin_proven'] else 'estimated between samples'}) |",
+        f"| peak joint torques (sampled) | {torque} N m (limits {limit}) |",
+        f"| verified on {summary['n_dense_samples']} dense samples | "
+        f"{'yes' if summary['verified'] else 'NO'} |", "",
+    ]
+    lines += [f"![{name}]({name})" for name in summary["plots"]]
+    return "\n".join(lines) + "\n"

@@ -22,7 +22,8 @@ import numpy as np
 
 from robocert.errors import OutputError
 
-__all__ = ["output_dir", "check_output_dir", "write_json", "read_json", "to_jsonable"]
+__all__ = ["output_dir", "check_output_dir", "write_json", "read_json", "to_jsonable",
+           "append_report_section"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -64,6 +65,28 @@ def write_json(path: str | Path, obj: Any) -> Path:
 def read_json(path: str | Path) -> Any:
     with Path(path).open() as fh:
         return json.load(fh)
+
+
+def append_report_section(dest: str | Path, stage: str | Path, heading: str, section: str,
+                          title: str) -> Path:
+    """Write ``stage/report.md``: the current report cut at ``heading``, then ``section``.
+
+    The current report is ``stage/report.md`` when this stage already wrote one
+    (e.g. the plan certified its domain first), else ``dest/report.md``.
+
+    Stages run in the order of the data flow (certify, plan, simulate), so a
+    stage's section replaces its own earlier one and drops those of the stages
+    after it, which were computed from what it replaces.
+    """
+    old_path = Path(stage) / "report.md"
+    if not old_path.is_file():
+        old_path = Path(dest) / "report.md"
+    old = old_path.read_text() if old_path.is_file() else f"# Report: {title}\n\n"
+    if heading in old:
+        old = old[:old.index(heading)].rstrip() + "\n\n"
+    out = Path(stage) / "report.md"
+    out.write_text(old + section)
+    return out
 
 
 def _check_writable(dest: Path) -> list[Path]:

@@ -15,8 +15,7 @@ from typing import Any
 
 from dynamics.serial import SerialRobot
 from robocert.errors import ModelError
-from robocert.io import output_dir, write_json
-from robocert.provenance import source_block
+from robocert.io import output_dir
 from robocert.tasks import Task
 
 __all__ = ["certify", "plan", "simulate"]
@@ -25,25 +24,21 @@ __all__ = ["certify", "plan", "simulate"]
 def certify(task: Task, out: Path) -> dict[str, Any]:
     """Serial robots: classes and uniform bounds; closed chains: the domain certificate.
 
-    The certificate gains a ``source`` block (:mod:`robocert.provenance`) so that
-    later stages can check it belongs to their robot and settings.
+    The certificate carries a ``source`` block (:mod:`robocert.provenance`) so
+    that later stages can check it belongs to their robot and settings.
     """
     robot = task.robot()
     with output_dir(out) as stage:
         if isinstance(robot, SerialRobot):
             from certifier import serial_certificate
 
-            cert = serial_certificate.run(robot, task, stage)
-        elif hasattr(robot, "n_full"):
+            return serial_certificate.run(robot, task, stage)
+        if hasattr(robot, "n_full"):
             from certifier import domain
 
-            cert = domain.run(robot, task, stage)
-        else:
-            raise ModelError(f"{task.robot_path}: robocert certify handles serial and closed-chain "
-                             f"robots, not a {type(robot).__name__}")
-        cert["source"] = source_block(task)
-        write_json(stage / "certificate.json", cert)
-        return cert
+            return domain.run(robot, task, stage)
+        raise ModelError(f"{task.robot_path}: robocert certify handles serial and closed-chain "
+                         f"robots, not a {type(robot).__name__}")
 
 
 def plan(task: Task, out: Path) -> dict[str, Any]:

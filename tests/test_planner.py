@@ -159,6 +159,11 @@ def test_cli_pick_and_place(tmp_path):
     np.testing.assert_allclose(np.degrees(data["q"][0]), [-150.0, -160.0], atol=1e-9)
     np.testing.assert_allclose(np.degrees(data["q"][-1]), [-90.0, -100.0], atol=1e-9)
     assert np.linalg.norm(data["dq"], axis=1).max() <= summary["v_max"]
+    # report.md: the certificate's section, then the plan's with the same numbers
+    report = (tmp_path / "report.md").read_text()
+    assert report.index("## Domain of validity") < report.index("## Plan: joint")
+    assert f"| duration | {summary['duration']:.4g} s" in report
+    assert f"{summary['v_max']:.4g} rad/s from r * f_i, proven" in report
 
 
 def test_cli_straight_segment_between_working_modes(tmp_path, capsys):
