@@ -51,9 +51,11 @@ def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> No
           f"verified: {plan['verified']}")
     stages.simulate(task, circle)
     sim = read_json(circle / "simulation.json")
+    within = {True: "within the guarantee", False: "OUTSIDE the guarantee",
+              None: "not certified"}[sim.get("within_guarantee")]
     print(f"RPDR circle simulation: max tracking error {sim['max_tracking_error']:.2e} rad, "
           f"sigma error after the iterations <= {sim['max_sigma_error_after']:.1e} rad, "
-          f"verdict: {sim['verdict']}")
+          f"verdict: {sim['verdict']}, {within}")
     print(f"reports: {rr / 'report.md'}, {circle / 'report.md'}")
 
 
