@@ -129,7 +129,7 @@ def certify_robot(robot: SerialRobot, options: BoundOptions | None = None,
     if not classes.bgj:
         out["c4"] = results["c4"].to_dict()
     cert = {
-        "robot": robot.name, "source": robot.desc.source, "kind": "serial", "n": robot.n,
+        "robot": robot.name, "robot_file": robot.desc.source, "kind": "serial", "n": robot.n,
         "joint_types": robot.joint_types,
         "classes": classes.to_dict(),
         "bounds": out,
@@ -260,7 +260,7 @@ def _fmt(x: Any) -> str:
 def _report(cert: dict[str, Any], results: dict[str, BoundResult], plots: dict[str, str]) -> str:
     cl = cert["classes"]
     lines = [f"# Certificate: {cert['robot']}", "",
-             f"Robot file `{cert['source']}`, {cert['n']} joints ({cert['joint_types']}).", "",
+             f"Robot file `{cert['robot_file']}`, {cert['n']} joints ({cert['joint_types']}).", "",
              "## Classes", "",
              f"* **BD** (section 2.2, Theorem 2.2: D and C(q, qdot) uniformly bounded): "
              f"**{_fmt(cl['BD'])}**",

@@ -40,6 +40,8 @@ def test_rr_certificate_files_and_determinism(tmp_path):
     assert cert["control"]["pd_gravity_compensation"]["global"]
     report = (tmp_path / "a" / "report.md").read_text()
     assert "**BD**" in report and "gamma.png" in report
+    assert cert["robot_file"].endswith("rr.toml") and f"`{cert['robot_file']}`" in report
+    assert cert["source"]["robot_file"].endswith("examples/robots/rr.toml")
     s1 = cert["bounds"]["sigma1"]
     assert s1["lower"] == s1["value"] <= s1["attained"] and "upper" not in s1
     assert cert["bounds"]["sigma2"]["upper"] == cert["bounds"]["sigma2"]["value"]
