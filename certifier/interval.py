@@ -835,59 +835,106 @@ def inv_norm2_upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(ok, bound, _INF)
 
 
-def sym_eig_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Enclosures of the eigenvalues of the symmetric matrices ``A`` with ``lo <= A <= hi``.
+def _rotated(lo: np.ndarray, hi: np.ndarray):
+    """Centre basis of symmetric interval matrices (helper of :func:`sym_eig_bounds`).
 
-    Only symmetric members are considered, so ``lo`` and ``hi`` are first intersected with
-    their transposes.  With ``A = A_c + E``, ``|E| <= Delta``:
-
-    * Centre: ``A_c ~ V diag(w) V^T`` in floats.  ``B = V^T A_c V`` and ``G = V^T V`` are
-      enclosed rigorously; ``eta >= ||I - G||``.  By Ostrowski's theorem
-      ``lambda_i(B) = theta_i lambda_i(A_c)`` with ``theta_i`` in ``[1 - eta, 1 + eta]``, and
-      by Weyl's inequality ``|lambda_i(B) - d_(i)| <= ||B - diag(B)||`` (``d_(i)`` the sorted
-      diagonal of B).
-    * Box: Weyl again, ``|lambda_i(A) - lambda_i(A_c)| <= ||E|| <= ||Delta||`` (Lemma 2.4 of
-      the Gunawardana thesis).
-    * Gershgorin: every eigenvalue lies in ``[min_i (lo_ii - r_i), max_i (hi_ii + r_i)]``,
-      ``r_i = sum_{j != i} max(|lo_ij|, |hi_ij|)``; the result is intersected with it.
-
-    Args:
-        lo, hi: arrays (n_boxes, n, n).
-
-    Returns:
-        (lam_lo, lam_hi), arrays (n_boxes, n): ``lam_lo[:, i] <= lambda_i(A) <= lam_hi[:, i]``
-        for every symmetric A in the box, eigenvalues in ascending order.
+    Returns ``(ok, b, rb, rd, eta, dd)``: ``V`` are float eigenvectors of the centre ``A_c``,
+    ``V^T A_c V`` lies in ``[b - rb, b + rb]`` and ``V^T A V`` in ``[b - rd, b + rd]`` for
+    every ``A`` of the box, ``eta >= ||I - V^T V||_2``, ``dd >= ||Delta||_2``, and ``ok``
+    flags the boxes with a finite, non-empty centre.
     """
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    lo = np.maximum(lo, np.swapaxes(lo, -1, -2))
-    hi = np.minimum(hi, np.swapaxes(hi, -1, -2))
     nb, n = lo.shape[0], lo.shape[-1]
     eye = np.eye(n)
+    ac, delta = _mid_rad(lo, hi)
+    ok = np.isfinite(ac).all(axis=(-2, -1)) & (lo <= hi).all(axis=(-2, -1))
+    v = np.tile(eye, (nb, 1, 1))
+    if ok.any():
+        _, v[ok] = np.linalg.eigh(ac[ok])
+    vt = np.swapaxes(v, -1, -2)
+    p, rp = _matmul_point(ac, v)
+    b, rb = _matmul_point(vt, p)
+    rb = _up(rb + _matmul_up_nonneg(np.abs(vt), rp))
+    rd = _up(rb + _matmul_up_nonneg(np.abs(vt), _matmul_up_nonneg(delta, np.abs(v))))
+    g, rg = _matmul_point(vt, v)
+    eta = norm2_upper_nonneg(_up(_up(np.abs(eye - g)) + rg))
+    return ok, b, rb, rd, eta, norm2_upper_nonneg(delta)
+
+
+def _unrotate(bl: np.ndarray, bh: np.ndarray, eta: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``[bl, bh] / theta`` over ``theta`` in ``[1 - eta, 1 + eta]`` (Ostrowski's factor)."""
+    t_lo = _dn(1.0 - eta)[:, None]
+    t_hi = _up(1.0 + eta)[:, None]
+    return (np.minimum(_dn(bl / t_hi), _dn(bl / t_lo)),
+            np.maximum(_up(bh / t_lo), _up(bh / t_hi)))
+
+
+def _scaled_gershgorin(bc: np.ndarray, rad: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Isolated scaled Gershgorin discs of the symmetric members of ``[bc - rad, bc + rad]``.
+
+    For eigenvalue index ``i`` the matrix is scaled as ``S^{-1} M S`` with ``S = diag(s)``,
+    ``s_i = 1`` and ``s_j = t`` otherwise; a few values of ``t`` are tried (the smallest one
+    separating disc ``i`` from the others, estimated in floats, times 1.0001, 1.5 and 4, and
+    ``t = 1``) and every one is checked with outward rounding.  Returns ``(lo, hi, valid)``
+    of shape (n_boxes, n): where ``valid``, ``lo <= lambda_i(M) <= hi`` for every symmetric
+    member M, eigenvalues in ascending order (the intersection over the valid ``t``).
+    """
+    nb, n = bc.shape[0], bc.shape[-1]
+    eye = np.eye(n, dtype=bool)
+    idx = np.arange(n)
+    c = np.diagonal(bc, axis1=-2, axis2=-1)
+    r = np.diagonal(rad, axis1=-2, axis2=-1)
+    dlo = _dn(c - r)
+    dhi = _up(c + r)
+    mag = np.where(eye, 0.0, _up(np.abs(bc) + rad))
+    rows = _up(np.sum(mag, axis=-1) * _sum_factor(n) + _eta(n))
+    mag_ki = np.swapaxes(mag, -1, -2)  # [b, i, k] = |M_ki|
+    rest = np.where(eye, 0.0, _up(rows[:, None, :] - mag_ki))  # [b, i, k], k != i
+    # float estimate of the smallest t with r_i t^2 - h_ik t + |M_ki| < 0 for all k != i
+    h = np.abs(c[:, None, :] - c[:, :, None]) - r[:, None, :] - r[:, :, None] - rest
+    disc = np.maximum(h * h - 4.0 * rows[:, :, None] * mag_ki, 0.0)
+    root = np.where(eye, 0.0, 2.0 * mag_ki / (h + np.sqrt(disc)))
+    t_est = np.max(root, axis=-1)
+    t_est = np.where(np.isfinite(t_est) & (t_est > 0.0), t_est, 1.0)
+    g_lo = np.full((nb, n), -_INF)
+    g_hi = np.full((nb, n), _INF)
+    valid = np.zeros((nb, n), dtype=bool)
+    for t in (t_est * 1.0001, t_est * 1.5, t_est * 4.0, np.ones((nb, n))):
+        t = np.clip(t, 2.0**-900, 1.0)[:, :, None]
+        # radius of row k after scaling for eigenvalue i: [b, i, k]
+        others = _up(_up(mag_ki / t) + rest)
+        own = _up(t[:, :, 0] * rows)
+        radius = np.where(eye, own[:, :, None], others)
+        low = _dn(dlo[:, None, :] - radius)
+        high = _up(dhi[:, None, :] + radius)
+        own_lo = low[:, idx, idx][:, :, None]
+        own_hi = high[:, idx, idx][:, :, None]
+        below = (high < own_lo) & ~eye
+        above = (low > own_hi) & ~eye
+        iso = np.all(below | above | eye, axis=-1) & (np.sum(below, axis=-1) == idx)
+        iso &= np.isfinite(own_lo[:, :, 0]) & np.isfinite(own_hi[:, :, 0])
+        g_lo = np.where(iso, np.maximum(g_lo, own_lo[:, :, 0]), g_lo)
+        g_hi = np.where(iso, np.minimum(g_hi, own_hi[:, :, 0]), g_hi)
+        valid |= iso
+    return g_lo, g_hi, valid
+
+
+def _weyl_eig_bounds(lo: np.ndarray, hi: np.ndarray, rot: tuple
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Centre-eigenvalue +- ``||Delta||_2`` enclosure, intersected with plain Gershgorin
+    (parts 1 and 3 of :func:`sym_eig_bounds`; ``lo``, ``hi`` already symmetrised, ``rot``
+    from :func:`_rotated`)."""
+    n = lo.shape[-1]
+    eye = np.eye(n)
+    ok, b, rb, _, eta, dd = rot
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        ac, delta = _mid_rad(lo, hi)
-        ok = np.isfinite(ac).all(axis=(-2, -1)) & (lo <= hi).all(axis=(-2, -1))
-        v = np.tile(eye, (nb, 1, 1))
-        if ok.any():
-            _, v[ok] = np.linalg.eigh(ac[ok])
-        vt = np.swapaxes(v, -1, -2)
-        p, rp = _matmul_point(ac, v)
-        b, rb = _matmul_point(vt, p)
-        rb = _up(rb + _matmul_up_nonneg(np.abs(vt), rp))
-        g, rg = _matmul_point(vt, v)
-        eta = norm2_upper_nonneg(_up(_up(np.abs(eye - g)) + rg))
         off = np.where(eye.astype(bool), rb, _up(np.abs(b) + rb))
         e_b = norm2_upper_nonneg(off)
         d = np.sort(np.diagonal(b, axis1=-2, axis2=-1), axis=-1)
-        bl = _dn(d - e_b[:, None])
-        bh = _up(d + e_b[:, None])
-        t_lo = _dn(1.0 - eta)[:, None]
-        t_hi = _up(1.0 + eta)[:, None]
-        cl = np.minimum(_dn(bl / t_hi), _dn(bl / t_lo))
-        ch = np.maximum(_up(bh / t_lo), _up(bh / t_hi))
-        dd = norm2_upper_nonneg(delta)[:, None]
-        lam_lo = _dn(cl - dd)
-        lam_hi = _up(ch + dd)
+        cl, ch = _unrotate(_dn(d - e_b[:, None]), _up(d + e_b[:, None]), eta)
+        lam_lo = _dn(cl - dd[:, None])
+        lam_hi = _up(ch + dd[:, None])
         mag = np.maximum(np.abs(lo), np.abs(hi))
         radius = _up(np.sum(mag * (1.0 - eye), axis=-1) * _sum_factor(n) + _eta(n))
         g_lo = np.min(_dn(np.diagonal(lo, axis1=-2, axis2=-1) - radius), axis=-1)[:, None]
@@ -896,3 +943,63 @@ def sym_eig_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarr
     lam_lo = np.where(good, np.maximum(lam_lo, g_lo), g_lo)
     lam_hi = np.where(good, np.minimum(lam_hi, g_hi), g_hi)
     return lam_lo, lam_hi
+
+
+def _symmetrised(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    return np.maximum(lo, np.swapaxes(lo, -1, -2)), np.minimum(hi, np.swapaxes(hi, -1, -2))
+
+
+def sym_eig_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosures of the eigenvalues of the symmetric matrices ``A`` with ``lo <= A <= hi``.
+
+    Only symmetric members are considered, so ``lo`` and ``hi`` are first intersected with
+    their transposes.  With ``A = A_c + E``, ``|E| <= Delta`` and ``A_c ~ V diag(w) V^T`` in
+    floats (``V`` only nearly orthogonal), ``G = V^T V`` is enclosed rigorously and
+    ``eta >= ||I - G||_2``; if ``eta < 1``, Ostrowski's theorem gives
+    ``lambda_i(V^T A V) = theta_i lambda_i(A)`` with ``theta_i`` in ``[1 - eta, 1 + eta]``
+    for every symmetric A (same ascending index i), so bounds on the eigenvalues of
+    ``B(A) = V^T A V`` are divided by ``theta``.  Three sound enclosures are intersected:
+
+    1. Weyl: ``V^T A_c V`` is enclosed, ``|lambda_i(V^T A_c V) - d_(i)|`` is at most the norm
+       of its off-diagonal part (``d_(i)`` the sorted diagonal), and
+       ``|lambda_i(A) - lambda_i(A_c)| <= ||E|| <= ||Delta||`` (Lemma 2.4 of the Gunawardana
+       thesis).
+    2. Rotated, scaled Gershgorin: ``B(A)`` lies in the interval matrix
+       ``V^T A_c V +- (rounding + |V|^T Delta |V|)`` (so its diagonal spread is
+       ``|v_i|^T Delta |v_i|`` instead of ``||Delta||``).  For a diagonal ``S > 0`` the
+       eigenvalues of ``S^{-1} B S`` are those of B; they lie in the union of its Gershgorin
+       intervals ``B_kk +- sum_{j != k} |B_kj| s_j / s_k``, and a union of m intervals
+       disjoint from the others holds exactly m eigenvalues (Gershgorin's counting theorem,
+       by continuity from the diagonal).  Scaling ``s_i = 1``, ``s_j = t < 1`` shrinks
+       interval i to radius ``O(t)`` while the others grow by ``|B_ki| / t``, so an isolated
+       eigenvalue is enclosed to first order by ``|v_i|^T Delta |v_i|`` plus a second-order
+       term ``~ |B_ki|^2 / gap``.  If interval i (widened over the whole interval matrix)
+       is disjoint from all the others and exactly i of them lie below it, it holds
+       ``lambda_i(B)``.
+    3. Gershgorin on ``[lo, hi]``: every eigenvalue lies in
+       ``[min_i (lo_ii - r_i), max_i (hi_ii + r_i)]``, ``r_i = sum_{j != i} max(|lo_ij|,
+       |hi_ij|)``.
+
+    Every float operation of the checks is rounded outward (Higham's gamma_k bounds for dot
+    products), so the enclosures are proven.
+
+    Args:
+        lo, hi: arrays (n_boxes, n, n).
+
+    Returns:
+        (lam_lo, lam_hi), arrays (n_boxes, n): ``lam_lo[:, i] <= lambda_i(A) <= lam_hi[:, i]``
+        for every symmetric A in the box, eigenvalues in ascending order.
+    """
+    lo, hi = _symmetrised(lo, hi)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        rot = _rotated(lo, hi)
+    lam_lo, lam_hi = _weyl_eig_bounds(lo, hi, rot)
+    ok, b, _, rd, eta, _ = rot
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        gl, gh, valid = _scaled_gershgorin(b, rd)
+        gl, gh = _unrotate(gl, gh, eta)
+    valid &= (ok & (eta < 1.0))[:, None] & np.isfinite(gl) & np.isfinite(gh)
+    return (np.where(valid, np.maximum(lam_lo, gl), lam_lo),
+            np.where(valid, np.minimum(lam_hi, gh), lam_hi))

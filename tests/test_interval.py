@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import decimal
 from decimal import Decimal
+from fractions import Fraction
 
 import casadi as ca
 import numpy as np
@@ -487,6 +488,133 @@ def test_sym_eig_bounds_contain_sampled_eigenvalues():
     pl, ph = sym_eig_bounds(c, c)
     exact = np.linalg.eigvalsh(c)
     assert (pl <= exact).all() and (exact <= ph).all() and (ph - pl < 1e-12).all()
+
+
+# exact eigenvalue counts: the characteristic polynomial of a float matrix in rationals
+# (Faddeev-LeVerrier), then Descartes' rule of signs, which is exact for a polynomial whose
+# roots are all real (a symmetric matrix); independent of LAPACK and of rounding.
+def _charpoly(a: np.ndarray) -> list[Fraction]:
+    """Coefficients of det(t I - A), highest degree first, in exact rationals."""
+    n = a.shape[0]
+    m = [[Fraction(float(x)) for x in row] for row in a]
+    coeffs = [Fraction(1)]
+    mk = [[Fraction(0)] * n for _ in range(n)]
+    for k in range(1, n + 1):
+        for i in range(n):
+            mk[i][i] += coeffs[-1]
+        am = [[sum(m[i][p] * mk[p][j] for p in range(n)) for j in range(n)] for i in range(n)]
+        coeffs.append(-sum(am[i][i] for i in range(n)) / k)
+        mk = am
+    return coeffs
+
+
+def _roots_above(coeffs: list[Fraction], x: float) -> tuple[int, int]:
+    """(number of roots > x, number of roots == x) of a real-rooted polynomial."""
+    q = list(reversed(coeffs))  # q[k] is the coefficient of t^k
+    xf = Fraction(float(x))
+    n = len(q) - 1
+    for i in range(n):  # Taylor shift: q(t) -> q(t + x)
+        for k in range(n - 1, i - 1, -1):
+            q[k] += xf * q[k + 1]
+    zeros = next(k for k, c in enumerate(q) if c != 0)
+    signs = [c > 0 for c in q[zeros:] if c != 0]
+    return sum(s != t for s, t in zip(signs[:-1], signs[1:], strict=True)), zeros
+
+
+def _exact_violations(lam_lo: np.ndarray, lam_hi: np.ndarray, a: np.ndarray) -> int:
+    """Number of i with lambda_i(a) outside [lam_lo[i], lam_hi[i]] (ascending order)."""
+    n = a.shape[0]
+    p = _charpoly(a)
+    bad = 0
+    for i in range(n):
+        above, equal = _roots_above(p, lam_lo[i])
+        bad += n - above - equal > i  # more than i eigenvalues below lam_lo[i]
+        above, _ = _roots_above(p, lam_hi[i])
+        bad += above > n - 1 - i  # more than n-1-i eigenvalues above lam_hi[i]
+    return bad
+
+
+def _box_members(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, k: int
+                 ) -> list[np.ndarray]:
+    """Symmetric members of a box: the corners lo and hi (symmetrised) and k random ones."""
+    ls, hs = itv._symmetrised(lo[None], hi[None])
+    ls, hs = ls[0], hs[0]
+    out = [ls, hs]
+    for _ in range(k):
+        u = rng.uniform(size=lo.shape)
+        u = np.where(rng.uniform(size=lo.shape) < 0.3, np.round(u), u)
+        u = np.triu(u) + np.triu(u, 1).T
+        out.append(np.clip(ls + u * (hs - ls), ls, hs))
+    return out
+
+
+def _old_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ls, hs = itv._symmetrised(lo, hi)
+    return itv._weyl_eig_bounds(ls, hs, itv._rotated(ls, hs))
+
+
+@st.composite
+def _interval_sym_boxes(draw):
+    """Random interval boxes around Q diag(w) Q^T with clustered (near-degenerate) w."""
+    n = draw(st.integers(2, 6))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    scale = 10.0 ** draw(st.floats(-3, 3))
+    cluster = 10.0 ** draw(st.floats(-14, 0))
+    base = rng.normal(size=n) * scale
+    w = np.where(rng.uniform(size=n) < 0.5, base[0] + cluster * rng.normal(size=n), base)
+    q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    c = (q * w) @ q.T
+    c = 0.5 * (c + c.T)
+    width = scale * 10.0 ** draw(st.floats(-15, 0))
+    lo = c - width * rng.uniform(size=(n, n))
+    hi = c + width * rng.uniform(size=(n, n))
+    return lo, hi, rng
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_interval_sym_boxes())
+def test_sym_eig_bounds_contain_exact_eigenvalues_and_beat_weyl(box):
+    lo, hi, rng = box
+    el, eh = sym_eig_bounds(lo[None], hi[None])
+    ol, oh = _old_bounds(lo[None], hi[None])
+    assert (el >= ol).all() and (eh <= oh).all()
+    assert (el <= eh).all()
+    for a in _box_members(lo, hi, rng, 4):
+        assert _exact_violations(el[0], eh[0], a) == 0
+
+
+def test_sym_eig_bounds_diagonal_box_closed_form_and_mutation():
+    # diag(d) +- diag(w): the eigenvalue sets are exactly [d_i - w_i, d_i + w_i] (separated);
+    # the Weyl bound has half-width max(w) (clipped by the global Gershgorin range at the
+    # ends of the spectrum), the rotated one w_i
+    d = np.array([0.18, 1.3, 4.0, 8.0])
+    w = np.array([1e-4, 3e-3, 0.05, 0.2])
+    lo, hi = np.diag(d - w)[None], np.diag(d + w)[None]
+    el, eh = sym_eig_bounds(lo, hi)
+    ol, oh = _old_bounds(lo, hi)
+    assert np.allclose((oh[0] - ol[0])[1:3], 2 * w.max(), rtol=1e-12)
+    assert (el[0] <= d - w).all() and (eh[0] >= d + w).all()
+    assert np.allclose(el[0], d - w, rtol=1e-13) and np.allclose(eh[0], d + w, rtol=1e-13)
+    corners = [lo[0], hi[0]]
+    assert sum(_exact_violations(el[0], eh[0], a) for a in corners) == 0
+    # shrinking either end by a relative 1e-12 puts a corner's eigenvalue outside
+    assert sum(_exact_violations(el[0] * (1 + 1e-12), eh[0], a) for a in corners) == 4
+    assert sum(_exact_violations(el[0], eh[0] * (1 - 1e-12), a) for a in corners) == 4
+
+
+def test_sym_eig_bounds_rotated_point_matrix_mutation():
+    # a point matrix with a near-degenerate pair: bounds are a few ulp wide, and moving
+    # the lower ends up by 1e-12 relative is caught by the exact count
+    rng = np.random.default_rng(7)
+    q, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+    c = (q * np.array([0.17965, 0.17965 + 1e-9, 1.0, 3.0, 7.7])) @ q.T
+    c = 0.5 * (c + c.T)
+    el, eh = sym_eig_bounds(c[None], c[None])
+    assert _exact_violations(el[0], eh[0], c) == 0
+    assert (eh - el < 1e-12).all()
+    assert _exact_violations(el[0] + 1e-12 * np.abs(el[0]), eh[0], c) >= 1
+    assert _exact_violations(el[0], eh[0] - 1e-12 * np.abs(eh[0]), c) >= 1
 
 
 def test_enclose_matrix_dense_layout():
