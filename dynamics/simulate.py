@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import json
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -164,14 +165,14 @@ class SigmaSchedule:
 
 
 # -------------------------------------------------------------------------- references
-class Reference:
+class Reference(ABC):
     """A desired motion q_d(t) with its first two derivatives (rad, rad/s, rad/s^2)."""
 
     n: int
 
+    @abstractmethod
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q_d, dq_d, ddq_d at the times t (N,), each of shape (N, n)."""
-        raise NotImplementedError
 
     def symbolic(self, t: Any) -> tuple[Any, Any, Any] | None:
         """The same as CasADi expressions of t, or None when only samples exist."""
