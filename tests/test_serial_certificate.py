@@ -104,8 +104,12 @@ def test_puma_certificate(tmp_path):
     assert s1["details"]["value_from"] == "branch_and_bound" and s1["lower"] == s1["value"]
     assert 0.16 <= s1["value"] <= s1["attained"] < 0.1797
     assert s1["details"]["proven_candidates"]["lipschitz_grid"] < 0.06
-    assert b["sigma2"]["details"]["value_from"] == "lipschitz_grid"
-    assert b["sigma2"]["attained"] <= b["sigma2"]["value"] <= 7.8392
+    # sigma2: the rotated-Gershgorin enclosure makes branch and bound beat the grid (7.8392)
+    s2 = b["sigma2"]
+    assert s2["details"]["value_from"] == "branch_and_bound"
+    assert s2["attained"] <= s2["value"] <= 1.01 * s2["attained"]
+    assert s2["value"] < s2["details"]["proven_candidates"]["lipschitz_grid"] == \
+        pytest.approx(7.8392, abs=1e-4)
     g = b["gamma"]
     assert g["details"]["value_from"] == "branch_and_bound"
     assert g["attained"] <= g["value"] <= g["formula"] == pytest.approx(2.6013, abs=1e-4)
