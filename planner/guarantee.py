@@ -175,7 +175,7 @@ def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
 
     q = np.asarray(q, dtype=float).reshape(-1, robot.n)
     guess = np.asarray(guess, dtype=float).reshape(len(q), robot.n_full)
-    sol = newton_batch(robot, q, guess, tol=1e-12, max_iter=6)
+    sol = newton_batch(robot, q, guess, tol=1e-11, max_iter=6)  # accepted below at 1e-10
     res, qf = sol.residual, sol.q_full
     bad = ~(res <= 1e-10) | ~(np.linalg.norm(qf - guess, axis=1) <= 1e-3)
     if bad.any():
