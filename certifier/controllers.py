@@ -42,6 +42,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from certifier.domain import certificate_proven
 from certifier.gains import (
     PD_CONDITION,
     check_pd_gravity,
@@ -54,7 +55,6 @@ from robocert.errors import ControllerGainError, ModelError
 __all__ = [
     "Guarantee",
     "enforce",
-    "domain_proven",
     "Controller",
     "PDGravity",
     "ComputedFeedforward",
@@ -280,14 +280,6 @@ class PDComputedFeedforward(Controller):
         return {"Kp": self.Kp, "Kv": self.Kv}
 
 
-def domain_proven(domain: dict[str, Any]) -> bool:
-    """Whether a domain certificate dict rests on proven c1 and c2 (its ``proven``, else
-    ``c1.proven`` and ``c2.proven``; a missing flag counts as not proven)."""
-    if "proven" in domain:
-        return bool(domain["proven"])
-    return bool(domain.get("c1", {}).get("proven") and domain.get("c2", {}).get("proven"))
-
-
 class InverseDynamics(Controller):
     """u = D(q) v + C(q, qd) qd + g(q), v = qdd_d + K_d (qd_d - qd) + K_p (q_d - q).
 
@@ -353,7 +345,7 @@ class InverseDynamics(Controller):
             holds = holds and T_i <= ti_max * (1 + 1e-12)
             cond += ("T_i <= Ti_max = r / ||qdot||max, ||qdot||max assumed by the certificate "
                      "(Theorem 5.2, eq. 5.23)")
-        if not domain_proven(domain):
+        if not certificate_proven(domain):
             return Guarantee(cond, None, values,
                              "not certified: c1 and/or c2 of the domain certificate are not "
                              "proven, so r, Ti_max and m are estimates; the comparison is for "

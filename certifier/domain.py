@@ -284,6 +284,17 @@ def _read_gap(reader: Any) -> float:
     return gap
 
 
+def certificate_proven(data: dict[str, Any]) -> bool:
+    """Whether a domain certificate read from JSON rests on proven c1 and c2.
+
+    Its top-level ``proven`` (see :attr:`DomainCertificate.proven`), else
+    ``c1.proven`` and ``c2.proven``; a missing flag counts as not proven.
+    """
+    if "proven" in data:
+        return bool(data["proven"])
+    return all(bool((data.get(c) or {}).get("proven", False)) for c in ("c1", "c2"))
+
+
 @dataclass(frozen=True)
 class DomainCertificate:
     """The certificate of Theorems 5.1-5.2 for one box D' (all SI: rad, rad/s, s, Hz).

@@ -200,17 +200,16 @@ def _bound(cert: dict[str, Any] | None, name: str) -> tuple[float | None, str]:
         return None, str(exc)
 
 
-def _plan_speed(r: Any, robot: Any, dest: Path) -> float | None:
+def _plan_speed(r: Any, dest: Path) -> float | None:
     """The planner's proven bound of max ||qdot_d|| (plan.json), when the reference is the
-    trajectory.npz that ``robocert plan`` wrote next to it for this robot."""
+    trajectory.npz that ``robocert plan`` wrote next to it (whose plan.json the reference
+    reader has already matched to this task with :func:`check_source`)."""
     path = dest / "plan.json"
     if r.has("trajectory") or r.table.get("q_d", "trajectory") != "trajectory" \
             or not path.is_file():
         return None
-    plan = read_json(path)
-    if plan.get("robot") != robot.name or plan.get("qdot_norm_max") is None:
-        return None
-    return float(plan["qdot_norm_max"])
+    bound = read_json(path).get("qdot_norm_max")
+    return None if bound is None else float(bound)
 
 
 def _gain(r: Any, key: str, n: int, default: Any = None, *, pd: bool = False,
@@ -353,7 +352,7 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     qdot_limit = None
     if name == "inverse_dynamics" and closed:
         dom = cert if cert is not None and cert.get("kind") == "parallel" else None
-        peak = _plan_speed(r, robot, dest)
+        peak = _plan_speed(r, dest)
         if peak is not None:
             source = "the planner's proven bound qdot_norm_max (plan.json)"
         else:

@@ -72,7 +72,7 @@ import casadi as ca
 import numpy as np
 
 from dynamics.backend import FastEvaluators
-from dynamics.description import FieldReader, SerialDescription, load_toml, parse_serial
+from dynamics.description import FieldReader, SerialDescription, parse_serial
 from dynamics.serial import SerialRobot, _Namespace, chain_kinematics
 from robocert.errors import RobotFileError, SigmaError
 
@@ -82,7 +82,6 @@ __all__ = [
     "ClosedChainRobot",
     "SigmaResult",
     "parse_closed_chain",
-    "load_closed_chain",
 ]
 
 _TOP_KEYS = ("name", "kind", "description", "gravity", "actuated", "assembly", "chain",
@@ -633,8 +632,3 @@ class ClosedChainRobot(FastEvaluators):
         return (f"ClosedChainRobot({self.name!r}, n={self.n}, n'={self.n_full}, chains: "
                 f"{chains}, q' = ({', '.join(self.full_names)}), mode "
                 f"{self.assembly_mode!r}, source={self.desc.source!r})")
-
-
-def load_closed_chain(path: str | Path, compiled: bool = True) -> ClosedChainRobot:
-    """Load a closed-chain robot file and build its model."""
-    return ClosedChainRobot(parse_closed_chain(load_toml(path), str(path)), compiled=compiled)

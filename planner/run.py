@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from certifier.domain import certificate_proven
 from planner.guarantee import Plan, plan_path
 from planner.paths import JointPath, circle, segment, via_points
 from planner.timing import Limits, actuated_links, limits_from_robot
@@ -192,13 +193,6 @@ def domain_and_rate(robot: Any, task: Any, stage_dir: Path,
     return dom, cert
 
 
-def _cert_proven(cert: dict[str, Any]) -> bool:
-    """The certificate's top-level ``proven``, else c1 and c2 both proven."""
-    if "proven" in cert:
-        return bool(cert["proven"])
-    return all(bool((cert.get(c) or {}).get("proven", False)) for c in ("c1", "c2"))
-
-
 def certified_rate(cert: dict[str, Any], key: str, path: str | Path) -> float:
     """``cert[key]`` (``"r"`` in rad or ``"qdot_max"`` in rad/s) as a float.
 
@@ -267,7 +261,7 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     v_max *= 1.0 - margin
     # v_max is proven when it comes from a certificate whose c1, c2 (hence r) are proven;
     # a v_max given in [plan] is the user's number (None: nothing to prove)
-    r_proven = _cert_proven(cert) if cert else None
+    r_proven = certificate_proven(cert) if cert else None
     v_max_proven = r_proven if v_from in ("r * f_i", "certificate qdot_max") else None
     limits = read_limits(robot, reader, v_max)
     mode = reader.string("mode", "min_time", ("min_time", "duration"))
