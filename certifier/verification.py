@@ -213,9 +213,10 @@ def _plan_speed(r: Any, dest: Path) -> float | None:
 
 
 def _gain(r: Any, key: str, n: int, default: Any = None, *, pd: bool = False,
-          law: str = "") -> Any:
+          law: str = "", positive: bool = False, nonnegative: bool = False) -> Any:
     """A gain of [simulate]: a number or a list of 1 or n numbers (diagonal), checked
-    finite (and positive definite when ``pd``) with errors naming the task file."""
+    finite (positive definite when ``pd``; every entry > 0 or >= 0 when ``positive`` /
+    ``nonnegative``) with errors naming the task file."""
     if not r.has(key):
         if default is None:
             raise r.fail(key, "missing required field")
@@ -225,8 +226,13 @@ def _gain(r: Any, key: str, n: int, default: Any = None, *, pd: bool = False,
         val: Any = float(vec[0]) if vec.size == 1 else vec
     else:
         val = r.number(key)
+    low = float(np.min(val))
+    if positive and not low > 0.0:
+        raise r.fail(key, f"every entry must be > 0, got {low:g}")
+    if nonnegative and not low >= 0.0:
+        raise r.fail(key, f"every entry must be >= 0, got {low:g}")
     if pd:
-        lam = float(np.min(val))
+        lam = low
         if not lam > 0.0:
             raise r.fail(key, f"must be positive definite (lambda_min = {lam:g}) for the "
                               f"{law} law")
@@ -376,10 +382,11 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
         "integrator": r.string("integrator", "cvodes", choices=("cvodes", "rk")),
         "substeps": r.integer("substeps", 4, minimum=1), "tol": r.number("tol", 1e-10,
                                                                         positive=True),
-        "viscous": _gain(r, "viscous", n, None) if r.has("viscous") else None,
-        "coulomb": _gain(r, "coulomb", n, None) if r.has("coulomb") else None,
+        "viscous": _gain(r, "viscous", n, nonnegative=True) if r.has("viscous") else None,
+        "coulomb": _gain(r, "coulomb", n, nonnegative=True) if r.has("coulomb") else None,
         "coulomb_smoothing": r.number("coulomb_smoothing", 1e-2, positive=True),
-        "torque_limit": _gain(r, "torque_limit", n, None) if r.has("torque_limit") else None,
+        "torque_limit": (_gain(r, "torque_limit", n, positive=True) if r.has("torque_limit")
+                         else None),
         "divergence_limit": r.number("divergence_limit", 1e3 / scale, positive=True) * scale,
         "record_dt": r.number("record_dt", 1e-2, positive=True),
     }

@@ -25,6 +25,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -284,10 +285,15 @@ class FastEvaluators:
     sym: Any
     _compiled: bool
 
-    def fast(self, name: str) -> FastFunction:
-        """The compiled low-overhead evaluator of ``self.sym.<name>`` (built on first use)."""
+    def fast(self, name: str, build: Callable[[], ca.Function] | None = None) -> FastFunction:
+        """The compiled low-overhead evaluator of ``self.sym.<name>`` (built on first use).
+
+        With ``build``, the Function is ``build()`` instead (called once; the
+        evaluator is cached under ``name`` like the others).
+        """
         cache: dict[str, FastFunction] = self.__dict__.setdefault("_fast_cache", {})
         ff = cache.get(name)
         if ff is None:
-            ff = cache[name] = FastFunction(getattr(self.sym, name), compiled=self._compiled)
+            f = build() if build is not None else getattr(self.sym, name)
+            ff = cache[name] = FastFunction(f, compiled=self._compiled)
         return ff

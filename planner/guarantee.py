@@ -26,14 +26,29 @@ happens between the dense samples:
   margin is a proven bound. For closed chains q'_s = rho q_s (eq. 1.9) and
   q'_ss = rho q_ss + rhodot(q', q'_s) q_s (eq. 4.19 with s for t) are exact at
   the samples, but sigma(q(s)) has no linear q'_ss, so its end values only
-  estimate M' on the piece: that margin is approximate
+  estimate M' on the piece: without more, that margin is approximate
   (:attr:`Verification.domain_margin_proven` is False), accurate to O(h^3)
-  q'_sss (pieces are short: ``subdivisions`` per toppra interval).
-* no singularity: det psi_q' keeps the sign of the robot's assembly mode.
-* torques tau = D qddot + C qdot + g (eq. 4.10) are evaluated at the dense
-  samples; between samples an allowance of |second difference| / 8 is added
-  (exact for quadratics, an estimate otherwise: the torque check is sampled,
-  the velocity and acceleration checks are bounds).
+  q'_sss (pieces are short: ``subdivisions`` per toppra interval). With
+  ``rho_bound`` = c1 >= ||psi_q'^{-1}|| on the manifold in D' (Definition 5.1,
+  proven by the domain certificate) the passive joints get a proven bound
+  instead: q'_s = rho q_s with rho = psi_q'^{-1} [0; I], so |q'_s,j| <=
+  c1 ||q_s|| <= c1 Q while q' is in D'. If q' left D' inside a piece [a, b],
+  at a first exit s1 and a last re-entry s2, then m_a <= L (s1 - a) and
+  m_b <= L (b - s2) for the end margins m_a, m_b and L = c1 Q, so
+  m_a + m_b <= L h; a piece with m_a + m_b > L h therefore stays in D', and
+  then q'_j <= (q'_a + q'_b + L h) / 2 on it. The margin loses c1 Q h / 2
+  against the estimate (first order instead of third). sigma, its
+  derivatives, det psi_q' and the torque terms come from one compiled call per
+  dense grid (two Newton steps from the spline; stragglers are re-solved).
+* no singularity: det psi_q' keeps the sign of the robot's assembly mode at
+  the samples; with a proven c1, psi_q' is invertible everywhere on the
+  manifold in D', so a trajectory proven to stay in D' meets no singularity.
+* torques tau = D qddot + C qdot + g (eq. 4.10), written as a u + b x + c
+  (:mod:`dynamics.path`), are evaluated at both ends of every piece with the
+  piece's own u (u jumps between toppra intervals); between samples an
+  allowance of |second difference| / 8 is added (exact for quadratics, an
+  estimate otherwise: the torque check is sampled, the velocity and
+  acceleration checks are bounds).
 
 :func:`plan_path` times a path with toppra, verifies it, and when a limit
 fails between grid points tightens that limit by the ratio found and times it
@@ -48,6 +63,7 @@ from typing import Any
 
 import numpy as np
 
+from dynamics.path import PathState, path_dynamics, path_state
 from planner.paths import JointPath
 from planner.timing import (
     Limits,
@@ -111,6 +127,7 @@ class Dense:
     q_full_ss: np.ndarray
     dq_full: np.ndarray
     det_psi: np.ndarray | None
+    tau_terms: tuple[np.ndarray, np.ndarray, np.ndarray]
     interval: np.ndarray
 
 
@@ -152,6 +169,11 @@ class Verification:
         return not self.failures
 
 
+def _branch_check(qf: np.ndarray, res: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    """Rows where sigma did not converge (residual > 1e-10) or left the guess's branch."""
+    return ~(res <= 1e-10) | ~(np.linalg.norm(qf - guess, axis=1) <= 1e-3)
+
+
 def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
     """q' = sigma(q) at many points of a path, on the branch of ``guess`` (rad / m).
 
@@ -177,7 +199,7 @@ def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
     guess = np.asarray(guess, dtype=float).reshape(len(q), robot.n_full)
     sol = newton_batch(robot, q, guess, tol=1e-11, max_iter=6)  # accepted below at 1e-10
     res, qf = sol.residual, sol.q_full
-    bad = ~(res <= 1e-10) | ~(np.linalg.norm(qf - guess, axis=1) <= 1e-3)
+    bad = _branch_check(qf, res, guess)
     if bad.any():
         k = int(np.argmax(bad))
         raise BranchSwitchError(
@@ -186,6 +208,23 @@ def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
             f"{'did not converge' if not res[k] <= 1e-10 else 'jumped'}",
             constraint="sigma", where=k, excess=float(res[k]))
     return qf
+
+
+def _closed_chain_state(robot: Any, q: np.ndarray, qs: np.ndarray, qss: np.ndarray,
+                        guess: np.ndarray) -> PathState:
+    """q', its path derivatives, det psi_q' and (a, b, c) on the branch of ``guess``.
+
+    Two Newton steps from the q' spline in one compiled call
+    (:func:`dynamics.path.path_state`); points where they do not reach the
+    acceptance test of :func:`sigma_along` are solved again by it (which raises
+    when they still fail) and evaluated from that solution.
+    """
+    st = path_state(robot, q, qs, qss, guess)
+    bad = _branch_check(st.q_full, st.residual, guess)
+    if bad.any():
+        exact = sigma_along(robot, q[bad], guess[bad])
+        st.take(bad, path_state(robot, q[bad], qs[bad], qss[bad], exact))
+    return st
 
 
 def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int = 4) -> Dense:
@@ -211,17 +250,13 @@ def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int
     full = path.full_guess(s)
     if full is None:
         qf, qfs, qfss, det = q, qs, qss, None
+        abc = path_dynamics(robot, q, qs, qs, qss)
     else:
-        qf = sigma_along(robot, q, full[0])
-        nf, n = robot.n_full, robot.n
-        rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(s), nf, n)
-        qfs = np.einsum("kij,kj->ki", rho, qs)
-        # d^2/ds^2 sigma(q(s)) = rho q_ss + (d rho / ds) q_s, d rho / ds = rhodot(q', q'_s)
-        rhod = np.asarray(robot.fast("rhodot").batch(qf, qfs)).reshape(len(s), nf, n)
-        qfss = np.einsum("kij,kj->ki", rho, qss) + np.einsum("kij,kj->ki", rhod, qs)
-        det = np.asarray(robot.fast("det_psi_jac").batch(qf)).ravel()
+        st = _closed_chain_state(robot, q, qs, qss, full[0])
+        qf, qfs, qfss, det = st.q_full, st.q_full_s, st.q_full_ss, st.det_psi
+        abc = (st.a, st.b, st.c)
     return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det,
-                 idx[:-1])
+                 abc, idx[:-1])
 
 
 def _piece_upper(fa: np.ndarray, fb: np.ndarray, lip: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -239,7 +274,8 @@ def _worst(name: str, upper: np.ndarray, limit: float, d: Dense) -> Failure | No
 
 def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
            domain: tuple[np.ndarray, np.ndarray] | None = None, subdivisions: int = 4,
-           dense: Dense | None = None) -> tuple[Verification, Dense]:
+           dense: Dense | None = None, rho_bound: float | None = None
+           ) -> tuple[Verification, Dense]:
     """Check the continuous trajectory against ``limits`` and D' (see the module docstring).
 
     Args:
@@ -250,6 +286,9 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
         domain: (lower, upper) of q' (rad / m), or None.
         subdivisions: dense samples per toppra interval.
         dense: precomputed samples (recomputed when None).
+        rho_bound: for closed chains, a proven upper bound of ||psi_q'^{-1}||_2 on
+            the constraint manifold in D' (the domain certificate's c1, Definition
+            5.1); it makes the passive joints' D' margin a proven bound.
 
     Returns:
         (Verification, Dense samples).
@@ -300,11 +339,9 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
 
     # torques at both ends of every piece with the piece's own u (u jumps between toppra
     # intervals), plus a curvature allowance from adjacent pieces of the same interval
-    ident = robot.fast("inverse_dynamics")
-    tau = np.asarray(ident.batch(d.q_full, d.dq_full, d.ddq)).reshape(len(d.s), -1)
-    ddq_end = qs_b * u[:, None] + d.qss[1:] * xb[:, None]
-    tau_b = np.asarray(ident.batch(d.q_full[1:], d.dq_full[1:], ddq_end)).reshape(len(h), -1)
-    tau_a = tau[:-1]
+    a, b, c = d.tau_terms
+    tau_a = a[:-1] * u[:, None] + b[:-1] * xa[:, None] + c[:-1]
+    tau_b = a[1:] * u[:, None] + b[1:] * xb[:, None] + c[1:]
     rise = tau_b - tau_a
     same = (d.interval[1:] == d.interval[:-1])[:, None]
     bend = np.where(same, np.abs(rise[1:] - rise[:-1]) / 8.0, 0.0)
@@ -312,7 +349,7 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
     allow[1:] = bend
     allow[:-1] = np.maximum(allow[:-1], bend)
     t_up_k = np.maximum(np.abs(tau_a), np.abs(tau_b)) + allow
-    t_att = np.maximum(np.max(np.abs(tau), axis=0), np.max(np.abs(tau_b), axis=0))
+    t_att = np.maximum(np.max(np.abs(tau_a), axis=0), np.max(np.abs(tau_b), axis=0))
     t_up = np.max(t_up_k, axis=0)
     for j in range(path.dof):
         if np.isfinite(limits.torque[j]):
@@ -331,6 +368,15 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
         curv = m2 * h[:, None] ** 2 / 8.0
         up = np.minimum(0.5 * (qa + qb + lj * h[:, None]), np.maximum(qa, qb) + curv)
         low = np.maximum(0.5 * (qa + qb - lj * h[:, None]), np.minimum(qa, qb) - curv)
+        if d.det_psi is not None and rho_bound is not None:
+            # passive joints: |q'_j,s| <= ||rho|| ||q_s|| <= c1 qn while q' is in D'
+            # (rho = psi_q'^{-1} [0; I]), so a piece whose two end margins add up to
+            # more than c1 qn h cannot leave D' (module docstring)
+            n = path.dof
+            half = 0.5 * rho_bound * qn * h
+            mid_f = 0.5 * (qa[:, n:] + qb[:, n:])
+            up[:, n:] = mid_f + half[:, None]
+            low[:, n:] = mid_f - half[:, None]
         gap = np.minimum(hi - up, low - lo)
         k, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
         margin = float(gap[k, j])
@@ -355,7 +401,7 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
         det_min = float(np.min(np.abs(d.det_psi)))
     ver = Verification(float(np.max(vn_upper)), vn_att, np.max(v_up, axis=0),
                        np.max(a_up, axis=0), t_att, t_up, margin, det_min, failures, len(d.s),
-                       domain is None or d.det_psi is None)
+                       domain is None or d.det_psi is None or rho_bound is not None)
     return ver, d
 
 
@@ -402,7 +448,8 @@ def _tighten(targets: Limits, failures: list[Failure]) -> Limits:
 def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_time",
               duration: float | None = None, profile: str = "scaled",
               domain: tuple[np.ndarray, np.ndarray] | None = None, n_grid: int = 1000,
-              subdivisions: int = 4, max_replans: int = 4) -> Plan:
+              subdivisions: int = 4, max_replans: int = 4,
+              rho_bound: float | None = None) -> Plan:
     """Time a path under ``limits`` and verify it in continuous time, re-planning if needed.
 
     Args:
@@ -418,6 +465,7 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
         n_grid: toppra grid points (plus the spline knots).
         subdivisions: dense verification samples per toppra interval.
         max_replans: how often limits may be tightened after a failed check.
+        rho_bound: proven bound of ||psi_q'^{-1}|| in D' (closed chains; see :func:`verify`).
 
     Raises:
         InfeasibleDurationError: the duration is below the minimum time.
@@ -448,7 +496,8 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
             t_min = timing.duration
             if mode == "duration":
                 timing = timing.scaled(check_duration(timing, float(duration)))  # type: ignore
-        ver, dense = verify(robot, path, timing, limits, domain, subdivisions)
+        ver, dense = verify(robot, path, timing, limits, domain, subdivisions,
+                            rho_bound=rho_bound)
         if ver.ok:
             return Plan(path, timing, limits, ver, dense, targets, attempt, t_min, mode)
         failures = ver.failures

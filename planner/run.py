@@ -267,7 +267,12 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     mode = reader.string("mode", "min_time", ("min_time", "duration"))
     profile = reader.string("profile", "scaled", ("scaled", "uniform"))
     duration = reader.number("duration", positive=True) if mode == "duration" else None
-    opts = {"domain": domain, "n_grid": reader.integer("gridpoints", 1000, minimum=10),
+    # a proven c1 >= ||psi_q'^{-1}|| on the manifold in D' makes the passive joints' D'
+    # margin between samples a proven bound (planner.guarantee.verify)
+    c1 = cert.get("c1") or {}
+    rho_bound = float(c1["value"]) if c1.get("proven") and c1.get("value") is not None else None
+    opts = {"domain": domain, "rho_bound": rho_bound,
+            "n_grid": reader.integer("gridpoints", 1000, minimum=10),
             "subdivisions": reader.integer("subdivisions", 4, minimum=1),
             "max_replans": reader.integer("replans", 4, minimum=0)}
     dt = reader.number("sample_period", 1e-3, positive=True)
@@ -311,8 +316,10 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
                   "the largest sampled value; torque_max is sampled (torque_upper adds the "
                   "between-sample allowance)",
                   "domain_margin_min is a proven bound when domain_margin_proven is true "
-                  "(serial robots); for closed chains the curvature of sigma(q(s)) between "
-                  "dense samples is estimated from its exact values at the samples",
+                  "(serial robots; closed chains whose certificate proves c1, which bounds "
+                  "the passive joints' speed along the path); otherwise the curvature of "
+                  "sigma(q(s)) between dense samples is estimated from its exact values at "
+                  "the samples",
                   "v_max_proven: v_max comes from a certificate whose r is a proven bound "
                   "(null: v_max was given in [plan] or there is no certificate)"],
         "plots": [p.name for p in pngs],

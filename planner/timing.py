@@ -42,6 +42,7 @@ import toppra.algorithm as ta
 from toppra.constraint import DiscretizationType, LinearConstraint
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
+from dynamics.path import path_dynamics
 from planner.paths import JointPath
 from robocert.errors import InfeasibleDurationError, PlanningError
 
@@ -183,13 +184,7 @@ def velocity_xbound(data: PathData, limits: Limits) -> np.ndarray:
 
 def second_order_terms(robot: Any, data: PathData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, c) of tau = a u + b x + c at the grid points, each (N+1, n)."""
-    ident = robot.fast("inverse_dynamics")
-    zf = np.zeros_like(data.qf)
-    zn = np.zeros_like(data.q)
-    c = ident.batch(data.qf, zf, zn)
-    a = ident.batch(data.qf, zf, data.qs) - c
-    b = ident.batch(data.qf, data.qfs, data.qss) - c
-    return a, b, c
+    return path_dynamics(robot, data.qf, data.qfs, data.qs, data.qss)
 
 
 class _ArrayConstraint(LinearConstraint):

@@ -71,6 +71,19 @@ def test_puma_against_pinocchio(puma: SerialRobot) -> None:
         assert rel_err(puma.inverse_dynamics(q, dq, ddq), tau) < 1e-9
 
 
+def test_path_dynamics_terms_against_pinocchio(puma: SerialRobot) -> None:
+    """tau = a u + b x + c along a path equals RNEA at qdot = q_s sdot, qddot = q_s u + q_ss x."""
+    from dynamics.path import path_dynamics
+
+    model = pinocchio_model(puma.desc)
+    q, qs, qss = (RNG.uniform(-np.pi, np.pi, (50, 6)) for _ in range(3))
+    x, u = RNG.uniform(0.0, 4.0, 50), RNG.uniform(-5.0, 5.0, 50)
+    a, b, c = path_dynamics(puma, q, qs, qs, qss)
+    for k in range(50):
+        *_, tau = pin_reference(model, q[k], qs[k] * np.sqrt(x[k]), qs[k] * u[k] + qss[k] * x[k])
+        assert rel_err(a[k] * u[k] + b[k] * x[k] + c[k], tau) < 1e-9
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), n=st.integers(1, 4))
 def test_random_robots_against_pinocchio(data: st.DataObject, n: int) -> None:

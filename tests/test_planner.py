@@ -124,11 +124,11 @@ def test_torque_limited_circle(rpdr, circle_path):
     assert ver.torque_attained.max() > 0.999 * TORQUE      # torque limit active
     # the sampled torques agree with the reduced model evaluated point by point
     d = plan.dense
+    a, b, c = d.tau_terms
     for k in range(0, len(d.s), 997):
         tau = rpdr.inverse_dynamics(d.q[k], d.dq[k], d.ddq[k])
-        np.testing.assert_allclose(
-            np.asarray(rpdr.fast("inverse_dynamics")(d.q_full[k], d.dq_full[k], d.ddq[k])),
-            tau, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(a[k] * d.u[k] + b[k] * d.x[k] + c[k], tau, rtol=1e-9,
+                                   atol=1e-12)
 
 
 def test_circle_at_nine_inches_leaves_seed_domain(rpdr):
@@ -196,6 +196,42 @@ def test_sigma_along_matches_newton_and_refuses_other_branch(rpdr, circle_path):
         sigma_along(rpdr, jp(s), off)
 
 
+def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch):
+    """One compiled call gives sigma, det psi_q' and the torque terms; stragglers re-solve."""
+    import planner.guarantee as guarantee
+    from dynamics.sigma import newton
+
+    jp, _ = circle_path
+    s = np.linspace(*jp.path_interval, 9)
+    q, qs, qss = jp(s), jp(s, 1), jp(s, 2)
+    guess = jp.full_guess(s)[0]
+    guess[:, 2:] += 5e-4      # passive joints 5e-4 rad off: two Newton steps still converge
+    calls = []
+    real = guarantee.path_state
+
+    def first_call_misses_row_4(*args):
+        st = real(*args)
+        if not calls:
+            st.residual[4] = 1e-6   # as if the two steps had not converged there
+        calls.append(len(args[1]))
+        return st
+
+    monkeypatch.setattr(guarantee, "path_state", first_call_misses_row_4)
+    st = guarantee._closed_chain_state(rpdr, q, qs, qss, guess)
+    monkeypatch.undo()
+    assert calls == [9, 1]        # only the straggler is solved again
+    x, u = 1.7, -0.6              # sdot^2 and sddot (1/s^2)
+    for k in range(len(s)):
+        ref = newton(rpdr, q[k], guess[k]).q_full
+        np.testing.assert_allclose(st.q_full[k], ref, atol=1e-11)
+        assert st.det_psi[k] == pytest.approx(rpdr.det_psi_jac(ref), rel=1e-12)
+        np.testing.assert_allclose(st.q_full_s[k], rpdr.rho(ref) @ qs[k], atol=1e-12)
+        tau = rpdr.inverse_dynamics(q[k], qs[k] * math.sqrt(x), qs[k] * u + qss[k] * x)
+        np.testing.assert_allclose(st.a[k] * u + st.b[k] * x + st.c[k], tau, rtol=1e-9,
+                                   atol=1e-12)
+    assert st.residual.max() <= 1e-10
+
+
 def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
     """q'_ss = rho q_ss + rhodot(q', q'_s) q_s against central differences of sigma(q(s))."""
     from planner.guarantee import dense_samples, sigma_along
@@ -230,6 +266,14 @@ def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
     low, high = D_SEED
     dense_margin = float(np.min(np.minimum(high - qf, qf - low)))
     assert dense_margin - 1e-4 <= ver.domain_margin_min <= dense_margin
+    # ... and with c1 >= ||psi_q'^-1|| on D' (proven by the domain certificate: 8.085) a
+    # proven bound, below the sampled margin by at most c1 max ||q_s|| h / 2
+    proven = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE),
+                       domain=D_SEED, n_grid=200, rho_bound=8.085).verification
+    assert proven.domain_margin_proven
+    d = plan.dense
+    loss = 8.085 * np.max(np.linalg.norm(d.qs, axis=1)) * np.max(np.diff(d.s)) / 2
+    assert dense_margin - loss <= proven.domain_margin_min < dense_margin
 
 
 def test_serial_domain_margin_is_proven(rr):
@@ -277,7 +321,8 @@ def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsy
     first = json.loads((tmp_path / "plan.json").read_text())
     proven = cert.get("proven", cert["c1"]["proven"] and cert["c2"]["proven"])
     assert first["v_max_proven"] is proven and first["r_proven"] is proven
-    assert first["domain_margin_proven"] is False
+    # the certificate proves c1, which bounds the passive joints' speed between samples
+    assert cert["c1"]["proven"] and first["domain_margin_proven"] is True
     # the certificate now in the folder matches this task: used as it is
     assert main(["plan", task, "--out", str(tmp_path)]) == 0
     again = json.loads((tmp_path / "plan.json").read_text())

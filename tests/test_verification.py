@@ -245,6 +245,12 @@ def test_rpdr_circle_initiation_periods() -> None:
      r"^--set: \[simulate\]: field 'Kd': must be positive definite"),
     (["simulate.controller=pd_gravity", "simulate.Kp=nan"],
      r"^--set: \[simulate\]: field 'Kp': must be finite"),
+    (["simulate.viscous=-0.1"], r"^--set: \[simulate\]: field 'viscous': every entry must "
+                                r"be >= 0, got -0\.1"),
+    (["simulate.coulomb=[-0.2]"], r"^--set: \[simulate\]: field 'coulomb': every entry must "
+                                  r"be >= 0, got -0\.2"),
+    (["simulate.torque_limit=0"], r"^--set: \[simulate\]: field 'torque_limit': every entry "
+                                  r"must be > 0, got 0"),
 ])
 def test_bad_gains_name_the_field(tmp_path: Path, sets: list[str], match: str,
                                   capsys: pytest.CaptureFixture[str]) -> None:
