@@ -32,6 +32,8 @@ def main() -> None:
     robot = task.robot()
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
     dom = (cert.domain.lower, cert.domain.upper)
+    # c1 >= ||psi_q'^-1|| on D' bounds the passive joints' speed: a proven D' margin
+    rho_bound = cert.c1.value if cert.c1.proven else None
     v_max = cert.r * 1000.0
     print(f"certificate: r = {cert.r:.5f} rad (seed 0.0066), v_max = r f_i = {v_max:.4f} rad/s")
     ik = ClosedChainIK(robot)
@@ -48,11 +50,13 @@ def main() -> None:
                 ("min time, r/T_i + torque", {}, limits_from_robot(robot, v_norm=v_max))]
         for name, opts, lim in rows:
             try:
-                p = plan_path(robot, path, lim, domain=dom, **opts)
+                p = plan_path(robot, path, lim, domain=dom, rho_bound=rho_bound, **opts)
                 v = p.verification
                 print(f"  {name:26s} T = {p.duration:.4f} s  max||qdot|| = "
                       f"{v.qdot_norm_attained:.3f} rad/s  torque max = "
-                      f"{v.torque_attained.round(3).tolist()} N m")
+                      f"{v.torque_attained.round(3).tolist()} N m  D' margin = "
+                      f"{math.degrees(v.domain_margin_min):.2f} deg"
+                      f"{' (proven)' if v.domain_margin_proven else ''}")
             except PlanningError as exc:
                 print(f"  {name:26s} refused: {exc}")
 
