@@ -59,6 +59,7 @@ New bound computations plug in by subclassing :class:`Bound` (one ``compute`` me
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import zlib
 from abc import ABC, abstractmethod
@@ -341,8 +342,14 @@ def _basis(exp_modes: np.ndarray, revolute: bool, x: float, lo: float, hi: float
 
 
 def expand(robot: SerialRobot, name: str, degree: int, box_lower: np.ndarray,
-           box_upper: np.ndarray, checks: int = 8, seed: int = 0) -> TrigExpansion:
+           box_upper: np.ndarray, checks: int = 8, seed: int = 0,
+           max_values: int = 50_000_000) -> TrigExpansion:
     """Expand ``robot.sym.<name>(q)`` exactly (see the module docstring).
+
+    The interpolation grid has (2 degree + 1) nodes per revolute joint the
+    expression depends on (degree + 1 per prismatic one), so its size grows
+    geometrically with the number of joints: 5^7 = 78 125 points for the
+    Christoffel symbols of a 7-joint chain (343 entries each, 27 million values).
 
     Args:
         robot: the robot.
@@ -351,9 +358,11 @@ def expand(robot: SerialRobot, name: str, degree: int, box_lower: np.ndarray,
         box_lower, box_upper: the prismatic strokes (revolute entries ignored).
         checks: random off-grid points where the expansion is compared with the model.
         seed: seed of those points.
+        max_values: refuse grids with more than this many values (points x entries).
 
     Raises:
-        ModelError: the expansion does not reproduce the model (degree bound violated).
+        ModelError: the expansion does not reproduce the model (degree bound
+            violated), or its grid would exceed ``max_values``.
     """
     fun = getattr(robot.sym, name)
     q = robot.symbols.q
@@ -378,6 +387,12 @@ def expand(robot: SerialRobot, name: str, degree: int, box_lower: np.ndarray,
             node_vals.append(mid + half * t)
             modes.append(np.arange(n_k))
         nodes_per.append(n_k)
+    size = math.prod(nodes_per) * int(expr.numel())
+    if size > max_values:
+        raise ModelError(
+            f"{robot.name}: the exact expansion of {name} needs "
+            f"{' x '.join(map(str, nodes_per))} grid points x {expr.numel()} entries = "
+            f"{size:.3g} values (limit {max_values:.3g}); a chain of 7 revolute joints fits")
     grid = np.array(list(itertools.product(*node_vals)))
     out = np.asarray(robot.fast(name).batch(grid))
     out_shape = out.shape[1:]

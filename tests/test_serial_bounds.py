@@ -249,6 +249,15 @@ def test_degree_too_low_is_detected():
         expand(robot, "D", 0, robot.lower, robot.upper)
 
 
+def test_expansion_grid_size_is_capped():
+    # degree 2: 5 nodes per revolute joint the symbolic D mentions (both), 4 entries each
+    robot = load_robot(ROBOTS / "rr.toml")
+    with pytest.raises(ModelError, match=r"expansion of D needs 5 x 5 grid points x 4 entries "
+                                         r"= 100 values \(limit 99\)"):
+        expand(robot, "D", 2, robot.lower, robot.upper, max_values=99)
+    assert expand(robot, "D", 2, robot.lower, robot.upper, max_values=100).grid.shape == (25, 2)
+
+
 def test_gain_conditions():
     with pytest.raises(ControllerGainError, match=r"k_pi > beta .*beta=5"):
         check_pd_gravity([6.0, 4.0], 5.0, 2)
