@@ -1,10 +1,11 @@
 """Planning plus continuous-time verification vs a plain toppra call (medians).
 
 The path is the RPDR circle of examples/tasks/rpdr_circle.toml on a 1000-point
-grid. Set-up (robot, inverse kinematics, compiled functions) is done once and
-not timed. "plain" is toppra with a box velocity constraint on the same path and
-grid; "planner" is :func:`planner.guarantee.plan_path` (exact 2-norm bound,
-optionally torques, verification on the dense grid, re-plans if needed).
+grid. Set-up (robot, domain certificate, inverse kinematics, compiled functions)
+is done once and not timed. "plain" is toppra with a box velocity constraint on
+the same path and grid; "planner" is :func:`planner.guarantee.plan_path` (exact
+2-norm bound, optionally torques, verification on the dense grid with the
+certificate's c1 for the proven D' margin and torque bound, re-plans if needed).
 
     python benchmarks/plan.py
 """
@@ -19,23 +20,26 @@ import numpy as np
 import toppra.algorithm as ta
 import toppra.constraint as tc
 
-from dynamics import load_robot
+from certifier.domain import DomainSpec, certify_domain
 from planner.guarantee import plan_path
 from planner.ik import ClosedChainIK
 from planner.paths import circle
 from planner.timing import limits_from_robot, path_grid
-
-D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))
+from robocert.tasks import load_task
 
 
 def main(repeats: int = 21) -> None:
-    robot = load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml")
+    task = load_task(Path(__file__).resolve().parents[1] / "examples" / "tasks"
+                     / "rpdr_circle.toml")
+    robot = task.robot()
+    cert = certify_domain(robot, DomainSpec.from_task(task, robot))
+    domain, c1 = (cert.domain.lower, cert.domain.upper), cert.c1.value
     path, _ = ClosedChainIK(robot).joint_path(circle((0.1524, 0.254), 0.0762,
                                                      start_angle=-math.pi / 2))
     grid = path_grid(path, 1000)
-    v = 3.0748
+    v = cert.r * 1000.0                                   # r / T_i at f_i = 1 kHz (rad/s)
     cases = {"2-norm": limits_from_robot(robot, v_norm=v, torque=[math.inf, math.inf]),
-             "2-norm + torque": limits_from_robot(robot, v_norm=v, torque=[2.98, 2.98])}
+             "2-norm + torque": limits_from_robot(robot, v_norm=v)}   # motors of the file
 
     def plain() -> None:
         inst = ta.TOPPRA([tc.JointVelocityConstraint(np.full(2, v / math.sqrt(2)))], path,
@@ -44,7 +48,8 @@ def main(repeats: int = 21) -> None:
 
     funcs = {"plain toppra (box)": plain}
     for name, lim in cases.items():
-        funcs[f"planner ({name})"] = lambda lim=lim: plan_path(robot, path, lim, domain=D_SEED)
+        funcs[f"planner ({name})"] = lambda lim=lim: plan_path(robot, path, lim, domain=domain,
+                                                               rho_bound=c1)
     for f in funcs.values():
         f()
     times: dict[str, list[float]] = {k: [] for k in funcs}

@@ -28,8 +28,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["path_dynamics_function", "path_state_function", "PathState", "path_dynamics",
-           "path_state"]
+__all__ = ["path_dynamics_function", "path_torque_curvature_function", "path_state_function",
+           "PathState", "path_dynamics", "path_state"]
 
 
 def _terms(robot: Any, qf: ca.SX, qfs: ca.SX, qs: ca.SX, qss: ca.SX) -> list[ca.SX]:
@@ -48,6 +48,29 @@ def path_dynamics_function(robot: Any) -> ca.Function:
     qs, qss = ca.SX.sym("q_s", n), ca.SX.sym("q_ss", n)
     return ca.Function("path_dynamics", [qf, qfs, qs, qss], _terms(robot, qf, qfs, qs, qss),
                        ["qf", "qf_s", "q_s", "q_ss"], ["a", "b", "c"], {"cse": True})
+
+
+def path_torque_curvature_function(robot: Any) -> ca.Function:
+    """``(qf, q_s, q_ss, q_sss, x, u) -> d^2 tau / ds^2`` along a timed path.
+
+    Inside one spline piece and one toppra interval the state z = (q', q_s,
+    q_ss, x) moves with dz/ds = (q'_s, q_ss, q_sss, 2 u), q'_s = rho(q') q_s
+    (closed chains; q_s with qf = q for serial robots), q_sss and u constant;
+    tau(z) = a u + b x + c is differentiated twice along that field (two
+    directional derivatives, ``casadi.jtimes``). For interval enclosures over
+    boxes of states: the curvature bound behind the planner's torque check.
+    """
+    nf, n = getattr(robot, "n_full", robot.n), robot.n
+    qf, qs, qss = ca.SX.sym("qf", nf), ca.SX.sym("q_s", n), ca.SX.sym("q_ss", n)
+    qsss, x, u = ca.SX.sym("q_sss", n), ca.SX.sym("x"), ca.SX.sym("u")
+    qfs = robot.sym.rho(qf) @ qs if hasattr(robot, "n_full") else qs
+    a, b, c = _terms(robot, qf, qfs, qs, qss)
+    tau = a * u + b * x + c
+    z = ca.vertcat(qf, qs, qss, x)
+    field = ca.vertcat(qfs, qss, qsss, 2.0 * u)
+    curvature = ca.jtimes(ca.jtimes(tau, z, field), z, field)
+    return ca.Function("torque_curvature", [qf, qs, qss, qsss, x, u], [curvature],
+                       ["qf", "q_s", "q_ss", "q_sss", "x", "u"], ["tau_ss"], {"cse": True})
 
 
 def path_state_function(robot: Any, newton_steps: int = 2) -> ca.Function:

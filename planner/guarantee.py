@@ -45,10 +45,13 @@ happens between the dense samples:
   manifold in D', so a trajectory proven to stay in D' meets no singularity.
 * torques tau = D qddot + C qdot + g (eq. 4.10), written as a u + b x + c
   (:mod:`dynamics.path`), are evaluated at both ends of every piece with the
-  piece's own u (u jumps between toppra intervals); between samples an
-  allowance of |second difference| / 8 is added (exact for quadratics, an
-  estimate otherwise: the torque check is sampled, the velocity and
-  acceleration checks are bounds).
+  piece's own u (u jumps between toppra intervals). Between the ends, when
+  the box of states of the piece is proven (serial robots; closed chains with
+  ``rho_bound``) and a torque limit is finite, |tau| <= max(|tau_a|, |tau_b|)
+  + M h^2 / 8 with M an interval bound of d^2 tau / ds^2 over that box
+  (:func:`_torque_upper_proven`): a proven bound. Otherwise an allowance of
+  |second difference| / 8 is added (exact for quadratics, an estimate), and
+  :attr:`Verification.torque_proven` is False.
 
 :func:`plan_path` times a path with toppra, verifies it, and when a limit
 fails between grid points tightens that limit by the ratio found and times it
@@ -58,6 +61,7 @@ again, at most ``max_replans`` times, before raising a
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -140,7 +144,8 @@ class Verification:
         qdot_norm_attained: largest ||qdot|| at the dense samples.
         velocity_upper, acceleration_upper: per-joint upper bounds (n,).
         torque_attained: per-joint max |tau| at the samples (n,).
-        torque_upper: torque_attained plus the between-sample allowance (n,).
+        torque_upper: upper bound of |tau_j| over each piece, maxed (n,): proven when
+            ``torque_proven``, else torque_attained plus a between-sample allowance.
         domain_margin_min: smallest distance of q'(t) to the faces of D' (rad/m;
             bound including the gaps), inf without a domain.
         domain_margin_proven: True when domain_margin_min is a proven lower bound
@@ -148,6 +153,9 @@ class Verification:
             curvature of sigma(q(s)) between samples is estimated from its end
             values (see the module docstring).
         det_psi_min: smallest |det psi_q'| at the samples (closed chains), else None.
+        torque_proven: True when torque_upper is an interval enclosure over proven
+            boxes of the trajectory's states (a finite torque limit and, for closed
+            chains, a D' with ``rho_bound``), False when it is an estimate.
         failures: the failed checks, worst first per constraint.
         n_samples: number of dense samples.
     """
@@ -163,6 +171,7 @@ class Verification:
     failures: list[Failure] = field(default_factory=list)
     n_samples: int = 0
     domain_margin_proven: bool = True
+    torque_proven: bool = False
 
     @property
     def ok(self) -> bool:
@@ -304,7 +313,8 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
     qs_a, qs_b = d.qs[:-1], d.qs[1:]
     mss_j = np.maximum(np.abs(d.qss[:-1]), np.abs(d.qss[1:]))
     mid = 0.5 * (d.s[:-1] + d.s[1:])
-    m3_j = np.abs(path(mid, 3))
+    q3 = path(mid, 3)          # constant on a spline piece
+    m3_j = np.abs(q3)
     failures: list[Failure] = []
 
     # ||qdot||_2
@@ -337,46 +347,12 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                 if fail:
                     failures.append(fail)
 
-    # torques at both ends of every piece with the piece's own u (u jumps between toppra
-    # intervals), plus a curvature allowance from adjacent pieces of the same interval
-    a, b, c = d.tau_terms
-    tau_a = a[:-1] * u[:, None] + b[:-1] * xa[:, None] + c[:-1]
-    tau_b = a[1:] * u[:, None] + b[1:] * xb[:, None] + c[1:]
-    rise = tau_b - tau_a
-    same = (d.interval[1:] == d.interval[:-1])[:, None]
-    bend = np.where(same, np.abs(rise[1:] - rise[:-1]) / 8.0, 0.0)
-    allow = np.zeros_like(rise)
-    allow[1:] = bend
-    allow[:-1] = np.maximum(allow[:-1], bend)
-    t_up_k = np.maximum(np.abs(tau_a), np.abs(tau_b)) + allow
-    t_att = np.maximum(np.max(np.abs(tau_a), axis=0), np.max(np.abs(tau_b), axis=0))
-    t_up = np.max(t_up_k, axis=0)
-    for j in range(path.dof):
-        if np.isfinite(limits.torque[j]):
-            fail = _worst(f"torque[{j + 1}]", t_up_k[:, j], limits.torque[j], d)
-            if fail:
-                failures.append(fail)
-
-    # the domain D' and singularities
+    # the domain D' (a box of q' on every piece) and singularities
+    low, up = _q_full_boxes(d, h, qn, path.dof, rho_bound)
+    box_proven = d.det_psi is None or (domain is not None and rho_bound is not None)
     margin = np.inf
     if domain is not None:
         lo, hi = (np.asarray(b, dtype=float) for b in domain)
-        qa, qb = d.q_full[:-1], d.q_full[1:]
-        m2 = np.maximum(np.abs(d.q_full_ss[:-1]), np.abs(d.q_full_ss[1:]))
-        lj = 0.5 * (np.abs(d.q_full_s[:-1]) + np.abs(d.q_full_s[1:]) + h[:, None] * m2)
-        # Lipschitz bound, or the chord plus the curvature term M' h^2 / 8
-        curv = m2 * h[:, None] ** 2 / 8.0
-        up = np.minimum(0.5 * (qa + qb + lj * h[:, None]), np.maximum(qa, qb) + curv)
-        low = np.maximum(0.5 * (qa + qb - lj * h[:, None]), np.minimum(qa, qb) - curv)
-        if d.det_psi is not None and rho_bound is not None:
-            # passive joints: |q'_j,s| <= ||rho|| ||q_s|| <= c1 qn while q' is in D'
-            # (rho = psi_q'^{-1} [0; I]), so a piece whose two end margins add up to
-            # more than c1 qn h cannot leave D' (module docstring)
-            n = path.dof
-            half = 0.5 * rho_bound * qn * h
-            mid_f = 0.5 * (qa[:, n:] + qb[:, n:])
-            up[:, n:] = mid_f + half[:, None]
-            low[:, n:] = mid_f - half[:, None]
         gap = np.minimum(hi - up, low - lo)
         k, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
         margin = float(gap[k, j])
@@ -384,7 +360,7 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
             names = getattr(robot, "full_names", None) or [f"q{i + 1}" for i in range(len(lo))]
             raise DomainExitError(
                 f"the path leaves D' at t = {d.t[k]:.6g} s (s = {d.s[k]:.6g}): "
-                f"{names[j]} = {np.degrees(qa[k, j]):.4f} deg, bounds "
+                f"{names[j]} = {np.degrees(d.q_full[k, j]):.4f} deg, bounds "
                 f"[{np.degrees(lo[j]):.4f}, {np.degrees(hi[j]):.4f}] deg, outside by "
                 f"{np.degrees(-margin):.4f} deg", constraint=f"domain[{names[j]}]",
                 where=float(d.t[k]), excess=-margin)
@@ -399,10 +375,118 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                 f"{d.det_psi[k]:.3g} changes sign", constraint="singularity",
                 where=float(d.t[k]), excess=float(abs(d.det_psi[k])))
         det_min = float(np.min(np.abs(d.det_psi)))
+
+    # torques at both ends of every piece with the piece's own u (u jumps between toppra
+    # intervals); between them an interval enclosure over the piece's box of states when
+    # that box is proven and a torque limit is finite, else a curvature allowance
+    a, b, c = d.tau_terms
+    tau_a = a[:-1] * u[:, None] + b[:-1] * xa[:, None] + c[:-1]
+    tau_b = a[1:] * u[:, None] + b[1:] * xb[:, None] + c[1:]
+    t_att = np.maximum(np.max(np.abs(tau_a), axis=0), np.max(np.abs(tau_b), axis=0))
+    torque_proven = box_proven and bool(np.isfinite(limits.torque).any())
+    if torque_proven:
+        t_up_k = _torque_upper_proven(robot, d, h, low, up, mss_j, q3, tau_a, tau_b,
+                                      limits.torque)
+    else:
+        rise = tau_b - tau_a
+        same = (d.interval[1:] == d.interval[:-1])[:, None]
+        bend = np.where(same, np.abs(rise[1:] - rise[:-1]) / 8.0, 0.0)
+        allow = np.zeros_like(rise)
+        allow[1:] = bend
+        allow[:-1] = np.maximum(allow[:-1], bend)
+        t_up_k = np.maximum(np.abs(tau_a), np.abs(tau_b)) + allow
+    for j in range(path.dof):
+        if np.isfinite(limits.torque[j]):
+            fail = _worst(f"torque[{j + 1}]", t_up_k[:, j], limits.torque[j], d)
+            if fail:
+                failures.append(fail)
     ver = Verification(float(np.max(vn_upper)), vn_att, np.max(v_up, axis=0),
-                       np.max(a_up, axis=0), t_att, t_up, margin, det_min, failures, len(d.s),
-                       domain is None or d.det_psi is None or rho_bound is not None)
+                       np.max(a_up, axis=0), t_att, np.max(t_up_k, axis=0), margin, det_min,
+                       failures, len(d.s), domain is None or box_proven, torque_proven)
     return ver, d
+
+
+def _q_full_boxes(d: Dense, h: np.ndarray, qn: np.ndarray, n: int,
+                  rho_bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper ends of q' on every piece between dense samples, (M-1, n') each.
+
+    Every coordinate: the smaller of the Lipschitz bound and the chord plus M' h^2 / 8
+    (proven for the spline coordinates, estimated for sigma's); with ``rho_bound`` the
+    passive coordinates get the proven c1 bound instead (module docstring).
+    """
+    qa, qb = d.q_full[:-1], d.q_full[1:]
+    m2 = np.maximum(np.abs(d.q_full_ss[:-1]), np.abs(d.q_full_ss[1:]))
+    lj = 0.5 * (np.abs(d.q_full_s[:-1]) + np.abs(d.q_full_s[1:]) + h[:, None] * m2)
+    curv = m2 * h[:, None] ** 2 / 8.0
+    up = np.minimum(0.5 * (qa + qb + lj * h[:, None]), np.maximum(qa, qb) + curv)
+    low = np.maximum(0.5 * (qa + qb - lj * h[:, None]), np.minimum(qa, qb) - curv)
+    if d.det_psi is not None and rho_bound is not None:
+        # passive joints: |q'_j,s| <= ||rho|| ||q_s|| <= c1 qn while q' is in D'
+        # (rho = psi_q'^{-1} [0; I]), so a piece whose two end margins add up to
+        # more than c1 qn h cannot leave D'
+        half = 0.5 * rho_bound * qn * h
+        mid_f = 0.5 * (qa[:, n:] + qb[:, n:])
+        up[:, n:] = mid_f + half[:, None]
+        low[:, n:] = mid_f - half[:, None]
+    return low, up
+
+
+#: Interval versions of :func:`dynamics.path.path_torque_curvature_function`, per robot.
+_CURVATURE_ENCLOSURES: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+#: Pieces per box on the successive passes of the torque curvature bound.
+_CURVATURE_GROUPS = (64, 8, 1)
+
+
+def _torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, up: np.ndarray,
+                         mss_j: np.ndarray, q3: np.ndarray, tau_a: np.ndarray,
+                         tau_b: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """Proven upper bounds of |tau_j| on every piece, (M-1, n).
+
+    tau(s) is smooth on a piece [a, b] (one spline piece, one toppra
+    interval), so |tau(s) - its chord| <= M (s - a)(b - s) / 2 <= M h^2 / 8 with
+    M >= |d^2 tau / ds^2| on the piece, and |tau| <= max(|tau_a|, |tau_b|) +
+    M h^2 / 8. M is an interval enclosure
+    (:class:`certifier.interval.IntervalFunction` of
+    :func:`dynamics.path.path_torque_curvature_function`) over a box holding
+    every state of the piece: q' in [low, up] (:func:`_q_full_boxes`, proven),
+    q_s,j within (q_s,j(a) + q_s,j(b))/2 +- M_j h / 2 (M_j >= |q_ss,j|),
+    q_ss and x between their end values (linear), q_sss and u constant. Boxes
+    first span ``_CURVATURE_GROUPS[0]`` consecutive pieces; where the bound
+    exceeds a finite limit, the next, smaller group size is tried. The end
+    values get a relative 1e-12 for rounding.
+    """
+    from certifier.interval import IntervalFunction
+    from dynamics.path import path_torque_curvature_function
+
+    enc = _CURVATURE_ENCLOSURES.get(robot)
+    if enc is None:
+        enc = IntervalFunction(path_torque_curvature_function(robot))
+        _CURVATURE_ENCLOSURES[robot] = enc
+    qs_mid = 0.5 * (d.qs[:-1] + d.qs[1:])
+    qs_half = 0.5 * mss_j * h[:, None]
+    qss, x, u = (d.qss[:-1], d.qss[1:]), (d.x[:-1, None], d.x[1:, None]), d.u[:-1, None]
+    lo = np.hstack([low, qs_mid - qs_half, np.minimum(*qss), q3, np.minimum(*x), u])
+    hi = np.hstack([up, qs_mid + qs_half, np.maximum(*qss), q3, np.maximum(*x), u])
+    ends = np.maximum(np.abs(tau_a), np.abs(tau_b)) * (1.0 + 1e-12)
+    upper = np.full_like(ends, np.inf)
+    todo = np.ones(len(lo), dtype=bool)
+    fin = np.isfinite(limit)
+    for size in _CURVATURE_GROUPS:
+        rows = np.flatnonzero(todo)
+        # groups of `size` consecutive pieces among the rows still to do
+        starts = rows[np.r_[0, np.flatnonzero((np.diff(rows) != 1)
+                                              | (np.diff(rows // size) != 0)) + 1]]
+        group = np.searchsorted(starts, rows, side="right") - 1
+        glo = np.minimum.reduceat(lo[rows], np.r_[0, np.flatnonzero(np.diff(group)) + 1])
+        ghi = np.maximum.reduceat(hi[rows], np.r_[0, np.flatnonzero(np.diff(group)) + 1])
+        cl, ch = enc.enclose(glo, ghi)
+        m = np.nan_to_num(np.maximum(np.abs(cl), np.abs(ch)), nan=np.inf)
+        upper[rows] = ends[rows] + m[group] * (h[rows, None] ** 2 / 8.0)
+        todo = np.zeros(len(lo), dtype=bool)
+        todo[rows] = np.any(upper[rows][:, fin] > limit[fin], axis=1)
+        if not todo.any():
+            break
+    return upper
 
 
 @dataclass

@@ -28,7 +28,8 @@ certificate found there must have been computed for this task's robot file and
 [certify]/[domain] settings (its ``source`` block, :mod:`robocert.provenance`),
 else the plan is refused. Serial robots use their joint limits as the box.
 plan.json records whether r, hence v_max, is proven (``r_proven``,
-``v_max_proven``) and whether the D' margin is (``domain_margin_proven``).
+``v_max_proven``), whether the D' margin is (``domain_margin_proven``) and
+whether the torque bound between samples is (``torque_upper_proven``).
 
 Writes trajectory.npz (t, q, dq, ddq, q_full, dq_full, ee; SI units and
 radians), trajectory.csv, plan.json and trajectory_*.png.
@@ -304,6 +305,7 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "domain_margin_proven": all(v.domain_margin_proven for v in vers),
         "torque_max": np.max([v.torque_attained for v in vers], axis=0),
         "torque_upper": np.max([v.torque_upper for v in vers], axis=0),
+        "torque_upper_proven": all(v.torque_proven for v in vers),
         "torque_limit": limits.torque,
         "acceleration_max": np.max([v.acceleration_upper for v in vers], axis=0),
         "det_psi_min": None if vers[0].det_psi_min is None
@@ -313,8 +315,10 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "n_dense_samples": sum(v.n_samples for v in vers),
         "units": "rad, rad/s, s, N m",
         "notes": ["qdot_norm_max is a proven bound over continuous time; qdot_norm_attained "
-                  "the largest sampled value; torque_max is sampled (torque_upper adds the "
-                  "between-sample allowance)",
+                  "the largest sampled value; torque_max is sampled; torque_upper bounds "
+                  "|tau| between the samples: proven (an interval bound of d^2 tau / ds^2) "
+                  "when torque_upper_proven is true (a finite torque limit, and for closed "
+                  "chains a proven c1), else the samples plus a curvature estimate",
                   "domain_margin_min is a proven bound when domain_margin_proven is true "
                   "(serial robots; closed chains whose certificate proves c1, which bounds "
                   "the passive joints' speed along the path); otherwise the curvature of "
@@ -337,6 +341,7 @@ def report_section(summary: dict[str, Any]) -> str:
 
     torque = ", ".join(num(t) for t in summary["torque_max"])
     limit = ", ".join(num(t) for t in summary["torque_limit"])
+    upper = ", ".join(num(t, ".6g") for t in summary["torque_upper"])
     proven = {True: "proven", False: "NOT proven", None: "not from a certificate"}
     margin = (f", with a speed margin of {100 * summary['speed_margin']:g} %"
               if summary["speed_margin"] else "")
@@ -350,7 +355,9 @@ def report_section(summary: dict[str, Any]) -> str:
         f"{num(summary['qdot_norm_attained'])} rad/s sampled |",
         f"| smallest margin to the box D' | {num(summary['domain_margin_min'])} rad "
         f"({'proven' if summary['domain_margin_proven'] else 'estimated between samples'}) |",
-        f"| peak joint torques (sampled) | {torque} N m (limits {limit}) |",
+        f"| peak joint torques | {torque} N m sampled; <= {upper} N m "
+        f"({'proven' if summary['torque_upper_proven'] else 'estimated'} between samples); "
+        f"limits {limit} |",
         f"| verified on {summary['n_dense_samples']} dense samples | "
         f"{'yes' if summary['verified'] else 'NO'} |", "",
     ]

@@ -28,6 +28,9 @@ D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151
 V_MAX = 3.0748
 FREE = [np.inf, np.inf]  # no torque limit
 TORQUE = 0.706 * 4.222   # N m, 100 oz-in motor through the 38/9 sprockets
+# an upper bound of c1 = max ||psi_q'^-1|| on the seed's D' (proven there: 8.0850, see
+# test_domain.py); any larger number is a valid bound too
+C1 = 8.09
 
 
 @pytest.fixture(scope="module")
@@ -116,11 +119,16 @@ def test_seed_half_second_circle(rpdr, circle_path):
 
 
 def test_torque_limited_circle(rpdr, circle_path):
+    from dynamics.path import path_state
+
     jp, _ = circle_path
     lim = limits_from_robot(rpdr, v_norm=V_MAX, torque=[TORQUE, TORQUE])
-    plan = plan_path(rpdr, jp, lim, domain=D_SEED)
+    estimated = plan_path(rpdr, jp, lim, domain=D_SEED).verification
+    assert estimated.ok and not estimated.torque_proven   # no c1: the D' box is estimated
+    plan = plan_path(rpdr, jp, lim, domain=D_SEED, rho_bound=C1)
     ver = plan.verification
-    assert ver.ok and np.all(ver.torque_upper <= TORQUE)
+    assert ver.ok and ver.torque_proven and plan.replans == 0
+    assert np.all(ver.torque_upper <= TORQUE)
     assert ver.torque_attained.max() > 0.999 * TORQUE      # torque limit active
     # the sampled torques agree with the reduced model evaluated point by point
     d = plan.dense
@@ -129,6 +137,44 @@ def test_torque_limited_circle(rpdr, circle_path):
         tau = rpdr.inverse_dynamics(d.q[k], d.dq[k], d.ddq[k])
         np.testing.assert_allclose(a[k] * d.u[k] + b[k] * d.x[k] + c[k], tau, rtol=1e-9,
                                    atol=1e-12)
+    # the proven bound holds at 200 001 instants of the continuous trajectory, 40 per piece
+    s, sd, sdd = plan.timing.at(np.linspace(0.0, plan.duration, 200_001))
+    st = path_state(rpdr, jp(s), jp(s, 1), jp(s, 2), jp.full_guess(s)[0])
+    dense_max = np.max(np.abs(st.a * sdd[:, None] + st.b * (sd ** 2)[:, None] + st.c), axis=0)
+    assert np.all(dense_max <= ver.torque_upper)
+    assert np.all(ver.torque_upper - dense_max < 1e-4 * TORQUE)
+
+
+@pytest.mark.parametrize("name", ["rr", "rpdr"])
+def test_torque_curvature_against_second_differences(name):
+    """d^2 tau / ds^2 along a timed path against central differences of the model's torque."""
+    from dynamics.path import path_torque_curvature_function
+    from dynamics.sigma import newton
+
+    robot = load_robot(f"examples/robots/{name}.toml")
+    rng = np.random.default_rng(7)
+    coef = rng.uniform(-0.5, 0.5, (4, robot.n))          # q(s), a cubic (rad)
+    q0 = robot.reference[:robot.n] if name == "rpdr" else np.array([0.3, -0.7])
+    x0, u = 1.3, -0.4                                     # x = sdot^2 = x0 + 2 u s (1/s^2)
+
+    def state(s: float):
+        q = q0 + coef[0] * s + coef[1] * s ** 2 + coef[2] * s ** 3
+        qs = coef[0] + 2 * coef[1] * s + 3 * coef[2] * s ** 2
+        qss = 2 * coef[1] + 6 * coef[2] * s
+        return q, qs, qss, 6 * coef[2], x0 + 2 * u * s
+
+    def torque(s: float) -> np.ndarray:
+        q, qs, qss, _, x = state(s)
+        return robot.inverse_dynamics(q, qs * math.sqrt(x), qs * u + qss * x)
+
+    f = path_torque_curvature_function(robot)
+    e = 1e-3
+    for s in (0.0, 0.05, 0.1):
+        q, qs, qss, qsss, x = state(s)
+        qf = newton(robot, q, robot.reference).q_full if name == "rpdr" else q
+        curv = f(qf, qs, qss, qsss, x, u).full().ravel()
+        diff = (torque(s + e) - 2 * torque(s) + torque(s - e)) / e ** 2
+        np.testing.assert_allclose(curv, diff, rtol=1e-4, atol=1e-4 * np.abs(diff).max())
 
 
 def test_circle_at_nine_inches_leaves_seed_domain(rpdr):
@@ -164,6 +210,10 @@ def test_cli_pick_and_place(tmp_path):
     assert report.index("## Domain of validity") < report.index("## Plan: joint")
     assert f"| duration | {summary['duration']:.4g} s" in report
     assert f"{summary['v_max']:.4g} rad/s from r * f_i, proven" in report
+    # the certificate's proven c1 makes the D' margin and the torque bound proven
+    assert summary["domain_margin_proven"] and summary["torque_upper_proven"]
+    assert np.all(np.array(summary["torque_upper"]) <= np.array(summary["torque_limit"]))
+    assert "N m (proven between samples)" in report
 
 
 def test_cli_straight_segment_between_working_modes(tmp_path, capsys):
@@ -266,13 +316,13 @@ def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
     low, high = D_SEED
     dense_margin = float(np.min(np.minimum(high - qf, qf - low)))
     assert dense_margin - 1e-4 <= ver.domain_margin_min <= dense_margin
-    # ... and with c1 >= ||psi_q'^-1|| on D' (proven by the domain certificate: 8.085) a
+    # ... and with c1 >= ||psi_q'^-1|| on D' (proven by the domain certificate) a
     # proven bound, below the sampled margin by at most c1 max ||q_s|| h / 2
     proven = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE),
-                       domain=D_SEED, n_grid=200, rho_bound=8.085).verification
+                       domain=D_SEED, n_grid=200, rho_bound=C1).verification
     assert proven.domain_margin_proven
     d = plan.dense
-    loss = 8.085 * np.max(np.linalg.norm(d.qs, axis=1)) * np.max(np.diff(d.s)) / 2
+    loss = C1 * np.max(np.linalg.norm(d.qs, axis=1)) * np.max(np.diff(d.s)) / 2
     assert dense_margin - loss <= proven.domain_margin_min < dense_margin
 
 
@@ -283,6 +333,20 @@ def test_serial_domain_margin_is_proven(rr):
     assert plan.verification.domain_margin_proven
     # q = (0, 0) + s (1.2, -0.5) / 1.3: closest face is q1 = 1.5 at the end, 0.3 away
     assert plan.verification.domain_margin_min == pytest.approx(0.3, abs=1e-9)
+
+
+def test_serial_torque_bound_is_proven_and_holds_densely(rr):
+    lim = limits_from_robot(rr, v_norm=2.0, torque=[30.0, 8.0])     # N m
+    plan = plan_path(rr, via_points([[0.0, 0.0], [0.8, 0.9], [1.5, -0.3]]), lim, n_grid=300)
+    ver = plan.verification
+    assert ver.ok and ver.torque_proven and ver.torque_attained[1] > 0.999 * 8.0
+    # RNEA at 100 001 instants of the continuous trajectory stays below the bound
+    s, sd, sdd = plan.timing.at(np.linspace(0.0, plan.duration, 100_001))
+    p = plan.path
+    tau = rr.fast("inverse_dynamics").batch(p(s), p(s, 1) * sd[:, None],
+                                           p(s, 1) * sdd[:, None] + p(s, 2) * (sd ** 2)[:, None])
+    assert np.all(np.abs(tau).max(axis=0) <= ver.torque_upper)
+    assert np.all(ver.torque_upper <= [30.0, 8.0])
 
 
 def test_toppra_log_level_is_restored(rr):
