@@ -1,5 +1,6 @@
-"""Interval operations per second of the backends considered for certifier.interval, and
-branch-and-bound timings on a synthetic trigonometric polynomial.
+"""Interval operations per second of the backends considered for certifier.interval, the
+two executors of IntervalFunction on a large function (the RPDR's d^2 tau / ds^2, 2 250
+instructions), and branch-and-bound timings on a synthetic trigonometric polynomial.
 
 Run: ``python benchmarks/interval_ops.py`` (crival and python-flint are optional: they are
 measured only when installed).
@@ -56,6 +57,37 @@ def backends(n: int) -> None:
     print(f"flint  n={n:6d} sin: {_rate(lambda: [p.sin() for p in xs], n, 3):.3g} /s")
 
 
+def executors(repeats: int = 7) -> None:
+    """Median time of the level-by-level and the instruction-by-instruction executor."""
+    from pathlib import Path
+
+    from dynamics import load_robot
+    from dynamics.path import path_torque_curvature_function
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots"
+                       / "rpdr.toml")
+    g = IntervalFunction(path_torque_curvature_function(robot))
+    rng = np.random.default_rng(0)
+    centre = np.concatenate([robot.reference, [0.5, 0.3, 0.1, 0.1, 0.2, -0.1, 1.0, 0.2]])
+    for n in (1, 78, 500, 1000, 5000):
+        c = centre + rng.uniform(-0.01, 0.01, (n, centre.size))
+        lo, hi = c - 1e-4, c + 1e-4
+        med = {}
+        for name, run in (("levels", g._run_levels), ("program", g._run_program)):
+            run(lo, hi)
+            ts = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                run(lo, hi)
+                ts.append(time.perf_counter() - t0)
+            med[name] = float(np.median(ts))
+        used = ("levels" if n <= g._LEVELLED_BOXES and n * g._n_rows <= g._LEVELLED_MAX
+                else "program")
+        print(f"executors n={n:5d}: levels {1e3 * med['levels']:8.2f} ms, program "
+              f"{1e3 * med['program']:8.2f} ms, ratio {med['levels'] / med['program']:5.2f}"
+              f" (enclose uses {used})")
+
+
 def synthetic(dim: int, max_time_s: float) -> None:
     """max of sum_{i<j} a_ij sin(x_i + x_j) cos(x_i) over [-pi, pi]^dim."""
     a = np.random.default_rng(0).normal(size=(6, 6))
@@ -72,5 +104,6 @@ def synthetic(dim: int, max_time_s: float) -> None:
 if __name__ == "__main__":
     for n in (256, 10_000):
         backends(n)
+    executors()
     for dim in (4, 5, 6):
         synthetic(dim, 120.0)

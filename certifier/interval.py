@@ -26,6 +26,11 @@ branch and bound uses the two are comparable, so the pure NumPy version is kept 
 dependency), and it reaches the targets (``max sum a_ij sin(x_i + x_j) cos(x_i)`` over
 ``[-pi, pi]^5`` to a 1% gap in 4.4 s, ``[-pi, pi]^6`` in 112 s).
 
+Evaluation: the instructions are renamed into static single assignment and grouped by
+dependency level; a batch of at most ``_LEVELLED_BOXES`` boxes runs one NumPy call per
+(level, operation) on a block of rows, larger batches one call per instruction on CasADi's
+work slots (bitwise the same result; ``benchmarks/interval_ops.py`` compares them).
+
 Soundness argument, per class of operation:
 
 * ``+ - * /`` and ``sqrt`` are correctly rounded by IEEE 754 (round to nearest), so moving
@@ -503,51 +508,136 @@ class IntervalFunction:
         self.n_in = int(in_off[-1])
         self.n_out = int(out_off[-1])
         self._out_off = out_off
+        self.discontinuous = False
+        # Static single assignment: rows 0..n_in-1 hold the inputs, then one row per
+        # constant and per operation; CasADi's reused work slots map to rows as they go.
+        row_of: dict[int, int] = {}
+        level = [0] * self.n_in
+        const_rows: list[int] = []
+        const_vals: list[float] = []
+        consts: dict[int, float] = {}
+        ops: list[tuple[int, int, Callable, int, int, int]] = []  # level, kind, fn, a, b, out
+        out_rows: dict[int, int] = {}
+        # CasADi's own order and work slots, for large batches (see _run)
         self._n_work = f.sz_w()
         self._program: list[tuple] = []
-        self.discontinuous = False
-        consts: dict[int, float] = {}
         for k in range(f.n_instructions()):
             op = f.instruction_id(k)
             ins = f.instruction_input(k)
             outs = f.instruction_output(k)
             if op == casadi.OP_OUTPUT:
-                self._program.append((_K_OUTPUT, None, ins[0], 0, int(out_off[outs[0]] + outs[1])))
+                out_rows[int(out_off[outs[0]] + outs[1])] = row_of[ins[0]]
+                self._program.append((_K_OUTPUT, None, ins[0], 0, int(out_off[outs[0]]
+                                                                      + outs[1])))
                 continue
             o = outs[0]
             if op == casadi.OP_INPUT:
-                self._program.append((_K_INPUT, None, int(in_off[ins[0]] + ins[1]), 0, o))
+                row_of[o] = int(in_off[ins[0]] + ins[1])
+                self._program.append((_K_INPUT, None, row_of[o], 0, o))
                 consts.pop(o, None)
-            elif op == casadi.OP_CONST:
+                continue
+            if op == casadi.OP_CONST:
                 c = float(f.instruction_constant(k))
+                row_of[o] = len(level)
+                level.append(0)
+                const_rows.append(row_of[o])
+                const_vals.append(c)
                 self._program.append((_K_CONST, c, 0, 0, o))
                 consts[o] = c
-            elif op == casadi.OP_ASSIGN:
+                continue
+            if op == casadi.OP_ASSIGN:
+                row_of[o] = row_of[ins[0]]
                 self._program.append((_K_COPY, None, ins[0], 0, o))
                 if ins[0] in consts:
                     consts[o] = consts[ins[0]]
                 else:
                     consts.pop(o, None)
-            elif op == casadi.OP_CONSTPOW and ins[1] in consts:
-                self._program.append((_K_UNARY, _constpow(consts[ins[1]]), ins[0], 0, o))
-                consts.pop(o, None)
+                continue
+            if op == casadi.OP_CONSTPOW and ins[1] in consts:
+                kind, fn, args = _K_UNARY, _constpow(consts[ins[1]]), (ins[0],)
             elif op in _UNARY:
-                self._program.append((_K_UNARY, _UNARY[op], ins[0], 0, o))
-                consts.pop(o, None)
+                kind, fn, args = _K_UNARY, _UNARY[op], (ins[0],)
             elif op in _BINARY or op == casadi.OP_CONSTPOW:
                 fn = _pow if op == casadi.OP_CONSTPOW else _BINARY[op]
                 kind = _K_ATAN2 if op == casadi.OP_ATAN2 else _K_BINARY
-                self._program.append((kind, fn, ins[0], ins[1], o))
-                consts.pop(o, None)
+                args = (ins[0], ins[1])
             else:
                 raise UnsupportedOperationError(_OP_NAMES.get(op, f"OP_{op}"))
             if op in _DISCONTINUOUS:
                 self.discontinuous = True
+            self._program.append((kind, fn, args[0], args[-1], o))
+            a = row_of[args[0]]
+            b = row_of[args[-1]]
+            row = len(level)
+            level.append(1 + max(level[a], level[b]))
+            ops.append((level[row], kind, fn, a, b, row))
+            row_of[o] = row
+            consts.pop(o, None)
+        self._n_rows = len(level)
+        self._const_rows = np.array(const_rows, dtype=int)
+        self._const_vals = np.array(const_vals, dtype=float)[:, None]
+        self._out_index = np.array(sorted(out_rows), dtype=int)
+        self._out_rows = np.array([out_rows[i] for i in self._out_index], dtype=int)
+        # One step per (level, operation): every operation is elementwise, so all the
+        # instructions of a level that share an operation run as one call on a block of rows.
+        groups: dict[tuple[int, int, int], tuple[Callable, list[int], list[int], list[int]]] = {}
+        for lev, kind, fn, a, b, row in ops:
+            g = groups.setdefault((lev, kind, id(fn)), (fn, [], [], []))
+            g[1].append(a)
+            g[2].append(b)
+            g[3].append(row)
+        self._steps = [(kind, fn, np.array(a), np.array(b), np.array(r))
+                       for (_, kind, _), (fn, a, b, r) in sorted(groups.items(),
+                                                                 key=lambda kv: kv[0][:2])]
         self._jac: IntervalFunction | None = None
 
     # ------------------------------------------------------------------------- natural
+    #: Batches of at most this many boxes run level by level (:meth:`_run_levels`: few
+    #: NumPy calls, but every step gathers and scatters its rows); larger ones
+    #: instruction by instruction in CasADi's order on its reused work slots
+    #: (:meth:`_run_program`: one call per instruction, no copies). Both give bitwise the
+    #: same result. ``benchmarks/interval_ops.py`` measured the crossover at about 600
+    #: boxes for a function of 2 250 instructions and 2 000 for one of 100.
+    _LEVELLED_BOXES = 512
+    #: ... and of at most this many array elements (SSA rows x boxes, 32 MB per array).
+    _LEVELLED_MAX = 1 << 22
+
     def _run(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         lo, hi = self._check(lo, hi)
+        n = lo.shape[0]
+        if n <= self._LEVELLED_BOXES and n * self._n_rows <= self._LEVELLED_MAX:
+            return self._run_levels(lo, hi)
+        return self._run_program(lo, hi)
+
+    def _run_levels(self, lo: np.ndarray, hi: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One NumPy call per (level, operation) on a block of SSA rows."""
+        n = lo.shape[0]
+        wl = np.empty((self._n_rows, n))
+        wh = np.empty((self._n_rows, n))
+        wl[:self.n_in] = lo.T
+        wh[:self.n_in] = hi.T
+        wl[self._const_rows] = self._const_vals
+        wh[self._const_rows] = self._const_vals
+        cut = np.zeros(n, dtype=bool)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            for kind, fn, a, b, o in self._steps:
+                if kind == _K_UNARY:
+                    wl[o], wh[o] = fn(wl[a], wh[a])
+                    continue
+                al, ah, bl, bh = wl[a], wh[a], wl[b], wh[b]
+                if kind == _K_ATAN2:
+                    cut |= _atan2_cut(al, ah, bl, bh).any(axis=0)
+                wl[o], wh[o] = fn(al, ah, bl, bh)
+        outl = np.zeros((n, self.n_out))
+        outh = np.zeros((n, self.n_out))
+        outl[:, self._out_index] = wl[self._out_rows].T
+        outh[:, self._out_index] = wh[self._out_rows].T
+        return outl, outh, cut
+
+    def _run_program(self, lo: np.ndarray, hi: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One NumPy call per instruction, on CasADi's work slots."""
         n = lo.shape[0]
         inl = np.ascontiguousarray(lo.T)
         inh = np.ascontiguousarray(hi.T)

@@ -335,6 +335,28 @@ def test_composed_function_natural_and_centred_are_sound(c, w, frac):
     assert soundness_violations(f, lo, hi, pts, centered=True) == []
 
 
+def test_level_and_instruction_executors_agree_bitwise():
+    """The level-by-level executor (small batches) and CasADi's instruction order (large
+    ones) give the same bits, including empty results, infinities and atan2 cuts."""
+    q = ca.SX.sym("q", 3)
+    odd = ca.vertcat(ca.atan2(q[0], q[1]), ca.sqrt(q[2]) / q[0], ca.log(q[1]) * q[2] ** 3,
+                     ca.fmax(q[0], ca.sin(q[1] * q[2])), ca.tan(q[2]) - ca.exp(q[0]) ** 2.5)
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(-3, 3, (300, 3))
+    hi = lo + rng.choice([0.0, 1e-3, 0.5, 4.0], (300, 3))
+    hi[::7, 0] = np.inf                                    # unbounded ends
+    for f in (_robot_like(), ca.Function("odd", [q], [odd], {"cse": True})):
+        g = IntervalFunction(f)
+        levels, program = g._run_levels(lo, hi), g._run_program(lo, hi)
+        for a, b in zip(levels, program, strict=True):
+            assert np.array_equal(a, b, equal_nan=True)
+        # enclose picks the executor by batch size: same bits either way
+        np.testing.assert_array_equal(g.enclose(lo[:5], hi[:5])[1], program[1][:5])
+    # the last function ("odd") has empty results, infinite ends and atan2 cuts
+    assert np.isnan(levels[0]).any() and np.isinf(levels[1]).any()
+    assert levels[2].any() and not levels[2].all()
+
+
 def test_centred_form_is_tighter_on_small_boxes():
     # f = 1 + 0.3 q2 exactly, written with dependencies that the natural form cannot see
     q = ca.SX.sym("q", 3)
