@@ -5,7 +5,7 @@ grid. Set-up (robot, domain certificate, inverse kinematics, compiled functions)
 is done once and not timed. "plain" is toppra with a box velocity constraint on
 the same path and grid; "planner" is :func:`planner.guarantee.plan_path` (exact
 2-norm bound, optionally torques, verification on the dense grid with the
-certificate's c1 for the proven D' margin and torque bound, re-plans if needed).
+certificate's c1, r' and zeta1 for the proven D' margin and torque bound, re-plans if needed).
 
     python benchmarks/plan.py
 """
@@ -21,7 +21,7 @@ import toppra.algorithm as ta
 import toppra.constraint as tc
 
 from certifier.domain import DomainSpec, certify_domain
-from planner.guarantee import plan_path
+from planner.guarantee import ManifoldBounds, plan_path
 from planner.ik import ClosedChainIK
 from planner.paths import circle
 from planner.timing import limits_from_robot, path_grid
@@ -33,7 +33,8 @@ def main(repeats: int = 21) -> None:
                      / "rpdr_circle.toml")
     robot = task.robot()
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
-    domain, c1 = (cert.domain.lower, cert.domain.upper), cert.c1.value
+    domain = (cert.domain.lower, cert.domain.upper)
+    manifold = ManifoldBounds.from_certificate(cert.to_dict())   # None unless proven
     path, _ = ClosedChainIK(robot).joint_path(circle((0.1524, 0.254), 0.0762,
                                                      start_angle=-math.pi / 2))
     grid = path_grid(path, 1000)
@@ -49,7 +50,7 @@ def main(repeats: int = 21) -> None:
     funcs = {"plain toppra (box)": plain}
     for name, lim in cases.items():
         funcs[f"planner ({name})"] = lambda lim=lim: plan_path(robot, path, lim, domain=domain,
-                                                               rho_bound=c1)
+                                                               manifold=manifold)
     for f in funcs.values():
         f()
     times: dict[str, list[float]] = {k: [] for k in funcs}

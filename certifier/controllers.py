@@ -21,7 +21,10 @@ Members (seed 000 = Gunawardana thesis, seed 001 = Rueda Meza thesis):
 * :class:`InverseDynamics` - computed torque (section 5.8 of seed 000); with an
   exact model the error obeys e'' + K_d e' + K_p e = 0, stable for positive
   definite gains; for closed chains Theorem 5.2 (eqs. 5.23-5.24) also needs
-  ||qdot|| <= r / T_i (T_i <= Ti_max) and m >= m of the domain certificate.
+  ||qdot|| <= r / T_i (T_i <= Ti_max) and m >= m of the domain certificate; the
+  simulated loop restarts every initiation from the previous iterate, so the
+  certificate's ``restart`` values r*, m* are used when it has them
+  (:func:`certifier.domain.restart_radii`).
 * :class:`TomeiAdaptivePD` - Tomei's adaptive PD (section 1.1 of seed 000) with
   the regressor E(q) of g; eqs. 1.5-1.6 via :mod:`certifier.gains`.
 * :class:`PDAdaptiveFeedforward` - PD plus adaptive feedforward for the DC
@@ -42,7 +45,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from certifier.domain import certificate_proven
+from certifier.domain import certificate_proven, realtime_constants
 from certifier.gains import (
     PD_CONDITION,
     check_pd_gravity,
@@ -323,6 +326,8 @@ class InverseDynamics(Controller):
         not proven, ``holds`` is None (r, Ti_max and m are then estimates).
         """
         cond = "m >= m_cert (eq. 5.24) and "
+        if domain is not None and (domain.get("restart") or {}).get("valid"):
+            cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
         if not hasattr(self.robot, "n_full"):
             return Guarantee("Kp, Kd positive definite", True,
                              {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
@@ -331,9 +336,12 @@ class InverseDynamics(Controller):
         if domain is None or T_i is None or m is None:
             return Guarantee(cond + "||qdot|| <= r / T_i (eq. 5.23)", None, {},
                              "no domain certificate (run robocert certify)")
-        ti_max, m_cert, r = float(domain["Ti_max"]), int(domain["m"]), float(domain["r"])
+        # the real-time iteration starts from the previous iterate: Theorem 5.2 with
+        # restarts (certifier.domain.restart_radii) when the certificate has it
+        ti_max, m_cert, r, restarts = realtime_constants(domain)
         values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r,
-                                  "r_over_T_i": r / float(T_i)}
+                                  "r_over_T_i": r / float(T_i),
+                                  "restarts_covered": restarts}
         holds = m >= m_cert
         if qdot_peak is not None:
             values["qdot_peak"] = float(qdot_peak)

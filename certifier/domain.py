@@ -23,13 +23,36 @@ the procedure of section 5.5:
   from q'_* to points of the ball B_r'(q'_*), which leaves D' when q'_* is near its
   boundary; the b_ij used are therefore maxima over D' grown by r'_0 in every
   coordinate, where r'_0 = zeta1 / (c1 c2(D')) >= r' (so the ball always lies in the
-  grown box). c2 over D' itself, as the seed defines it, is reported next to it. The
-  proven b_ij come from :func:`certifier.proven.prove_b` (each ||grad||^2 searched over
-  the coordinates it depends on, to relative gap :data:`B_REL_GAP`).
+  grown box), plus e for restarted initiations (below). c2 over D' itself, as the
+  seed defines it, is reported next to it. The proven b_ij come from
+  :func:`certifier.proven.prove_b` (each ||grad||^2 searched over the coordinates it
+  depends on, to relative gap :data:`B_REL_GAP`).
 * r' = zeta1 / (c1 c2) (eq. 5.16), zeta2 = (1 - zeta1) r' (eq. 5.22),
   r = zeta2 / c1 = zeta1 (1 - zeta1) / (c1^2 c2) (eq. 5.19), step 5.4.
 * T_i <= r / ||qdot||_max (eq. 5.23) or ||qdot||_max = r / T_i, and the smallest
   integer m >= ln(e (1 - zeta1) / (c1 r)) / ln(zeta1) (eq. 5.24; at least 1), step 5.5.
+
+Restarts from the previous iterate. Theorem 5.2 starts every initiation from the exact
+q'_* = sigma(q_prev); a real-time loop starts from the previous iterate, which is only
+within e of it (and off the manifold by as much). :func:`restart_radii` carries the
+proof of Lemma 5.2 over to such a start: with q'_f = sigma(q_prev) in D' and
+||q'_* - q'_f|| <= e,
+
+* ||psi_q'(q'_*) - psi_q'(q'_f)|| <= c2 e (eq. 5.21), so by the Banach lemma
+  ||psi_q'(q'_*)^{-1}|| <= c1* = c1 / (1 - c1 c2 e);
+* the chord map h^q(q') = q' - psi_q'(q'_*)^{-1} psibar(q', q) contracts by zeta1 on
+  B_r'*(q'_*) with r'* = zeta1 / (c1* c2) (Conclusion 5.1 with c1*), provided the ball
+  lies in the box of c2: r'* + e <= r'_0 + e, the growth of that box;
+* ||h^q(q'_*) - q'_*|| <= ||q'_* - h^{q_prev}(q'_*)|| + c1* ||q - q_prev|| <=
+  (1 + zeta1) e + c1* ||q - q_prev|| (q'_f is the fixed point of h^{q_prev}), so the
+  ball is mapped into itself when ||q - q_prev|| <= r* = ((1 - zeta1) r'* - (1 + zeta1)
+  e) / c1* (eq. 5.8 with the extra start error);
+* after m steps the error is at most zeta1^m (1 - zeta1)^{-1} (1 - zeta1) r'*, which is
+  <= e for m >= ln(e / r'*) / ln(zeta1) (eq. 5.25 with that start error), so the next
+  initiation again starts within e: by induction the whole run is covered.
+
+The certificate reports these as ``restart`` (r*, ||qdot||max = r* / T_i or
+Ti_max = r* / ||qdot||max, m*); the controller check of a real-time loop uses them.
 
 r decreases with c1 and c2, so r, T_i and m are computed from ``value`` (the proven
 upper bound when the proof succeeds, else the attained value with ``proven`` false).
@@ -65,7 +88,7 @@ from certifier.manifold import (
 )
 from certifier.multistart import MultiStartNLP, sample_box
 from certifier.proven import prove_b, prove_c1
-from robocert.errors import DomainRefusedError, TaskFileError
+from robocert.errors import CertificateError, DomainRefusedError, TaskFileError
 from robocert.io import write_json
 from robocert.provenance import source_block
 
@@ -295,6 +318,48 @@ def certificate_proven(data: dict[str, Any]) -> bool:
     return all(bool((data.get(c) or {}).get("proven", False)) for c in ("c1", "c2"))
 
 
+def certified_rate(cert: dict[str, Any], key: str, path: str | Path,
+                   restarts: bool = False) -> float:
+    """``cert[key]`` of a certificate read from JSON (``"r"`` in rad, ``"qdot_max"`` in
+    rad/s, ``"Ti_max"`` in s) as a float; with ``restarts``, from its ``restart`` block
+    (:func:`restart_radii`) when that is valid.
+
+    JSON has no infinity: the certificate writes r = inf (and then qdot_max =
+    r / T_i = inf) as null. r is infinite exactly when c2 = 0 (psi_q' constant,
+    eq. 5.3 exact after one step; :func:`radii`), so null with c2 = 0 is read as
+    unbounded; null with c2 != 0 is refused.
+
+    Raises:
+        CertificateError: the value is missing or null while c2 is not 0.
+    """
+    rs = cert.get("restart") or {}
+    src = rs if restarts and rs.get("valid") else cert
+    val = src.get(key)
+    if val is not None:
+        return float(val)
+    c2 = (cert.get("c2") or {}).get("value")
+    if c2 is not None and float(c2) == 0.0:
+        return math.inf
+    raise CertificateError(f"{path}: '{key}' is null but c2 = {c2!r} is not 0, so it is not "
+                           "an unbounded radius; the certificate is unusable, certify again")
+
+
+def realtime_constants(cert: dict[str, Any], path: str | Path = "certificate.json"
+                       ) -> tuple[float, int, float, bool]:
+    """(Ti_max, m, r, restarts) of a domain certificate read from JSON, for a real-time
+    loop that starts every initiation from the previous iterate: the ``restart`` block
+    when it is valid (``restarts`` True), else Theorem 5.2 as printed, for exact starts.
+
+    Raises:
+        CertificateError: as :func:`certified_rate`.
+    """
+    rs = cert.get("restart") or {}
+    restarts = bool(rs.get("valid"))
+    m = int((rs if restarts else cert)["m"])
+    return (certified_rate(cert, "Ti_max", path, restarts), m,
+            certified_rate(cert, "r", path, restarts), restarts)
+
+
 @dataclass(frozen=True)
 class DomainCertificate:
     """The certificate of Theorems 5.1-5.2 for one box D' (all SI: rad, rad/s, s, Hz).
@@ -323,6 +388,7 @@ class DomainCertificate:
         time_s: wall time of :func:`certify_domain` (s).
         timings: wall time of each step (s).
         notes: remarks (e.g. e not small against r', proof not run).
+        restart: Theorem 5.2 for starts from the previous iterate (:func:`restart_radii`).
         proven (property): c1 and c2 both proven, i.e. r, Ti_max and m are certified.
     """
 
@@ -353,6 +419,7 @@ class DomainCertificate:
     centre: dict[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     revolute: np.ndarray | None = None
+    restart: dict[str, Any] = field(default_factory=dict)
 
     kind = "parallel"
 
@@ -381,7 +448,8 @@ class DomainCertificate:
             "r_prime": self.r_prime, "r": self.r, "qdot_max": self.qdot_max,
             "Ti_max": self.Ti_max, "Ti": self.Ti, "f_i_min": self.f_i_min, "e": self.e, "m": self.m,
             "m_bound": self.m_bound, "e_over_r_prime": self.e / self.r_prime,
-            "given": self.given, "attained": self.attained, "centre": self.centre,
+            "given": self.given, "restart": self.restart, "attained": self.attained,
+            "centre": self.centre,
             "n_samples": self.n_samples, "time_s": self.time_s, "timings": self.timings,
             "notes": list(self.notes),
         }
@@ -405,6 +473,45 @@ def iterations(c1: float, r: float, zeta1: float, e: float) -> tuple[int, float]
         return 1, -math.inf
     bound = math.log(e * (1.0 - zeta1) / (c1 * r)) / math.log(zeta1)
     return max(1, math.ceil(bound)), bound
+
+
+def restart_radii(c1: float, c2: float, zeta1: float, e: float, r0: float,
+                  qdot_max: float | None = None, Ti: float | None = None) -> dict[str, Any]:
+    """Theorem 5.2 when every initiation starts from the previous iterate (module docstring).
+
+    Args:
+        c1, c2, zeta1, e: the certificate's constants.
+        r0: the growth of D' to the box over which the b_ij of c2 hold (rad).
+        qdot_max, Ti: the one given in the spec (as for eq. 5.23).
+
+    Returns:
+        ``valid`` (False with a ``reason`` when e is too large for the argument), ``c1``
+        (c1*), ``r_prime`` (r'*), ``r`` (r*), ``m``, ``m_bound``, ``qdot_max``, ``Ti_max``,
+        ``f_i_min``.
+    """
+    if c2 == 0.0:
+        out: dict[str, Any] = {"valid": True, "c1": c1, "r_prime": math.inf, "r": math.inf,
+                               "m": 1, "m_bound": -math.inf}
+    else:
+        k = c1 * c2 * e
+        if not k < 1.0:
+            return {"valid": False, "reason": f"c1 c2 e = {k:.3g} >= 1"}
+        c1s = c1 / (1.0 - k)
+        rps = zeta1 / (c1s * c2)
+        rs = ((1.0 - zeta1) * rps - (1.0 + zeta1) * e) / c1s
+        if not rs > 0.0:
+            return {"valid": False, "reason": f"(1 + zeta1) e = {(1 + zeta1) * e:.3g} rad is "
+                                              f"not below (1 - zeta1) r'* = "
+                                              f"{(1 - zeta1) * rps:.3g} rad"}
+        if rps + e > r0:
+            return {"valid": False, "reason": f"r'* + e = {rps + e:.4g} rad exceeds "
+                                              f"{r0:.4g} rad, the growth of the box of c2"}
+        m_bound = math.log(e / rps) / math.log(zeta1)
+        out = {"valid": True, "c1": c1s, "r_prime": rps, "r": rs,
+               "m": max(1, math.ceil(m_bound)), "m_bound": m_bound}
+    qd, ti, _ = _velocity(out["r"], qdot_max, Ti)
+    out.update(qdot_max=qd, Ti_max=ti, f_i_min=1.0 / ti if ti > 0.0 else math.inf)
+    return out
 
 
 def _velocity(r: float, qdot_max: float | None, Ti: float | None) -> tuple[float, float, str]:
@@ -623,13 +730,15 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     funcs = _entry_functions(robot)
     b_dom, b_dom_att, dom_proven, dom_status = _b_matrix(robot, funcs, box, spec)
     c2_dom = _norm_bound(b_dom, b_dom_att, dom_proven, dom_status)
-    # r'_0 >= the final r': c2 over the grown box is >= the attained c2 over D'.
+    # r'_0 >= the final r': c2 over the grown box is >= the attained c2 over D'. The box
+    # is grown by r'_0 + e so that the balls of restarted initiations (centres up to e
+    # off the manifold, restart_radii) fit as well.
     r0 = spec.zeta1 / (c1.value * c2_dom.attained) if c2_dom.attained > 0.0 else 0.0
-    grown = box.grown(r0)
+    grown = box.grown(r0 + spec.e)
     b_up, b_att, proven, status = _b_matrix(robot, funcs, grown, spec)
     b_up, b_att = np.maximum(b_up, b_dom), np.maximum(b_att, b_dom_att)
     c2 = _norm_bound(b_up, b_att, proven and dom_proven,
-                     f"{status}; over D' grown by r'_0 = {r0:.4g} rad")
+                     f"{status}; over D' grown by r'_0 + e = {r0 + spec.e:.4g} rad")
     timings["c2"] = time.perf_counter() - t1
 
     r_prime, zeta2, r = radii(c1.value, c2.value, spec.zeta1)
@@ -640,7 +749,11 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     ma, mba = iterations(c1.attained, ra, spec.zeta1, spec.e)
     attained = {"r_prime": ra_prime, "r": ra, "qdot_max": qa, "Ti_max": Ta,
                 "f_i_min": 1.0 / Ta, "m": ma, "m_bound": mba}
+    restart = restart_radii(c1.value, c2.value, spec.zeta1, spec.e, r0 + spec.e,
+                            spec.qdot_max, spec.Ti)
     notes = []
+    if not restart["valid"]:
+        notes.append(f"restarts from the previous iterate are not covered: {restart['reason']}")
     if spec.e > 0.1 * r_prime:
         notes.append(f"e = {spec.e:g} rad is more than 10% of r' = {r_prime:.4g} rad "
                      "(Theorem 5.2 asks for e negligible against r')")
@@ -653,7 +766,7 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
         r_prime=r_prime, r=r, qdot_max=qdot_max, Ti_max=Ti_max, f_i_min=1.0 / Ti_max, m=m,
         m_bound=m_bound, given=given, attained=attained, n_samples=len(sample.points),
         time_s=time.perf_counter() - t0, timings=timings, centre=centre, notes=tuple(notes),
-        revolute=revolute)
+        revolute=revolute, restart=restart)
 
 
 # ---------------------------------------------------------------------------- report
@@ -716,6 +829,17 @@ def report_section(cert: DomainCertificate, png_name: str | None = None) -> str:
                   _g(a["qdot_max"]))]
     rows.append(("5", "m (eq. 5.24)", f"{s['m']} ({s['m_bound']})" if seed else "",
                  f"{cert.m} ({cert.m_bound:.3f})", f"{a['m']} ({a['m_bound']:.3f})"))
+    rs = cert.restart
+    if rs.get("valid"):
+        speed = (("Ti_max, ms", _g(1e3 * rs["Ti_max"])) if cert.given == "qdot_max"
+                 else ("||qdot||max, rad/s", _g(rs["qdot_max"])))
+        rows += [("restart", "c1* = c1 / (1 - c1 c2 e), r'*, r*, rad", "",
+                  f"{_g(rs['c1'], 5)}, {_g(rs['r_prime'])}, {_g(rs['r'])}", ""),
+                 ("restart", f"{speed[0]}; m*", "", f"{speed[1]}; {rs['m']} "
+                  f"({rs['m_bound']:.3f})", "")]
+    elif rs:
+        rows.append(("restart", "starts from the previous iterate", "",
+                     f"not covered: {rs['reason']}", ""))
     lines = [
         "## Domain of validity of q' = sigma(q) (Theorems 5.1-5.2)", "",
         ("Status: **proven** (c1 and c2 are proven upper bounds; r, Ti_max and m are "
@@ -728,7 +852,10 @@ def report_section(cert: DomainCertificate, png_name: str | None = None) -> str:
         "",
         "'used' is what r, Ti and m are computed from: the proven upper bound when the proof "
         "succeeded, else the attained value. 'attained' is reached at a witness on the "
-        "manifold (a lower bound of the true maximum).", "",
+        "manifold (a lower bound of the true maximum). The 'restart' rows extend Theorem "
+        "5.2 to initiations that start from the previous iterate (within e of sigma) "
+        "instead of the exact solution, as a real-time loop does (see "
+        "certifier/domain.py).", "",
         "| step | quantity | seed (section 5.7) | ours, used | ours, attained |",
         "|---|---|---|---|---|",
     ]

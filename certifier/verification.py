@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from certifier import controllers as ctl
+from certifier.domain import realtime_constants
 from dynamics.simulate import (
     Measurement,
     Reference,
@@ -368,7 +369,7 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
         bounds.update(T_i=sigma.T_i if sigma else None, m=sigma.m if sigma else None,
                       domain=dom, qdot_peak=peak, qdot_source=source)
         if dom is not None and sigma is not None:
-            qdot_limit = float(dom["r"]) / sigma.T_i
+            qdot_limit = realtime_constants(dom, dest / "certificate.json")[2] / sigma.T_i
     override = r.boolean("override", False)
     guarantee = controller.guarantee(**bounds, beta_note=note)
     if note and not guarantee.note:

@@ -1,7 +1,9 @@
 """The circle of sections 5.6-5.7 of the Gunawardana thesis, timed three ways.
 
 1. constant speed over 0.5 s (the seed's choice; it read ||qdot|| < 6 rad/s off a plot),
-2. minimum time with ||qdot|| <= r / T_i at f_i = 1 kHz (r from the domain certificate),
+2. minimum time with ||qdot|| <= r / T_i at f_i = 1 kHz (r from the domain certificate,
+   every initiation started from the exact solution as Theorem 5.2 assumes), and with
+   r* / T_i (started from the previous iterate, as a real-time loop does),
 3. the same with the motors' continuous torque (100 oz-in through 38/9 sprockets,
    from the robot file).
 
@@ -19,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from certifier.domain import DomainSpec, certify_domain
-from planner.guarantee import plan_path
+from planner.guarantee import ManifoldBounds, plan_path
 from planner.ik import ClosedChainIK
 from planner.paths import circle
 from planner.timing import limits_from_robot
@@ -33,9 +35,12 @@ def main() -> None:
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
     dom = (cert.domain.lower, cert.domain.upper)
     # c1 >= ||psi_q'^-1|| on D' bounds the passive joints' speed: a proven D' margin
-    rho_bound = cert.c1.value if cert.c1.proven else None
-    v_max = cert.r * 1000.0
-    print(f"certificate: r = {cert.r:.5f} rad (seed 0.0066), v_max = r f_i = {v_max:.4f} rad/s")
+    manifold = ManifoldBounds.from_certificate(cert.to_dict())
+    v_max = cert.r * 1000.0                 # rad/s, exact starts (Theorem 5.2 as printed)
+    v_rt = cert.restart["r"] * 1000.0        # rad/s, starts from the previous iterate
+    print(f"certificate: r = {cert.r:.5f} rad (seed 0.0066), v_max = r f_i = {v_max:.4f} rad/s; "
+          f"restarting from the previous iterate r* = {cert.restart['r']:.5f} rad, "
+          f"r* f_i = {v_rt:.4f} rad/s")
     ik = ClosedChainIK(robot)
     for label, yc in (("9 in", 0.2286), ("10 in", 0.254)):
         path, smp = ik.joint_path(circle((0.1524, yc), 0.0762, start_angle=-math.pi / 2))
@@ -47,10 +52,12 @@ def main() -> None:
         rows = [("0.5 s constant speed", dict(mode="duration", duration=0.5, profile="uniform"),
                  limits_from_robot(robot, v_norm=math.inf, torque=free)),
                 ("min time, r/T_i", {}, limits_from_robot(robot, v_norm=v_max, torque=free)),
-                ("min time, r/T_i + torque", {}, limits_from_robot(robot, v_norm=v_max))]
+                ("min time, r/T_i + torque", {}, limits_from_robot(robot, v_norm=v_max)),
+                ("min time, r*/T_i", {}, limits_from_robot(robot, v_norm=v_rt, torque=free)),
+                ("min time, r*/T_i + torque", {}, limits_from_robot(robot, v_norm=v_rt))]
         for name, opts, lim in rows:
             try:
-                p = plan_path(robot, path, lim, domain=dom, rho_bound=rho_bound, **opts)
+                p = plan_path(robot, path, lim, domain=dom, manifold=manifold, **opts)
                 v = p.verification
                 print(f"  {name:26s} T = {p.duration:.4f} s  max||qdot|| = "
                       f"{v.qdot_norm_attained:.3f} rad/s  torque max = "

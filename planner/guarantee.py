@@ -29,27 +29,37 @@ happens between the dense samples:
   estimate M' on the piece: without more, that margin is approximate
   (:attr:`Verification.domain_margin_proven` is False), accurate to O(h^3)
   q'_sss (pieces are short: ``subdivisions`` per toppra interval). With
-  ``rho_bound`` = c1 >= ||psi_q'^{-1}|| on the manifold in D' (Definition 5.1,
-  proven by the domain certificate) the passive joints get a proven bound
-  instead: q'_s = rho q_s with rho = psi_q'^{-1} [0; I], so |q'_s,j| <=
-  c1 ||q_s|| <= c1 Q while q' is in D'. If q' left D' inside a piece [a, b],
-  at a first exit s1 and a last re-entry s2, then m_a <= L (s1 - a) and
-  m_b <= L (b - s2) for the end margins m_a, m_b and L = c1 Q, so
-  m_a + m_b <= L h; a piece with m_a + m_b > L h therefore stays in D', and
-  then q'_j <= (q'_a + q'_b + L h) / 2 on it. The margin loses c1 Q h / 2
-  against the estimate (first order instead of third). sigma, its
-  derivatives, det psi_q' and the torque terms come from one compiled call per
-  dense grid (two Newton steps from the spline; stragglers are re-solved).
+  ``manifold`` (:class:`ManifoldBounds`: c1 >= ||psi_q'^{-1}|| on the manifold in
+  D', Definition 5.1, and r' and zeta1 of Lemma 5.2, all from a proven domain
+  certificate) the passive joints get a proven bound instead. While q' is in D',
+  q'_s = rho q_s with rho = psi_q'^{-1} [0; I], so ||q'_s|| <= c1 ||q_s|| <= c1 Q
+  =: L. Piece by piece from the start: if the continuation of q'_a has its
+  smallest distance m_a to a passive face of D' above L h, it cannot reach a
+  face within the piece (it would need a time m_a / L > h), so it stays in D'
+  and ends within L h of q'_a. The sample q'_b is within L h of q'_a as well
+  (checked), and L h <= r': both solve psi(q') = [0; q(b)] in the ball
+  B_r'(q'_a), where the chord map of eq. 5.3 contracts (Lemma 5.2), so they are
+  the same point up to c1 res / (1 - zeta1), res the samples' residual; the
+  induction goes on from q'_b. On a piece proven in D', q'_j lies within
+  (q'_a,j + q'_b,j)/2 +- L h / 2 (Lipschitz from both ends), which gives the
+  margin. The margin loses about L h / 2 against the estimate (first order
+  instead of third); where a piece cannot be proven this way, the estimate is
+  kept and the margin is reported as not proven. sigma, its derivatives,
+  det psi_q' and the torque terms come from one compiled call per dense grid
+  (two Newton steps from the spline; stragglers are re-solved).
 * no singularity: det psi_q' keeps the sign of the robot's assembly mode at
-  the samples; with a proven c1, psi_q' is invertible everywhere on the
-  manifold in D', so a trajectory proven to stay in D' meets no singularity.
+  the samples; with ``manifold``, psi_q' is invertible everywhere on the
+  manifold in D' (c1 is finite), so a trajectory proven to stay in D' meets
+  no singularity.
 * torques tau = D qddot + C qdot + g (eq. 4.10), written as a u + b x + c
   (:mod:`dynamics.path`), are evaluated at both ends of every piece with the
   piece's own u (u jumps between toppra intervals). Between the ends, when
   the box of states of the piece is proven (serial robots; closed chains with
-  ``rho_bound``) and a torque limit is finite, |tau| <= max(|tau_a|, |tau_b|)
-  + M h^2 / 8 with M an interval bound of d^2 tau / ds^2 over that box
-  (:func:`_torque_upper_proven`): a proven bound. Otherwise an allowance of
+  ``manifold`` and every piece proven in D') and a torque limit is finite,
+  |tau| <= max(|tau_a|, |tau_b|) + M h^2 / 8 with M an interval bound of
+  d^2 tau / ds^2 over that box (:func:`_torque_upper_proven`): a proven bound
+  (up to the samples' residual, about 1e-16 here, and floating-point
+  evaluation of the end torques, padded by 1e-12 relative). Otherwise an allowance of
   |second difference| / 8 is added (exact for quadratics, an estimate), and
   :attr:`Verification.torque_proven` is False.
 
@@ -80,8 +90,8 @@ from planner.timing import (
 )
 from robocert.errors import BranchSwitchError, DomainExitError, LimitViolationError, PlanningError
 
-__all__ = ["Dense", "Verification", "Failure", "Plan", "sigma_along", "dense_samples", "verify",
-           "plan_path"]
+__all__ = ["Dense", "ManifoldBounds", "Verification", "Failure", "Plan", "sigma_along",
+           "dense_samples", "verify", "plan_path"]
 
 _TIGHTEN = 1e-3
 #: Relative reduction of the acceleration and torque limits handed to toppra on the
@@ -105,6 +115,31 @@ class Failure:
         return self.value - self.limit
 
 
+@dataclass(frozen=True)
+class ManifoldBounds:
+    """Proven constants of the manifold phi(q') = 0 in D' (from a domain certificate).
+
+    Attributes:
+        c1: upper bound of ||psi_q'^{-1}||_2 on the manifold in D' (Definition 5.1).
+        r_prime: a radius around every point of it within which the chord map of
+            eq. 5.3 contracts (r' of eq. 5.16, or smaller).
+        zeta1: the contraction factor on that ball (Lemma 5.2).
+    """
+
+    c1: float
+    r_prime: float
+    zeta1: float
+
+    @classmethod
+    def from_certificate(cls, cert: dict[str, Any]) -> ManifoldBounds | None:
+        """From certificate.json: None unless c1 and c2 are proven (r' needs both)."""
+        from certifier.domain import certificate_proven
+
+        if not cert or not certificate_proven(cert) or cert.get("r_prime") is None:
+            return None
+        return cls(float(cert["c1"]["value"]), float(cert["r_prime"]), float(cert["zeta1"]))
+
+
 @dataclass
 class Dense:
     """The trajectory at dense samples (shape (M,) or (M, n) / (M, n')).
@@ -112,8 +147,14 @@ class Dense:
     Attributes:
         s, t: path parameters and times of the samples.
         x, u: sdot^2 and sddot.
-        q, dq, ddq: actuated position, velocity, acceleration.
-        q_full, dq_full: q' = sigma(q) and qdot' = rho qdot (q, dq for serial robots).
+        q, qs, qss: actuated position and its first two path derivatives.
+        dq, ddq: actuated velocity and acceleration.
+        q_full, q_full_s, q_full_ss: q' = sigma(q) and its path derivatives (q, q_s,
+            q_ss for serial robots).
+        dq_full: qdot' = rho qdot (dq for serial robots).
+        det_psi: det psi_q' at the samples (closed chains), else None.
+        residual: ||phi(q')|| at the samples (closed chains), else None.
+        tau_terms: (a, b, c) of tau = a u + b x + c (:mod:`dynamics.path`), each (M, n).
         interval: index of the toppra interval of each piece between samples (M-1,).
     """
 
@@ -131,6 +172,7 @@ class Dense:
     q_full_ss: np.ndarray
     dq_full: np.ndarray
     det_psi: np.ndarray | None
+    residual: np.ndarray | None
     tau_terms: tuple[np.ndarray, np.ndarray, np.ndarray]
     interval: np.ndarray
 
@@ -149,13 +191,13 @@ class Verification:
         domain_margin_min: smallest distance of q'(t) to the faces of D' (rad/m;
             bound including the gaps), inf without a domain.
         domain_margin_proven: True when domain_margin_min is a proven lower bound
-            (serial robots, or no domain); False for closed chains, where the
-            curvature of sigma(q(s)) between samples is estimated from its end
-            values (see the module docstring).
+            (serial robots, no domain, or closed chains with ``manifold`` whose every
+            piece is proven in D'); False when the curvature of sigma(q(s)) between
+            samples is estimated from its end values (see the module docstring).
         det_psi_min: smallest |det psi_q'| at the samples (closed chains), else None.
-        torque_proven: True when torque_upper is an interval enclosure over proven
-            boxes of the trajectory's states (a finite torque limit and, for closed
-            chains, a D' with ``rho_bound``), False when it is an estimate.
+        torque_proven: True when torque_upper rests on an interval enclosure over
+            proven boxes of the trajectory's states (a finite torque limit and, for
+            closed chains, the D' margin proven), False when it is an estimate.
         failures: the failed checks, worst first per constraint.
         n_samples: number of dense samples.
     """
@@ -258,13 +300,13 @@ def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int
     ddq = qs * u[:, None] + qss * x[:, None]
     full = path.full_guess(s)
     if full is None:
-        qf, qfs, qfss, det = q, qs, qss, None
+        qf, qfs, qfss, det, res = q, qs, qss, None, None
         abc = path_dynamics(robot, q, qs, qs, qss)
     else:
         st = _closed_chain_state(robot, q, qs, qss, full[0])
-        qf, qfs, qfss, det = st.q_full, st.q_full_s, st.q_full_ss, st.det_psi
+        qf, qfs, qfss, det, res = st.q_full, st.q_full_s, st.q_full_ss, st.det_psi, st.residual
         abc = (st.a, st.b, st.c)
-    return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det,
+    return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det, res,
                  abc, idx[:-1])
 
 
@@ -283,7 +325,7 @@ def _worst(name: str, upper: np.ndarray, limit: float, d: Dense) -> Failure | No
 
 def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
            domain: tuple[np.ndarray, np.ndarray] | None = None, subdivisions: int = 4,
-           dense: Dense | None = None, rho_bound: float | None = None
+           dense: Dense | None = None, manifold: ManifoldBounds | None = None
            ) -> tuple[Verification, Dense]:
     """Check the continuous trajectory against ``limits`` and D' (see the module docstring).
 
@@ -295,16 +337,22 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
         domain: (lower, upper) of q' (rad / m), or None.
         subdivisions: dense samples per toppra interval.
         dense: precomputed samples (recomputed when None).
-        rho_bound: for closed chains, a proven upper bound of ||psi_q'^{-1}||_2 on
-            the constraint manifold in D' (the domain certificate's c1, Definition
-            5.1); it makes the passive joints' D' margin a proven bound.
+        manifold: for closed chains, proven constants of the manifold in D' (from
+            the domain certificate); they make the passive joints' D' margin, and
+            with it the torque bound, proven.
 
     Returns:
         (Verification, Dense samples).
 
     Raises:
         BranchSwitchError: q' = sigma(q) leaves the branch, or det psi_q' changes sign.
+        DomainExitError: a sample, or the estimate between samples, is outside D'.
+        PlanningError: a spline knot of the path is not a grid point of the timing
+            (the bounds need q_ss linear on every piece).
     """
+    if not np.all(np.isin(path.knots, timing.s)):
+        raise PlanningError("the timing's grid must contain every spline knot of the path "
+                            "(planner.timing.path_grid)", constraint="grid")
     d = dense if dense is not None else dense_samples(robot, path, timing, subdivisions)
     h = np.diff(d.s)
     u = d.u[:-1]
@@ -348,8 +396,8 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                     failures.append(fail)
 
     # the domain D' (a box of q' on every piece) and singularities
-    low, up = _q_full_boxes(d, h, qn, path.dof, rho_bound)
-    box_proven = d.det_psi is None or (domain is not None and rho_bound is not None)
+    low, up = _q_full_boxes(d, h)
+    box_proven = d.det_psi is None
     margin = np.inf
     if domain is not None:
         lo, hi = (np.asarray(b, dtype=float) for b in domain)
@@ -364,6 +412,13 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                 f"[{np.degrees(lo[j]):.4f}, {np.degrees(hi[j]):.4f}] deg, outside by "
                 f"{np.degrees(-margin):.4f} deg", constraint=f"domain[{names[j]}]",
                 where=float(d.t[k]), excess=-margin)
+        if d.det_psi is not None and manifold is not None:
+            proven = _passive_boxes(d, h, qn, path.dof, lo, hi, manifold)
+            if proven is not None:
+                n = path.dof
+                low[:, n:], up[:, n:] = proven
+                margin = float(np.min(np.minimum(hi - up, low - lo)))
+                box_proven = True
     det_min = None
     if d.det_psi is not None:
         ref_sign = np.sign(float(np.ravel(robot.det_psi_jac(robot.reference))[0]))
@@ -406,29 +461,37 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
     return ver, d
 
 
-def _q_full_boxes(d: Dense, h: np.ndarray, qn: np.ndarray, n: int,
-                  rho_bound: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper ends of q' on every piece between dense samples, (M-1, n') each.
-
-    Every coordinate: the smaller of the Lipschitz bound and the chord plus M' h^2 / 8
-    (proven for the spline coordinates, estimated for sigma's); with ``rho_bound`` the
-    passive coordinates get the proven c1 bound instead (module docstring).
-    """
+def _q_full_boxes(d: Dense, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper ends of q' on every piece between dense samples, (M-1, n') each:
+    the smaller of the Lipschitz bound and the chord plus M' h^2 / 8 (proven for the
+    spline coordinates, estimated for sigma's; module docstring)."""
     qa, qb = d.q_full[:-1], d.q_full[1:]
     m2 = np.maximum(np.abs(d.q_full_ss[:-1]), np.abs(d.q_full_ss[1:]))
     lj = 0.5 * (np.abs(d.q_full_s[:-1]) + np.abs(d.q_full_s[1:]) + h[:, None] * m2)
     curv = m2 * h[:, None] ** 2 / 8.0
     up = np.minimum(0.5 * (qa + qb + lj * h[:, None]), np.maximum(qa, qb) + curv)
     low = np.maximum(0.5 * (qa + qb - lj * h[:, None]), np.minimum(qa, qb) - curv)
-    if d.det_psi is not None and rho_bound is not None:
-        # passive joints: |q'_j,s| <= ||rho|| ||q_s|| <= c1 qn while q' is in D'
-        # (rho = psi_q'^{-1} [0; I]), so a piece whose two end margins add up to
-        # more than c1 qn h cannot leave D'
-        half = 0.5 * rho_bound * qn * h
-        mid_f = 0.5 * (qa[:, n:] + qb[:, n:])
-        up[:, n:] = mid_f + half[:, None]
-        low[:, n:] = mid_f - half[:, None]
     return low, up
+
+
+def _passive_boxes(d: Dense, h: np.ndarray, qn: np.ndarray, n: int, lo: np.ndarray,
+                   hi: np.ndarray, manifold: ManifoldBounds
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Proven (low, up) of the passive coordinates on every piece, or None when the
+    induction of the module docstring does not go through on some piece."""
+    res = 0.0 if d.residual is None else float(np.max(d.residual))
+    pad = manifold.c1 * res / (1.0 - manifold.zeta1)
+    reach = manifold.c1 * qn * h                       # L h per piece
+    qf = d.q_full[:, n:]
+    m = np.min(np.minimum(hi[n:] - qf, qf - lo[n:]), axis=1) - pad
+    step = np.linalg.norm(d.q_full[1:] - d.q_full[:-1], axis=1)
+    ok = ((m[:-1] > reach) & (step <= reach + 2.0 * pad)
+          & (reach + 2.0 * pad <= manifold.r_prime))
+    if not ok.all():
+        return None
+    mid = 0.5 * (qf[:-1] + qf[1:])
+    half = (0.5 * reach + pad)[:, None]
+    return np.maximum(mid - half, lo[n:]), np.minimum(mid + half, hi[n:])
 
 
 #: Interval versions of :func:`dynamics.path.path_torque_curvature_function`, per robot.
@@ -481,7 +544,8 @@ def _torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, u
         ghi = np.maximum.reduceat(hi[rows], np.r_[0, np.flatnonzero(np.diff(group)) + 1])
         cl, ch = enc.enclose(glo, ghi)
         m = np.nan_to_num(np.maximum(np.abs(cl), np.abs(ch)), nan=np.inf)
-        upper[rows] = ends[rows] + m[group] * (h[rows, None] ** 2 / 8.0)
+        upper[rows] = np.nan_to_num(ends[rows] + m[group] * (h[rows, None] ** 2 / 8.0),
+                                    nan=np.inf)
         todo = np.zeros(len(lo), dtype=bool)
         todo[rows] = np.any(upper[rows][:, fin] > limit[fin], axis=1)
         if not todo.any():
@@ -533,7 +597,7 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
               duration: float | None = None, profile: str = "scaled",
               domain: tuple[np.ndarray, np.ndarray] | None = None, n_grid: int = 1000,
               subdivisions: int = 4, max_replans: int = 4,
-              rho_bound: float | None = None) -> Plan:
+              manifold: ManifoldBounds | None = None) -> Plan:
     """Time a path under ``limits`` and verify it in continuous time, re-planning if needed.
 
     Args:
@@ -549,7 +613,7 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
         n_grid: toppra grid points (plus the spline knots).
         subdivisions: dense verification samples per toppra interval.
         max_replans: how often limits may be tightened after a failed check.
-        rho_bound: proven bound of ||psi_q'^{-1}|| in D' (closed chains; see :func:`verify`).
+        manifold: proven constants of the manifold in D' (closed chains; see :func:`verify`).
 
     Raises:
         InfeasibleDurationError: the duration is below the minimum time.
@@ -581,10 +645,16 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
             if mode == "duration":
                 timing = timing.scaled(check_duration(timing, float(duration)))  # type: ignore
         ver, dense = verify(robot, path, timing, limits, domain, subdivisions,
-                            rho_bound=rho_bound)
+                            manifold=manifold)
         if ver.ok:
             return Plan(path, timing, limits, ver, dense, targets, attempt, t_min, mode)
         failures = ver.failures
+        for f in failures:
+            if not np.isfinite(f.value):   # tightening cannot help an unbounded enclosure
+                raise LimitViolationError(
+                    f"{f.constraint} has no finite bound between the samples near t = "
+                    f"{f.t:.6g} s, s = {f.s:.6g} (the interval enclosure diverges there)",
+                    constraint=f.constraint, where=f.t, excess=f.excess)
         if profile == "uniform" and mode == "duration":
             break
         targets = _tighten(targets, failures)

@@ -12,8 +12,10 @@ The [plan] section (angles in degrees, lengths in metres, times in seconds)::
     # via = [[...], ...]       # joint: via-points of the actuated joints (deg)
     mode = "min_time"          # or "duration" with duration = 0.5 and
     profile = "scaled"         #   "scaled" (rest to rest) or "uniform" (constant speed)
-    f_i = 1000.0               # Hz: v_max = r f_i = r / T_i (eq. 5.23); or v_max (rad/s);
-                               #   default: qdot_max of the domain certificate
+    f_i = 1000.0               # Hz: v_max = r* f_i = r* / T_i (eq. 5.23 for a loop that
+                               #   restarts from the previous iterate; r f_i when the
+                               #   certificate has no valid restart block); or v_max
+                               #   (rad/s); default: qdot_max of the domain certificate
     velocity_max = [..]        # optional per-joint overrides of the robot file (deg/s),
     acceleration_max = [..]    #   (deg/s^2), motor_torque_max (N m) and gear_ratio
     gridpoints = 1000          # toppra grid; subdivisions = 4 dense checks per interval
@@ -43,17 +45,17 @@ from typing import Any
 
 import numpy as np
 
-from certifier.domain import certificate_proven
-from planner.guarantee import Plan, plan_path
+from certifier.domain import certificate_proven, certified_rate, realtime_constants
+from planner.guarantee import ManifoldBounds, Plan, plan_path
 from planner.paths import JointPath, circle, segment, via_points
 from planner.timing import Limits, actuated_links, limits_from_robot
 from planner.trajectory import Trajectory, sample_plan
-from robocert.errors import BranchSwitchError, CertificateError, TaskFileError
+from robocert.errors import BranchSwitchError, TaskFileError
 from robocert.io import append_report_section, read_json, write_json
 from robocert.provenance import check_source, source_block
 
 __all__ = ["PLAN_KEYS", "run", "report_section", "build_paths", "read_limits", "domain_and_rate",
-           "certified_rate", "concatenate"]
+           "concatenate"]
 
 PLAN_KEYS = ("path", "center", "radius", "normal", "start_angle", "turns", "clockwise",
              "points", "points_q", "via", "mode", "duration", "profile", "f_i", "v_max",
@@ -194,27 +196,6 @@ def domain_and_rate(robot: Any, task: Any, stage_dir: Path,
     return dom, cert
 
 
-def certified_rate(cert: dict[str, Any], key: str, path: str | Path) -> float:
-    """``cert[key]`` (``"r"`` in rad or ``"qdot_max"`` in rad/s) as a float.
-
-    JSON has no infinity: the certificate writes r = inf (and then qdot_max =
-    r / T_i = inf) as null. r is infinite exactly when c2 = 0 (psi_q' constant,
-    eq. 5.3 exact after one step; :func:`certifier.domain.radii`), so null with
-    c2 = 0 is read as unbounded; null with c2 != 0 is refused.
-
-    Raises:
-        CertificateError: the value is missing or null while c2 is not 0.
-    """
-    val = cert.get(key)
-    if val is not None:
-        return float(val)
-    c2 = (cert.get("c2") or {}).get("value")
-    if c2 is not None and float(c2) == 0.0:
-        return math.inf
-    raise CertificateError(f"{path}: '{key}' is null but c2 = {c2!r} is not 0, so it is not "
-                           "an unbounded radius; the certificate is unusable, certify again")
-
-
 def concatenate(parts: list[Trajectory]) -> Trajectory:
     """Legs one after the other in time (each starts where the previous one stops)."""
     if len(parts) == 1:
@@ -250,8 +231,11 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     elif reader.has("f_i"):
         if not cert:
             raise reader.fail("f_i", "needs a domain certificate (closed-chain robot) for r")
-        v_max = certified_rate(cert, "r", cert_src) * reader.number("f_i", positive=True)
-        v_from = "r * f_i"
+        # the real-time loop restarts from the previous iterate: r* when the certificate
+        # covers that (certifier.domain.restart_radii), else r of Theorem 5.2 as printed
+        _, _, r_rt, restarts = realtime_constants(cert, cert_src)
+        v_max = r_rt * reader.number("f_i", positive=True)
+        v_from = "r* * f_i" if restarts else "r * f_i"
     elif cert:
         v_max, v_from = certified_rate(cert, "qdot_max", cert_src), "certificate qdot_max"
     else:
@@ -263,16 +247,14 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     # v_max is proven when it comes from a certificate whose c1, c2 (hence r) are proven;
     # a v_max given in [plan] is the user's number (None: nothing to prove)
     r_proven = certificate_proven(cert) if cert else None
-    v_max_proven = r_proven if v_from in ("r * f_i", "certificate qdot_max") else None
+    v_max_proven = r_proven if v_from in ("r * f_i", "r* * f_i", "certificate qdot_max") else None
     limits = read_limits(robot, reader, v_max)
     mode = reader.string("mode", "min_time", ("min_time", "duration"))
     profile = reader.string("profile", "scaled", ("scaled", "uniform"))
     duration = reader.number("duration", positive=True) if mode == "duration" else None
-    # a proven c1 >= ||psi_q'^{-1}|| on the manifold in D' makes the passive joints' D'
-    # margin between samples a proven bound (planner.guarantee.verify)
-    c1 = cert.get("c1") or {}
-    rho_bound = float(c1["value"]) if c1.get("proven") and c1.get("value") is not None else None
-    opts = {"domain": domain, "rho_bound": rho_bound,
+    # a proven certificate (c1, r', zeta1) makes the passive joints' D' margin between
+    # samples, and with it the torque bound, proven (planner.guarantee.verify)
+    opts = {"domain": domain, "manifold": ManifoldBounds.from_certificate(cert),
             "n_grid": reader.integer("gridpoints", 1000, minimum=10),
             "subdivisions": reader.integer("subdivisions", 4, minimum=1),
             "max_replans": reader.integer("replans", 4, minimum=0)}
@@ -298,7 +280,8 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         "duration": sum(p.duration for p in plans), "t_min": t_min,
         "v_max": v_max, "v_max_from": v_from, "speed_margin": margin,
         "v_max_proven": v_max_proven,
-        "r": cert.get("r"), "r_proven": r_proven, "f_i": reader.optional_number("f_i"),
+        "r": cert.get("r"), "r_restart": (cert.get("restart") or {}).get("r"),
+        "r_proven": r_proven, "f_i": reader.optional_number("f_i"),
         "qdot_norm_max": max(v.qdot_norm_upper for v in vers),
         "qdot_norm_attained": max(v.qdot_norm_attained for v in vers),
         "domain_margin_min": min(v.domain_margin_min for v in vers),

@@ -142,26 +142,38 @@ def rpdr_certificates():  # type: ignore[no-untyped-def]
 def test_inverse_dynamics_with_real_certificates(  # type: ignore[no-untyped-def]
         rpdr_certificates) -> None:
     # Recomputed: r = 0.003075 rad and m = 7 (the seed prints 0.0066 and 8, see
-    # tests/test_domain.py), so at T_i = 1 ms eq. 5.23 allows ||qdot|| <= 3.07 rad/s,
-    # not the 6 rad/s the seed assumes.
+    # tests/test_domain.py), so at T_i = 1 ms eq. 5.23 allows ||qdot|| <= 3.07 rad/s
+    # with exact starts, not the 6 rad/s the seed assumes.
     robot, proven, unproven = rpdr_certificates
     assert proven["proven"] is True and unproven["proven"] is False
     r, m_cert = proven["r"], proven["m"]
     c1, c2 = proven["c1"]["value"], proven["c2"]["value"]
     assert r == pytest.approx(0.5 * 0.5 / (c1 ** 2 * c2), rel=1e-12)          # eq. 5.19
     assert r == pytest.approx(0.003075, abs=2e-6) and m_cert == 7
+    # the simulated loop restarts from the previous iterate: r* = 0.0029516 rad and m* = 7
+    # (certifier.domain.restart_radii), so 3.0 rad/s is covered only with exact starts
+    rs = proven["restart"]
+    assert rs["valid"] and rs["r"] == pytest.approx(0.0029516, abs=2e-6) and rs["m"] == 7
     ctrl = InverseDynamics(robot, 900.0, 60.0)
-    assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=3.0).holds is True
+    g = ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=2.9)
+    assert g.holds is True and g.values["r"] == rs["r"] and g.values["restarts_covered"]
+    assert "with restarts from the previous iterate" in g.condition
+    assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=3.0).holds is False
+    exact = {k: v for k, v in proven.items() if k != "restart"}
+    g = ctrl.guarantee(T_i=1e-3, m=m_cert, domain=exact, qdot_peak=3.0)
+    assert g.holds is True and g.values["r"] == r and not g.values["restarts_covered"]
     assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=6.0).holds is False
     assert ctrl.guarantee(T_i=1e-3, m=m_cert - 1, domain=proven, qdot_peak=1.0).holds is False
-    # Ti_max = r / 6 rad/s = 0.51 ms: the 1 ms of section 5.8 fails the certificate's speed
+    # Ti_max* = r* / 6 rad/s = 0.49 ms: the 1 ms of section 5.8 fails the certificate's speed
+    assert rs["Ti_max"] == pytest.approx(rs["r"] / 6.0, rel=1e-12)
     assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven).holds is False
-    assert ctrl.guarantee(T_i=5e-4, m=m_cert, domain=proven).holds is True
+    assert ctrl.guarantee(T_i=4.9e-4, m=m_cert, domain=proven).holds is True
+    assert ctrl.guarantee(T_i=5e-4, m=m_cert, domain=proven).holds is False
     # prove = false: c1 and c2 are attained values, so the same numbers certify nothing
     g = ctrl.guarantee(T_i=1e-3, m=m_cert, domain=unproven, qdot_peak=1.0)
     assert g.holds is None and g.proven is False
     assert "c1 and/or c2 of the domain certificate are not proven" in g.note
-    assert g.values["r"] == unproven["r"]
+    assert g.values["r"] == unproven["restart"]["r"]
     enforce(g)
 
 

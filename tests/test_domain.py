@@ -24,6 +24,7 @@ from certifier.domain import (
     iterations,
     radii,
     report_section,
+    restart_radii,
     seed_consistency,
 )
 from dynamics import load_robot
@@ -232,6 +233,48 @@ def test_outside_the_ball_the_guarantee_is_lost(robot, cert: DomainCertificate) 
     assert (errs > cert.e).mean() > 0.05
     errs, ests = results[200.0]
     assert (errs > ests).any()
+
+
+def test_restart_radii_closed_form_and_limits() -> None:
+    # c1 = 2, c2 = 1, zeta1 = 0.5, e = 0.01: c1* = 2 / 0.98, r'* = 0.245,
+    # r* = (0.5 * 0.245 - 1.5 * 0.01) / c1* = 0.052675, m* >= ln(0.01 / 0.245) / ln 0.5
+    rs = restart_radii(2.0, 1.0, 0.5, 0.01, r0=1.0, qdot_max=2.0)
+    assert rs["valid"] and rs["c1"] == pytest.approx(2.0408163265306123, rel=1e-14)
+    assert rs["r_prime"] == pytest.approx(0.245, rel=1e-14)
+    assert rs["r"] == pytest.approx(0.052675, rel=1e-14)
+    assert rs["m_bound"] == pytest.approx(4.61470984, rel=1e-8) and rs["m"] == 5
+    assert rs["Ti_max"] == pytest.approx(0.052675 / 2.0, rel=1e-14)
+    assert restart_radii(2.0, 1.0, 0.5, 0.6, 1.0, 2.0) == {
+        "valid": False, "reason": "c1 c2 e = 1.2 >= 1"}
+    assert re.match(r"\(1 \+ zeta1\) e = 0\.15 rad is not below \(1 - zeta1\) r'\* = 0\.1 ",
+                    restart_radii(2.0, 1.0, 0.5, 0.1, 1.0, 2.0)["reason"])
+    assert re.match(r"r'\* \+ e = 0\.275 rad exceeds 0\.2 rad, the growth of the box of c2",
+                    restart_radii(2.0, 1.0, 0.5, 0.05, 0.2, 2.0)["reason"])
+    flat = restart_radii(2.0, 0.0, 0.5, 0.01, 0.0, Ti=1e-3)       # psi_q' constant
+    assert flat["valid"] and flat["r"] == math.inf and flat["m"] == 1
+
+
+def test_restarted_iteration_converges(robot, cert: DomainCertificate) -> None:
+    """A real-time initiation: the start is the previous iterate, its passive joints up to
+    e off sigma(q_prev) (so off the manifold); q moves by r* (half on the sphere): m*
+    steps of eq. 5.3 with the matrix at that start still reach e."""
+    rs = cert.restart
+    assert rs["valid"] and rs["r"] < cert.r and rs["m"] >= 1
+    assert cert.to_dict()["restart"] == rs
+    rng = np.random.default_rng(17)
+    worst = 0.0
+    for k, exact in enumerate(np.vstack([_stars(150, 6), cert.c1.witness])):
+        start = exact.copy()
+        v = rng.normal(size=2)
+        start[2:] += cert.e * v / np.linalg.norm(v)
+        u = rng.normal(size=2)
+        q = exact[:2] + rs["r"] * (1.0 if k % 2 else rng.uniform()) * u / np.linalg.norm(u)
+        res = fixed_matrix_iteration(robot, q, start, rs["m"])
+        true, ok = rpdr_sigma_analytic(q, -1, TABLE_4_1)
+        true[2:] = exact[2:] + (true[2:] - exact[2:] + np.pi) % (2 * np.pi) - np.pi
+        assert ok
+        worst = max(worst, float(np.linalg.norm(res.q_full - true)))
+    assert worst <= cert.e
 
 
 # ----------------------------------------------------------------------- refusals

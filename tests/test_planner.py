@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dynamics import load_robot
-from planner.guarantee import plan_path
+from planner.guarantee import ManifoldBounds, plan_path
 from planner.ik import ClosedChainIK
 from planner.paths import circle, via_points
 from planner.timing import limits_from_robot
@@ -23,14 +23,15 @@ from robocert.errors import (
     PlanningError,
 )
 
-# the seed's D' of section 5.7 (deg) and the certificate's r at f_i = 1 kHz (rad/s)
+# the seed's D' of section 5.7 (deg) and the certificate's r at f_i = 1 kHz (rad/s, exact
+# starts; any speed limit would do for these tests)
 D_SEED = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))
-V_MAX = 3.0748
+V_MAX = 3.0741
 FREE = [np.inf, np.inf]  # no torque limit
 TORQUE = 0.706 * 4.222   # N m, 100 oz-in motor through the 38/9 sprockets
-# an upper bound of c1 = max ||psi_q'^-1|| on the seed's D' (proven there: 8.0850, see
-# test_domain.py); any larger number is a valid bound too
-C1 = 8.09
+# proven constants of the manifold in the seed's D' (test_domain.py: c1 = 8.0850 proven,
+# r' = 0.0497, zeta1 = 0.5); a larger c1 and a smaller r' are valid as well
+MANIFOLD = ManifoldBounds(c1=8.09, r_prime=0.049, zeta1=0.5)
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +126,7 @@ def test_torque_limited_circle(rpdr, circle_path):
     lim = limits_from_robot(rpdr, v_norm=V_MAX, torque=[TORQUE, TORQUE])
     estimated = plan_path(rpdr, jp, lim, domain=D_SEED).verification
     assert estimated.ok and not estimated.torque_proven   # no c1: the D' box is estimated
-    plan = plan_path(rpdr, jp, lim, domain=D_SEED, rho_bound=C1)
+    plan = plan_path(rpdr, jp, lim, domain=D_SEED, manifold=MANIFOLD)
     ver = plan.verification
     assert ver.ok and ver.torque_proven and plan.replans == 0
     assert np.all(ver.torque_upper <= TORQUE)
@@ -199,7 +200,9 @@ def test_cli_pick_and_place(tmp_path):
                 "verified"):
         assert key in summary
     cert = json.loads((tmp_path / "certificate.json").read_text())
-    assert summary["v_max"] == pytest.approx(cert["r"] * 1000.0, rel=1e-12)
+    # the loop restarts from the previous iterate: r* of the certificate's restart block
+    assert cert["restart"]["valid"] and cert["restart"]["r"] < cert["r"]
+    assert summary["v_max"] == pytest.approx(cert["restart"]["r"] * 1000.0, rel=1e-12)
     assert summary["verified"] and summary["qdot_norm_max"] <= summary["v_max"]
     data = np.load(tmp_path / "trajectory.npz")
     np.testing.assert_allclose(np.degrees(data["q"][0]), [-150.0, -160.0], atol=1e-9)
@@ -209,7 +212,7 @@ def test_cli_pick_and_place(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert report.index("## Domain of validity") < report.index("## Plan: joint")
     assert f"| duration | {summary['duration']:.4g} s" in report
-    assert f"{summary['v_max']:.4g} rad/s from r * f_i, proven" in report
+    assert f"{summary['v_max']:.4g} rad/s from r* * f_i, proven" in report
     # the certificate's proven c1 makes the D' margin and the torque bound proven
     assert summary["domain_margin_proven"] and summary["torque_upper_proven"]
     assert np.all(np.array(summary["torque_upper"]) <= np.array(summary["torque_limit"]))
@@ -319,11 +322,34 @@ def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
     # ... and with c1 >= ||psi_q'^-1|| on D' (proven by the domain certificate) a
     # proven bound, below the sampled margin by at most c1 max ||q_s|| h / 2
     proven = plan_path(rpdr, jp, limits_from_robot(rpdr, v_norm=V_MAX, torque=FREE),
-                       domain=D_SEED, n_grid=200, rho_bound=C1).verification
+                       domain=D_SEED, n_grid=200, manifold=MANIFOLD).verification
     assert proven.domain_margin_proven
     d = plan.dense
-    loss = C1 * np.max(np.linalg.norm(d.qs, axis=1)) * np.max(np.diff(d.s)) / 2
+    loss = MANIFOLD.c1 * np.max(np.linalg.norm(d.qs, axis=1)) * np.max(np.diff(d.s)) / 2
     assert dense_margin - loss <= proven.domain_margin_min < dense_margin
+
+
+def test_passive_boxes_need_the_smallest_margin_and_a_continuing_branch():
+    """The induction of planner.guarantee: the first passive face reached decides."""
+    from types import SimpleNamespace
+
+    from planner.guarantee import _passive_boxes
+
+    lo, hi = np.zeros(3), np.full(3, 10.0)                 # q' = (actuated, two passive)
+    m = ManifoldBounds(c1=1.0, r_prime=2.0, zeta1=0.5)
+
+    def boxes(qa, qb, h=1.0, manifold=m):
+        d = SimpleNamespace(q_full=np.array([qa, qb], dtype=float), residual=np.zeros(2))
+        return _passive_boxes(d, np.array([h]), np.array([1.0]), 1, lo, hi, manifold)
+
+    # each passive coordinate has room at one end only: the path may leave through one
+    # face and come back through the other, so nothing is proven (L h = 5 > m_a = 0.1)
+    assert boxes([5, 0.1, 5], [5, 5, 0.1], h=5.0) is None
+    low, up = boxes([5, 5, 5], [5, 5.5, 5.5])               # m_a = 5 > L h = 1
+    np.testing.assert_allclose(low, [[4.75, 4.75]])
+    np.testing.assert_allclose(up, [[5.75, 5.75]])
+    assert boxes([5, 5, 5], [5, 7, 5]) is None              # q'_b is not the continuation
+    assert boxes([5, 5, 5], [5, 5.5, 5.5], manifold=ManifoldBounds(1.0, 0.5, 0.5)) is None
 
 
 def test_serial_domain_margin_is_proven(rr):
@@ -390,9 +416,10 @@ def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsy
     # the certificate now in the folder matches this task: used as it is
     assert main(["plan", task, "--out", str(tmp_path)]) == 0
     again = json.loads((tmp_path / "plan.json").read_text())
-    assert again["v_max"] == first["v_max"] == pytest.approx(cert["r"] * 1000.0, rel=1e-12)
+    assert again["v_max"] == first["v_max"] == pytest.approx(cert["restart"]["r"] * 1000.0,
+                                                             rel=1e-12)
     # r written as null (JSON has no inf) is unbounded only when c2 = 0
-    cert["r"] = None
+    cert["r"] = cert["restart"]["r"] = None
     (tmp_path / "certificate.json").write_text(json.dumps(cert))
     capsys.readouterr()
     assert main(["plan", task, "--out", str(tmp_path)]) == 2
@@ -401,9 +428,15 @@ def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsy
 
 
 def test_certified_rate_reads_null_as_unbounded_only_for_c2_zero():
-    from planner.run import certified_rate
+    from certifier.domain import certified_rate
 
     assert certified_rate({"r": 0.0031}, "r", "c.json") == 0.0031
     assert certified_rate({"r": None, "c2": {"value": 0.0}}, "r", "c.json") == math.inf
     with pytest.raises(CertificateError, match=r"c\.json: 'qdot_max' is null but c2 = 2\.5"):
         certified_rate({"qdot_max": None, "c2": {"value": 2.5}}, "qdot_max", "c.json")
+    # restarts: the restart block when valid, else the printed theorem's value
+    both = {"r": 0.0031, "restart": {"valid": True, "r": 0.0029}}
+    assert certified_rate(both, "r", "c.json", restarts=True) == 0.0029
+    assert certified_rate(both, "r", "c.json") == 0.0031
+    both["restart"] = {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}
+    assert certified_rate(both, "r", "c.json", restarts=True) == 0.0031

@@ -298,12 +298,12 @@ def rpdr_certified(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_post_run_speed_check(rpdr_certified: Path) -> None:
     # q_d is a set point, so the check before the run sees ||qdot_d|| = 0 <= r / T_i.
     # From 1 deg away (Kp = 900, Kd = 60: critically damped at 30 rad/s) the peak speed
-    # is about e0 * 30 / e * sqrt(2) = 0.27 rad/s < r / T_i = 3.07 rad/s: within the
+    # is about e0 * 30 / e * sqrt(2) = 0.27 rad/s < r* / T_i = 2.95 rad/s: within the
     # guarantee. From 20 deg away it is about 5.5 rad/s: the run leaves the guarantee
     # and says so, although the check before the run passed.
     cert = json.loads((rpdr_certified / "certificate.json").read_text())
-    assert cert["proven"] is True
-    limit = cert["r"] / 1e-3
+    assert cert["proven"] is True and cert["restart"]["valid"]
+    limit = cert["restart"]["r"] / 1e-3      # r* / T_i: the loop restarts from its iterate
     task = load_task(rpdr_certified / "task.toml")
     setup = verification.setup_from_task(task.robot(), task, rpdr_certified)
     assert setup.guarantee.holds is True and setup.qdot_limit == pytest.approx(limit)
