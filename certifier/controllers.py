@@ -358,6 +358,13 @@ class InverseDynamics(Controller):
                              "not certified: c1 and/or c2 of the domain certificate are not "
                              "proven, so r, Ti_max and m are estimates; the comparison is for "
                              "information only", False)
+        if not restarts:
+            reason = (domain.get("restart") or {}).get("reason", "the certificate has no "
+                                                                 "restart block")
+            return Guarantee(cond, None, values,
+                             "not certified: the loop starts every initiation from its previous "
+                             "iterate, which Theorem 5.2 as printed (exact starts) does not "
+                             f"cover ({reason}); certify again", False)
         return Guarantee(cond, bool(holds), values,
                          "the iteration (5.3) then reaches the tolerance e of the certificate")
 

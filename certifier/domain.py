@@ -47,9 +47,13 @@ proof of Lemma 5.2 over to such a start: with q'_f = sigma(q_prev) in D' and
   (1 + zeta1) e + c1* ||q - q_prev|| (q'_f is the fixed point of h^{q_prev}), so the
   ball is mapped into itself when ||q - q_prev|| <= r* = ((1 - zeta1) r'* - (1 + zeta1)
   e) / c1* (eq. 5.8 with the extra start error);
+* the fixed point in B_r'*(q'_*) is sigma(q) itself: by Lemma 5.1 around q'_f,
+  ||sigma(q) - q'_f|| <= c1 r* / (1 - zeta1) < r'* - e, so sigma(q) lies in that ball,
+  where the fixed point is unique;
 * after m steps the error is at most zeta1^m (1 - zeta1)^{-1} (1 - zeta1) r'*, which is
   <= e for m >= ln(e / r'*) / ln(zeta1) (eq. 5.25 with that start error), so the next
-  initiation again starts within e: by induction the whole run is covered.
+  initiation again starts within e: by induction the whole run is covered (the first
+  initiation starts from an exact solution, error 0).
 
 The certificate reports these as ``restart`` (r*, ||qdot||max = r* / T_i or
 Ti_max = r* / ||qdot||max, m*); the controller check of a real-time loop uses them.
@@ -355,7 +359,9 @@ def realtime_constants(cert: dict[str, Any], path: str | Path = "certificate.jso
     """
     rs = cert.get("restart") or {}
     restarts = bool(rs.get("valid"))
-    m = int((rs if restarts else cert)["m"])
+    m = (rs if restarts else cert).get("m")
+    if isinstance(m, bool) or not isinstance(m, int):
+        raise CertificateError(f"{path}: 'm' must be an integer, got {m!r}; certify again")
     return (certified_rate(cert, "Ti_max", path, restarts), m,
             certified_rate(cert, "r", path, restarts), restarts)
 

@@ -480,7 +480,8 @@ def verify(setup: Setup) -> tuple[SimulationResult, dict[str, Any]]:
     """Simulate a :class:`Setup` and measure it; returns (result, summary dict).
 
     With ``setup.qdot_limit`` set, the check ``POST_RUN_SPEED`` (max ||qdot|| over the
-    recorded samples of the run <= r / T_i, eq. 5.23) is added to ``checks`` with
+    recorded samples of the run <= r* / T_i, eq. 5.23; sampled, so it can refute the
+    guarantee, not prove it) is added to ``checks`` with
     ``"kind": "guarantee"``: it does not change the verdict on the specification, but
     when it fails the run is outside the guarantee (``within_guarantee`` False), whatever
     the check before the run said.
@@ -496,7 +497,9 @@ def verify(setup: Setup) -> tuple[SimulationResult, dict[str, Any]]:
         ok = bool(peak <= setup.qdot_limit * (1 + 1e-12))
         summary["checks"][POST_RUN_SPEED] = {
             "value": peak, "limit": setup.qdot_limit, "holds": ok, "kind": "guarantee",
-            "condition": "max ||qdot|| of the simulated run (recorded samples) <= r / T_i"}
+            "condition": "max ||qdot|| of the simulated run over its recorded samples (every "
+                         "record_dt) <= r* / T_i: a sampled check of eq. 5.23 on the actual "
+                         "motion, which can refute the guarantee but not prove it"}
         if not ok:
             holds = False
     summary.update({

@@ -36,11 +36,13 @@ happens between the dense samples:
   =: L. Piece by piece from the start: if the continuation of q'_a has its
   smallest distance m_a to a passive face of D' above L h, it cannot reach a
   face within the piece (it would need a time m_a / L > h), so it stays in D'
-  and ends within L h of q'_a. The sample q'_b is within L h of q'_a as well
-  (checked), and L h <= r': both solve psi(q') = [0; q(b)] in the ball
-  B_r'(q'_a), where the chord map of eq. 5.3 contracts (Lemma 5.2), so they are
-  the same point up to c1 res / (1 - zeta1), res the samples' residual; the
-  induction goes on from q'_b. On a piece proven in D', q'_j lies within
+  and ends within L h of q'_a. With L h <= r' and ||q'_b - q'_a|| + 2 pad <= r'
+  (checked; pad = c1 res / (1 - zeta1), res the samples' residual, the
+  first-order distance of a sample to its exact root, not separately proven),
+  the continuation and the root near q'_b both solve psi(q') = [0; q(b)] in the
+  ball B_r' around the exact point at a (on the manifold), where the chord map
+  of eq. 5.3 contracts (Lemma 5.2): they are the same point, and the induction
+  goes on from q'_b. On a piece proven in D', q'_j lies within
   (q'_a,j + q'_b,j)/2 +- L h / 2 (Lipschitz from both ends), which gives the
   margin. The margin loses about L h / 2 against the estimate (first order
   instead of third); where a piece cannot be proven this way, the estimate is
@@ -485,8 +487,9 @@ def _passive_boxes(d: Dense, h: np.ndarray, qn: np.ndarray, n: int, lo: np.ndarr
     qf = d.q_full[:, n:]
     m = np.min(np.minimum(hi[n:] - qf, qf - lo[n:]), axis=1) - pad
     step = np.linalg.norm(d.q_full[1:] - d.q_full[:-1], axis=1)
-    ok = ((m[:-1] > reach) & (step <= reach + 2.0 * pad)
-          & (reach + 2.0 * pad <= manifold.r_prime))
+    ok = ((m[:-1] > reach) & (reach <= manifold.r_prime)
+          & (step + 2.0 * pad <= manifold.r_prime)
+          & (step <= reach + 2.0 * pad))      # what the identification implies: a check
     if not ok.all():
         return None
     mid = 0.5 * (qf[:-1] + qf[1:])

@@ -237,7 +237,8 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
         v_max = r_rt * reader.number("f_i", positive=True)
         v_from = "r* * f_i" if restarts else "r * f_i"
     elif cert:
-        v_max, v_from = certified_rate(cert, "qdot_max", cert_src), "certificate qdot_max"
+        v_max = certified_rate(cert, "qdot_max", cert_src, restarts=True)
+        v_from = "certificate qdot_max"
     else:
         v_max, v_from = math.inf, "none"
     margin = reader.number("speed_margin", 0.0, nonnegative=True)
@@ -246,8 +247,11 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     v_max *= 1.0 - margin
     # v_max is proven when it comes from a certificate whose c1, c2 (hence r) are proven;
     # a v_max given in [plan] is the user's number (None: nothing to prove)
+    # ... and covers the real-time loop only with a valid restart block (r*, m*)
     r_proven = certificate_proven(cert) if cert else None
-    v_max_proven = r_proven if v_from in ("r * f_i", "r* * f_i", "certificate qdot_max") else None
+    restarts = bool((cert.get("restart") or {}).get("valid"))
+    v_max_proven = (bool(r_proven and restarts)
+                    if v_from in ("r * f_i", "r* * f_i", "certificate qdot_max") else None)
     limits = read_limits(robot, reader, v_max)
     mode = reader.string("mode", "min_time", ("min_time", "duration"))
     profile = reader.string("profile", "scaled", ("scaled", "uniform"))

@@ -108,7 +108,8 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     # proven certificate only to exercise the comparisons; the real ones follow below.
     robot = load_robot(ROBOTS / "rpdr.toml")
     ctrl = InverseDynamics(robot, 900.0, 60.0)
-    dom = {"Ti_max": 1.1e-3, "m": 8, "r": 0.0066, "proven": True}
+    seed = {"Ti_max": 1.1e-3, "m": 8, "r": 0.0066}
+    dom = {**seed, "proven": True, "restart": {"valid": True, **seed}}
     ok = ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0, qdot_source="the test")
     assert ok.holds is True and "||qdot_d|| from the test" in ok.condition
     assert ok.values["r_over_T_i"] == pytest.approx(6.6)
@@ -125,8 +126,12 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     assert ctrl.guarantee(T_i=1e-3, m=7, domain=dom).holds is False
     assert ctrl.guarantee(T_i=1e-3, m=8).holds is None
     # a domain dict without proven flags counts as not proven
-    bare = ctrl.guarantee(T_i=1e-3, m=8, domain={"Ti_max": 1.1e-3, "m": 8, "r": 0.0066})
+    bare = ctrl.guarantee(T_i=1e-3, m=8, domain=seed)
     assert bare.holds is None and bare.proven is False
+    # proven, but without a restart block: the loop's restarts are not covered
+    exact = ctrl.guarantee(T_i=1e-3, m=8, domain={**seed, "proven": True}, qdot_peak=1.0)
+    assert exact.holds is None and "Theorem 5.2 as printed (exact starts) does not cover" \
+        in exact.note
 
 
 @pytest.fixture(scope="module")
@@ -159,9 +164,10 @@ def test_inverse_dynamics_with_real_certificates(  # type: ignore[no-untyped-def
     assert g.holds is True and g.values["r"] == rs["r"] and g.values["restarts_covered"]
     assert "with restarts from the previous iterate" in g.condition
     assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=3.0).holds is False
-    exact = {k: v for k, v in proven.items() if k != "restart"}
+    exact = {**proven, "restart": {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}}
     g = ctrl.guarantee(T_i=1e-3, m=m_cert, domain=exact, qdot_peak=3.0)
-    assert g.holds is True and g.values["r"] == r and not g.values["restarts_covered"]
+    assert g.holds is None and g.values["r"] == r and not g.values["restarts_covered"]
+    assert "(c1 c2 e = 1.2 >= 1); certify again" in g.note
     assert ctrl.guarantee(T_i=1e-3, m=m_cert, domain=proven, qdot_peak=6.0).holds is False
     assert ctrl.guarantee(T_i=1e-3, m=m_cert - 1, domain=proven, qdot_peak=1.0).holds is False
     # Ti_max* = r* / 6 rad/s = 0.49 ms: the 1 ms of section 5.8 fails the certificate's speed

@@ -418,6 +418,14 @@ def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsy
     again = json.loads((tmp_path / "plan.json").read_text())
     assert again["v_max"] == first["v_max"] == pytest.approx(cert["restart"]["r"] * 1000.0,
                                                              rel=1e-12)
+    # without a valid restart block v_max falls back to r f_i, which does not cover the
+    # real-time loop's restarts: not proven
+    stale = {**cert, "restart": {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}}
+    (tmp_path / "certificate.json").write_text(json.dumps(stale))
+    assert main(["plan", task, "--out", str(tmp_path)]) == 0
+    old = json.loads((tmp_path / "plan.json").read_text())
+    assert old["v_max_from"] == "r * f_i" and old["v_max_proven"] is False
+    assert old["v_max"] == pytest.approx(cert["r"] * 1000.0, rel=1e-12)
     # r written as null (JSON has no inf) is unbounded only when c2 = 0
     cert["r"] = cert["restart"]["r"] = None
     (tmp_path / "certificate.json").write_text(json.dumps(cert))
