@@ -42,8 +42,11 @@ def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> No
     circle = Path(out) / "rpdr_circle"
     task = load_task(_EXAMPLES / "tasks" / "rpdr_circle.toml")
     dom = stages.certify(task, circle)
+    rs = dom["restart"]
+    restarts = (f"; restarting from the previous iterate r* = {rs['r']:.5f} rad, "
+                f"m* = {rs['m']}" if rs.get("valid") else "; restarts not covered")
     print(f"RPDR domain certificate ({circle}): c1 = {dom['c1']['value']:.4f}, "
-          f"c2 = {dom['c2']['value']:.4f}, r = {dom['r']:.5f} rad, m = {dom['m']}")
+          f"c2 = {dom['c2']['value']:.4f}, r = {dom['r']:.5f} rad, m = {dom['m']}{restarts}")
     stages.plan(task, circle)
     plan = read_json(circle / "plan.json")
     print(f"RPDR circle plan: {plan['duration']:.4f} s, max ||qdot|| <= "

@@ -22,6 +22,7 @@ def test_demo_runs_the_pipeline(tmp_path: Path, capsys: pytest.CaptureFixture[st
     sim = json.loads((circle / "simulation.json").read_text())
     # what the demo prints is what the files hold
     assert f"c1 = {cert['c1']['value']:.4f}" in text and f"m = {cert['m']}" in text
+    assert f"r* = {cert['restart']['r']:.5f} rad, m* = {cert['restart']['m']}" in text
     assert f"{plan['duration']:.4f} s" in text and plan["verified"]
     assert sim["verdict"] == "pass" and sim["within_guarantee"] is True
     assert "within the guarantee" in text
