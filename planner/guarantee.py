@@ -93,7 +93,7 @@ from planner.timing import (
 from robocert.errors import BranchSwitchError, DomainExitError, LimitViolationError, PlanningError
 
 __all__ = ["Dense", "ManifoldBounds", "Verification", "Failure", "Plan", "sigma_along",
-           "dense_samples", "verify", "plan_path"]
+           "closed_chain_state", "dense_samples", "verify", "plan_path"]
 
 _TIGHTEN = 1e-3
 #: Relative reduction of the acceleration and torque limits handed to toppra on the
@@ -263,7 +263,7 @@ def sigma_along(robot: Any, q: np.ndarray, guess: np.ndarray) -> np.ndarray:
     return qf
 
 
-def _closed_chain_state(robot: Any, q: np.ndarray, qs: np.ndarray, qss: np.ndarray,
+def closed_chain_state(robot: Any, q: np.ndarray, qs: np.ndarray, qss: np.ndarray,
                         guess: np.ndarray) -> PathState:
     """q', its path derivatives, det psi_q' and (a, b, c) on the branch of ``guess``.
 
@@ -305,7 +305,7 @@ def dense_samples(robot: Any, path: JointPath, timing: Timing, subdivisions: int
         qf, qfs, qfss, det, res = q, qs, qss, None, None
         abc = path_dynamics(robot, q, qs, qs, qss)
     else:
-        st = _closed_chain_state(robot, q, qs, qss, full[0])
+        st = closed_chain_state(robot, q, qs, qss, full[0])
         qf, qfs, qfss, det, res = st.q_full, st.q_full_s, st.q_full_ss, st.det_psi, st.residual
         abc = (st.a, st.b, st.c)
     return Dense(s, t, x, u, q, qs, qss, dq, ddq, qf, qfs, qfss, qfs * sd[:, None], det, res,

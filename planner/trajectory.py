@@ -215,9 +215,10 @@ class Trajectory:
 def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> Trajectory:
     """Sample a :class:`planner.guarantee.Plan` every ``dt`` seconds (end point included).
 
-    q' is solved by Newton from the plan's q' spline (same branch) and qdot' = rho qdot.
+    q' is solved by Newton from the plan's q' spline (same branch) and qdot' = rho qdot
+    (:func:`planner.guarantee.closed_chain_state`).
     """
-    from planner.guarantee import sigma_along
+    from planner.guarantee import closed_chain_state
 
     timing, path = plan.timing, plan.path
     t = np.arange(0.0, timing.duration, dt)
@@ -232,9 +233,8 @@ def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> 
         frames = np.asarray(robot.fast("frames").batch(q)).reshape(len(t), 4, -1)
         ee = frames[:, :3, -1]
     else:
-        qf = sigma_along(robot, q, full[0])
-        rho = np.asarray(robot.fast("rho").batch(qf)).reshape(len(t), robot.n_full, robot.n)
-        dqf = np.einsum("kij,kj->ki", rho, dq)
+        st = closed_chain_state(robot, q, qs, qss, full[0])
+        qf, dqf = st.q_full, st.q_full_s * sd[:, None]
         ee = np.asarray(robot.fast("end_effector").batch(qf)).reshape(len(t), -1)
         names = tuple(robot.full_names)
     lower, upper = (np.zeros(0), np.zeros(0)) if domain is None else domain

@@ -270,7 +270,7 @@ def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch
         return st
 
     monkeypatch.setattr(guarantee, "path_state", first_call_misses_row_4)
-    st = guarantee._closed_chain_state(rpdr, q, qs, qss, guess)
+    st = guarantee.closed_chain_state(rpdr, q, qs, qss, guess)
     monkeypatch.undo()
     assert calls == [9, 1]        # only the straggler is solved again
     x, u = 1.7, -0.6              # sdot^2 and sddot (1/s^2)
