@@ -191,7 +191,7 @@ class BoundOptions:
     christoffel_starts: int = 2
     branch_and_bound: bool = True
     bnb_rel_gap: float = 0.01
-    bnb_max_boxes: int = 50_000
+    bnb_max_boxes: int = 150_000
     bnb_christoffel_boxes: int = 10_000
     bnb_processes: int = 2
 

@@ -17,7 +17,7 @@ problem, 12), ``seed`` (0), ``samples`` (4000), ``verify_samples`` (20000),
 ``c_threshold`` (1000: the number a class witness must exceed), ``plots`` (true), and the
 interval branch and bound (:mod:`certifier.proven`) that adds a proven candidate to each
 bound: ``branch_and_bound`` (true), ``bnb_rel_gap`` (0.01, in (0, 1)), ``bnb_max_boxes``
-(50000: box budget of the searches for beta or c4, sigma1 and sigma2),
+(150000: box budget of the searches for beta or c4, sigma1 and sigma2),
 ``bnb_christoffel_boxes`` (10000: budget per Christoffel symbol, one pass) and
 ``bnb_processes`` (2). The defaults keep the full PUMA 560 certificate near 40 s on two
 cores; every bound states which argument gave its value and the gap to the attained
@@ -82,7 +82,7 @@ def read_options(task: Task) -> tuple[BoundOptions, float, bool]:
         sigma_margin=margin, grid_points=r.integer("grid_points", 100_000, minimum=100),
         christoffel_starts=r.integer("christoffel_starts", 2, minimum=1),
         branch_and_bound=r.boolean("branch_and_bound", True), bnb_rel_gap=bnb_gap,
-        bnb_max_boxes=r.integer("bnb_max_boxes", 50_000, minimum=1),
+        bnb_max_boxes=r.integer("bnb_max_boxes", 150_000, minimum=1),
         bnb_christoffel_boxes=r.integer("bnb_christoffel_boxes", 10_000, minimum=1),
         bnb_processes=r.integer("bnb_processes", 2, minimum=1))
     return opts, r.number("c_threshold", 1000.0, positive=True), r.boolean("plots", True)

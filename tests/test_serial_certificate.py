@@ -70,9 +70,9 @@ def test_puma_certificate(tmp_path):
     """Default branch and bound: every bound takes the tightest proven candidate.
 
     Numbers for the PUMA 560 file: the entry-wise expansion proves beta = 47.138, the
-    branch and bound 47.55 (budget 50000 boxes, gap 1%), the closed form of Lemma 3.5
-    48.017; the branch and bound lifts the proven sigma1 from 0.053 (Lipschitz grid) to
-    0.166 (the attained minimum is 0.1796); gamma: 2.601 by the expansion, 2.591 by one
+    branch and bound 47.55 (gap 1%), the closed form of Lemma 3.5 48.017; the branch and
+    bound (budget 150000 boxes) lifts the proven sigma1 from 0.053 (Lipschitz grid) to
+    0.1794 (the attained minimum is 0.1796); gamma: 2.601 by the expansion, 2.591 by one
     budget-limited pass over the Christoffel symbols.
     """
     task = task_file(tmp_path, "puma560.toml",
@@ -102,7 +102,7 @@ def test_puma_certificate(tmp_path):
     assert 47.138 < b["beta"]["details"]["proven_candidates"]["branch_and_bound"] < 47.7
     s1 = b["sigma1"]
     assert s1["details"]["value_from"] == "branch_and_bound" and s1["lower"] == s1["value"]
-    assert 0.16 <= s1["value"] <= s1["attained"] < 0.1797
+    assert 0.1790 <= s1["value"] <= s1["attained"] < 0.1797 and s1["gap"] < 0.01
     assert s1["details"]["proven_candidates"]["lipschitz_grid"] < 0.06
     # sigma2: the rotated-Gershgorin enclosure makes branch and bound beat the grid (7.8392)
     s2 = b["sigma2"]
