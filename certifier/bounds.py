@@ -668,25 +668,37 @@ def _merge_attained(att: dict[str, Any], res: Any, sense: int, ws: Workspace) ->
             "status": att["status"] + "; extreme from the branch-and-bound witness"}
 
 
+def _inertia_bound(ctx: BoundContext, name: str
+                   ) -> tuple[dict[str, Any], str, float, dict[str, Any]]:
+    """(attained, best candidate name, its value, details) of sigma1 (``name`` "sigma1":
+    min lambda_min(D)) or sigma2 (max lambda_max(D)) over W, from the proven
+    candidates of :func:`_inertia_proven` and, when switched on, branch and bound."""
+    sense = -1 if name == "sigma1" else +1
+    att = _inertia_attained(ctx, -sense, name)
+    prov = _inertia_proven(ctx)
+    ctx.progress(f"{name} proof")
+    cands = dict(prov["lower" if sense < 0 else "upper"])
+    bnb = _inertia_bnb(ctx)
+    details: dict[str, Any] = {"grid_points": prov["grid_points"],
+                               "grid_margin": prov["grid_margin"]}
+    if bnb is not None:
+        res = getattr(bnb, name)
+        bound = float(res.lower if sense < 0 else res.upper)
+        cands["branch_and_bound"] = bound
+        details["branch_and_bound"] = _bnb_details(res, bound)
+        att = _merge_attained(att, res, sense, ctx.ws_bd)
+    best_name, best = _pick(cands, sense, att["attained"], name)
+    details.update(_candidate_details(cands, best_name))
+    return att, best_name, best, details
+
+
 class Sigma1Bound(Bound):
     """sigma1 of eq. 1.2: a lower bound of lambda_min(D(q)) over W."""
 
     name = "sigma1"
 
     def compute(self, ctx: BoundContext) -> BoundResult:
-        att = _inertia_attained(ctx, +1, "sigma1")
-        prov = _inertia_proven(ctx)
-        ctx.progress("sigma1 proof")
-        cands = dict(prov["lower"])
-        bnb = _inertia_bnb(ctx)
-        details: dict[str, Any] = {"grid_points": prov["grid_points"],
-                                   "grid_margin": prov["grid_margin"]}
-        if bnb is not None:
-            cands["branch_and_bound"] = float(bnb.sigma1.lower)
-            details["branch_and_bound"] = _bnb_details(bnb.sigma1, bnb.sigma1.lower)
-            att = _merge_attained(att, bnb.sigma1, -1, ctx.ws_bd)
-        best_name, best = _pick(cands, -1, att["attained"], "sigma1")
-        details.update(_candidate_details(cands, best_name))
+        att, best_name, best, details = _inertia_bound(ctx, "sigma1")
         if best > 0:
             return BoundResult("sigma1", best, att["attained"], att["witness"],
                                f"proven lower bound: the largest of the proven candidates "
@@ -722,19 +734,7 @@ class Sigma2Bound(Bound):
     name = "sigma2"
 
     def compute(self, ctx: BoundContext) -> BoundResult:
-        att = _inertia_attained(ctx, -1, "sigma2")
-        prov = _inertia_proven(ctx)
-        ctx.progress("sigma2 proof")
-        cands = dict(prov["upper"])
-        bnb = _inertia_bnb(ctx)
-        details: dict[str, Any] = {"grid_points": prov["grid_points"],
-                                   "grid_margin": prov["grid_margin"]}
-        if bnb is not None:
-            cands["branch_and_bound"] = float(bnb.sigma2.upper)
-            details["branch_and_bound"] = _bnb_details(bnb.sigma2, bnb.sigma2.upper)
-            att = _merge_attained(att, bnb.sigma2, +1, ctx.ws_bd)
-        best_name, best = _pick(cands, +1, att["attained"], "sigma2")
-        details.update(_candidate_details(cands, best_name))
+        att, best_name, best, details = _inertia_bound(ctx, "sigma2")
         return BoundResult("sigma2", best, att["attained"], att["witness"],
                            f"proven upper bound: the smallest of the proven candidates "
                            f"(here {best_name.replace('_', ' ')}: "

@@ -326,8 +326,6 @@ class InverseDynamics(Controller):
         not proven, ``holds`` is None (r, Ti_max and m are then estimates).
         """
         cond = "m >= m_cert (eq. 5.24) and "
-        if domain is not None and (domain.get("restart") or {}).get("valid"):
-            cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
         if not hasattr(self.robot, "n_full"):
             return Guarantee("Kp, Kd positive definite", True,
                              {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
@@ -339,6 +337,8 @@ class InverseDynamics(Controller):
         # the real-time iteration starts from the previous iterate: Theorem 5.2 with
         # restarts (certifier.domain.restart_radii) when the certificate has it
         ti_max, m_cert, r, restarts = realtime_constants(domain)
+        if restarts:
+            cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
         values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r,
                                   "r_over_T_i": r / float(T_i),
                                   "restarts_covered": restarts}

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from certifier.domain import certificate_proven, certified_rate, realtime_constants
+from certifier.domain import certificate_proven, certified_rate
 from planner.guarantee import ManifoldBounds, Plan, plan_path
 from planner.paths import JointPath, circle, segment, via_points
 from planner.timing import Limits, actuated_links, limits_from_robot
@@ -226,15 +226,16 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     cert_src = Path(dest_dir) / "certificate.json"
     if reader.has("v_max") and reader.has("f_i"):
         raise reader.fail("v_max", "give either v_max or f_i, not both")
+    # the real-time loop restarts from the previous iterate: r* when the certificate
+    # covers that (certifier.domain.restart_radii), else r of Theorem 5.2 as printed
+    restarts = bool((cert.get("restart") or {}).get("valid"))
     if reader.has("v_max"):
         v_max, v_from = reader.number("v_max", positive=True), "plan.v_max"
     elif reader.has("f_i"):
         if not cert:
             raise reader.fail("f_i", "needs a domain certificate (closed-chain robot) for r")
-        # the real-time loop restarts from the previous iterate: r* when the certificate
-        # covers that (certifier.domain.restart_radii), else r of Theorem 5.2 as printed
-        _, _, r_rt, restarts = realtime_constants(cert, cert_src)
-        v_max = r_rt * reader.number("f_i", positive=True)
+        v_max = (certified_rate(cert, "r", cert_src, restarts=True)
+                 * reader.number("f_i", positive=True))
         v_from = "r* * f_i" if restarts else "r * f_i"
     elif cert:
         v_max = certified_rate(cert, "qdot_max", cert_src, restarts=True)
@@ -249,7 +250,6 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     # a v_max given in [plan] is the user's number (None: nothing to prove)
     # ... and covers the real-time loop only with a valid restart block (r*, m*)
     r_proven = certificate_proven(cert) if cert else None
-    restarts = bool((cert.get("restart") or {}).get("valid"))
     v_max_proven = (bool(r_proven and restarts)
                     if v_from in ("r * f_i", "r* * f_i", "certificate qdot_max") else None)
     limits = read_limits(robot, reader, v_max)
