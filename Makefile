@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/robocert demo
+	$(BIN)/robocert run examples/tasks/rpdr_circle.toml --out out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -1,8 +1,8 @@
 """Wall time of the full PUMA 560 certificate against naive grid searches.
 
 Run: ``python benchmarks/certify.py [--repeats 3]``. Prints the median wall time of
-:func:`certifier.serial_certificate.certify_robot` (sigma1, sigma2, gamma, beta) with the
-branch and bound of :mod:`certifier.proven` (default settings) and without it
+:func:`robocert.certifier.serial_certificate.certify_serial` (sigma1, sigma2, gamma, beta) with the
+branch and bound of :mod:`robocert.certifier.proven` (default settings) and without it
 (``branch_and_bound = false``), each bound's value, the argument that gave it and its gap,
 and, for
 max ||dg/dq|| and min / max eigenvalue of D, the time a tensor grid over the joints that
@@ -20,10 +20,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from certifier.bounds import BoundOptions
-from certifier.serial_certificate import certify_robot
-from dynamics import load_robot
+from robocert.certifier.bounds import BoundOptions
+from robocert.certifier.serial_certificate import certify_serial
+from robocert.dynamics import load_robot
 
 ROBOT = Path(__file__).resolve().parents[1] / "examples" / "robots" / "puma560.toml"
 
@@ -48,26 +47,26 @@ def main() -> None:
     if args.repeats < 1:
         raise SystemExit("--repeats must be >= 1")
     robot = load_robot(ROBOT)
-    certify_robot(robot, BoundOptions(branch_and_bound=False))  # warm-up: compile once
+    certify_serial(robot, BoundOptions(branch_and_bound=False))  # warm-up: compile once
     cert = None
     for bnb in (True, False):
         times = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            cert, _ = certify_robot(robot, BoundOptions(branch_and_bound=bnb))
+            cert = certify_serial(robot, BoundOptions(branch_and_bound=bnb))
             times.append(time.perf_counter() - t0)
         print(f"full PUMA 560 certificate, branch_and_bound = {str(bnb).lower()}: median "
               f"{statistics.median(times):.2f} s over {args.repeats} runs")
-        for name, bound in cert["bounds"].items():
-            print(f"  {name:<7} value {bound['value']:.6g}  attained {bound['attained']:.6g}  "
-                  f"gap {100 * bound['gap']:.3g} %  from {bound['details']['value_from']}")
-    b = cert["bounds"]
+        for name, bound in cert.bounds.items():
+            print(f"  {name:<7} value {bound.value:.6g}  attained {bound.attained:.6g}  "
+                  f"gap {100 * bound.gap:.3g} %  from {bound.details['value_from']}")
+    assert cert is not None
     cases = [
-        ("beta = max ||dg/dq||", "dg", [1, 2, 3, 4], b["beta"]["attained"],
+        ("beta = max ||dg/dq||", "dg", [1, 2, 3, 4], cert.beta.attained,
          lambda lam: np.abs(lam).max(), +1),
-        ("sigma2 = max lambda_max(D)", "D", [1, 2, 3, 4, 5], b["sigma2"]["attained"],
+        ("sigma2 = max lambda_max(D)", "D", [1, 2, 3, 4, 5], cert.sigma2.attained,
          lambda lam: lam[..., -1].max(), +1),
-        ("sigma1 = min lambda_min(D)", "D", [1, 2, 3, 4, 5], b["sigma1"]["attained"],
+        ("sigma1 = min lambda_min(D)", "D", [1, 2, 3, 4, 5], cert.sigma1.attained,
          lambda lam: lam[..., 0].min(), -1),
     ]
     print(f"{'quantity':<28}{'certificate':>14}{'grid':>10}{'points':>10}{'best':>14}"

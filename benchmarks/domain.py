@@ -2,8 +2,8 @@
 
 For each box, the optimisation (a covering of the manifold on a 41-point grid of the
 actuated coordinates followed by seeded multi-start IPOPT on the smooth problem of
-:func:`certifier.domain.c1_attained`) is timed against dense grids of the manifold
-(:func:`certifier.manifold.sample_manifold`), refined by doubling until the grid's best
+:func:`robocert.certifier.domain.c1_attained`) is timed against dense grids of the manifold
+(:func:`robocert.certifier.manifold.sample_manifold`), refined by doubling until the grid's best
 ``||psi_q'^{-1}||`` reaches the optimisation's attained c1 (relative 1e-6) or the grid
 gets too large. Medians over repeats, in the same run. Boxes (degrees):
 
@@ -29,10 +29,9 @@ if __name__ == "__main__":  # run as a script: import the packages of the reposi
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 import numpy as np  # noqa: E402
-
-from certifier.domain import Box, c1_attained  # noqa: E402
-from certifier.manifold import sample_manifold  # noqa: E402
-from dynamics import load_robot  # noqa: E402
+from robocert.certifier.domain import Box, c1_attained  # noqa: E402
+from robocert.certifier.manifold import sample_manifold  # noqa: E402
+from robocert.dynamics import load_robot  # noqa: E402
 
 ROBOT = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
 BOXES = {

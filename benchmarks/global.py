@@ -1,4 +1,6 @@
-"""Proven branch-and-bound values (certifier.proven) against a dense grid of equal wall time.
+"""Proven branch-and-bound values (robocert.certifier.proven) against a dense grid.
+
+The grid runs for equal wall time.
 
 For each quantity the proven search gives ``attained <= sup <= upper``; the grid, run for
 the same wall time as the search (median over the repeats), gives only its best value, a
@@ -24,8 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-
-from certifier.proven import (
+from robocert.certifier.proven import (
     prove_b,
     prove_c1,
     prove_gamma,
@@ -33,8 +34,8 @@ from certifier.proven import (
     prove_inertia_eigs,
     serial_box,
 )
-from dynamics import load_robot
-from dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
+from robocert.dynamics import load_robot
+from robocert.dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
 D_PRIME = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))

@@ -1,4 +1,4 @@
-"""Interval operations per second of the backends considered for certifier.interval, the
+"""Interval operations per second of the backends considered for robocert.certifier.interval, the
 two executors of IntervalFunction on a large function (the RPDR's d^2 tau / ds^2, 2 250
 instructions), and branch-and-bound timings on a synthetic trigonometric polynomial.
 
@@ -12,9 +12,8 @@ import time
 
 import casadi as ca
 import numpy as np
-
-from certifier.globalopt import global_max
-from certifier.interval import IntervalFunction
+from robocert.certifier.globalopt import global_max
+from robocert.certifier.interval import IntervalFunction
 
 
 def _rate(fn, n: int, reps: int) -> float:
@@ -26,7 +25,8 @@ def _rate(fn, n: int, reps: int) -> float:
 
 
 def backends(n: int) -> None:
-    """Print interval ops/s on vectors of n boxes for numpy (this module) and others."""
+    """Print interval ops/s on vectors of n boxes for numpy (robocert.certifier.interval) and
+    others."""
     rng = np.random.default_rng(0)
     a = rng.uniform(-3, 3, n)
     b = a + rng.uniform(0, 1, n)
@@ -61,8 +61,8 @@ def executors(repeats: int = 7) -> None:
     """Median time of the level-by-level and the instruction-by-instruction executor."""
     from pathlib import Path
 
-    from dynamics import load_robot
-    from dynamics.path import path_torque_curvature_function
+    from robocert.dynamics import load_robot
+    from robocert.dynamics.path import path_torque_curvature_function
 
     robot = load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots"
                        / "rpdr.toml")

@@ -3,7 +3,7 @@
 The path is the RPDR circle of examples/tasks/rpdr_circle.toml on a 1000-point
 grid. Set-up (robot, domain certificate, inverse kinematics, compiled functions)
 is done once and not timed. "plain" is toppra with a box velocity constraint on
-the same path and grid; "planner" is :func:`planner.guarantee.plan_path` (exact
+the same path and grid; "planner" is :func:`robocert.planner.guarantee.plan_path` (exact
 2-norm bound, optionally torques, verification on the dense grid with the
 certificate's c1, r' and zeta1 for the proven D' margin and torque bound, re-plans if needed).
 
@@ -19,19 +19,20 @@ from pathlib import Path
 import numpy as np
 import toppra.algorithm as ta
 import toppra.constraint as tc
+from robocert.certifier.domain import DomainSpec, certify_domain
+from robocert.dynamics import load_robot
+from robocert.planner.guarantee import ManifoldBounds, plan_path
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.paths import circle
+from robocert.planner.timing import limits_from_robot, path_grid
 
-from certifier.domain import DomainSpec, certify_domain
-from planner.guarantee import ManifoldBounds, plan_path
-from planner.ik import ClosedChainIK
-from planner.paths import circle
-from planner.timing import limits_from_robot, path_grid
 from robocert.tasks import load_task
 
 
 def main(repeats: int = 21) -> None:
     task = load_task(Path(__file__).resolve().parents[1] / "examples" / "tasks"
                      / "rpdr_circle.toml")
-    robot = task.robot()
+    robot = load_robot(task.robot_path)
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
     domain = (cert.domain.lower, cert.domain.upper)
     manifold = ManifoldBounds.from_certificate(cert.to_dict())   # None unless proven

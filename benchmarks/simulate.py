@@ -18,12 +18,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from certifier.controllers import InverseDynamics
-from dynamics import load_robot
-from dynamics.simulate import SampledReference, SigmaSchedule, simulate
-from planner.paths import circle
-from planner.trajectory import timed_path
+from robocert.certifier.controllers import InverseDynamics
+from robocert.dynamics import load_robot
+from robocert.dynamics.simulate import SampledReference, SigmaSchedule, simulate
+from robocert.planner.paths import circle
+from robocert.planner.trajectory import timed_path
 
 ROBOT = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
 

@@ -40,8 +40,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from robocert.dynamics.serial import SerialRobot
 
-from dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
 __all__ = [
@@ -183,6 +183,35 @@ class PairCheck:
             out["vertical_method"] = self.vertical.method
         return out
 
+    @classmethod
+    def from_dict(cls, data: Any) -> PairCheck:
+        """Rebuild a pair from its :meth:`to_dict` form.
+
+        The certificate does not record a decision's ``magnitude`` and ``grid_points``:
+        they come back as nan (0 for an identically zero vector) and 0.
+
+        Raises:
+            CertificateError: a key is missing or has the wrong type (names the field).
+        """
+        where = "classes.pairs"
+        if not isinstance(data, dict):
+            raise CertificateError(f"{where}: expected a table, got {type(data).__name__}")
+        rev = _field(data, "revolute_joint", int, where)
+        pris = _field(data, "prismatic_joint", int, where)
+        zero = _field(data, "axes_always_parallel", bool, where)
+        at = data.get("not_parallel_at")
+        if at is not None and not isinstance(at, list):
+            raise CertificateError(f"{where}: field 'not_parallel_at' must be a list")
+        parallel = ParallelDecision(zero, _field(data, "parallel_method", str, where),
+                                    None if at is None else tuple(at),
+                                    0.0 if zero else float("nan"), 0)
+        vertical = None
+        if "revolute_axis_always_vertical" in data:
+            vzero = _field(data, "revolute_axis_always_vertical", bool, where)
+            vertical = ParallelDecision(vzero, _field(data, "vertical_method", str, where), None,
+                                        0.0 if vzero else float("nan"), 0)
+        return cls(rev - 1, pris - 1, parallel, vertical)
+
 
 @dataclass
 class Classification:
@@ -204,9 +233,42 @@ class Classification:
     method: str = ""
 
     def to_dict(self) -> dict[str, Any]:
+        """The ``classes`` block of ``certificate.json``."""
         return {"BD": self.bd, "BGJ": self.bgj, "method": self.method,
                 "pairs": [p.to_dict() for p in self.pairs],
                 "BD_witness": self.bd_witness, "BGJ_witness": self.bgj_witness}
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Classification:
+        """Rebuild a classification from its :meth:`to_dict` form.
+
+        Raises:
+            CertificateError: a key is missing or has the wrong type (names the field).
+        """
+        where = "classes"
+        if not isinstance(data, dict):
+            raise CertificateError(f"{where}: expected a table, got {type(data).__name__}")
+        witnesses = []
+        for key in ("BD_witness", "BGJ_witness"):
+            if key not in data:
+                raise CertificateError(f"{where}: missing field '{key}'")
+            if data[key] is not None and not isinstance(data[key], dict):
+                raise CertificateError(f"{where}: field '{key}' must be a table or null")
+            witnesses.append(data[key])
+        return cls(_field(data, "BD", bool, where), _field(data, "BGJ", bool, where),
+                   [PairCheck.from_dict(p) for p in _field(data, "pairs", list, where)],
+                   witnesses[0], witnesses[1], _field(data, "method", str, where))
+
+
+def _field(data: dict[str, Any], key: str, kind: type, where: str) -> Any:
+    """``data[key]``, which must be a ``kind`` (bool is not an int here)."""
+    if key not in data:
+        raise CertificateError(f"{where}: missing field '{key}'")
+    value = data[key]
+    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+        raise CertificateError(f"{where}: field '{key}' must be {kind.__name__}, got "
+                               f"{type(value).__name__}")
+    return value
 
 
 def _affine_root(value0: float, slope: float, threshold: float) -> float:
@@ -245,15 +307,15 @@ def _bgj_witness(robot: SerialRobot, pair: PairCheck, threshold: float,
     vc = up_vector(robot)
     if vc is None:
         raise CertificateError("no gravity: every robot is in class BGJ, no witness exists")
-    frames = robot.fast("frames")
+    axes = robot.fast("axes")
     cands = [np.array(pair.parallel.witness, dtype=float)]
     if pair.vertical is not None and pair.vertical.witness is not None:
         cands.append(np.array(pair.vertical.witness, dtype=float))
     cands += list(rng.uniform(-np.pi, np.pi, size=(64, robot.n)))
 
     def score(qq: np.ndarray) -> float:
-        t = np.asarray(frames(qq))
-        zj, zi = t[:3, 4 * j + 2], t[:3, 4 * i + 2]
+        z = np.asarray(axes(qq))  # joint axes in the base frame, one column per joint
+        zj, zi = z[:3, j], z[:3, i]
         return float(np.linalg.norm(np.cross(zj, zi)) * np.linalg.norm(np.cross(zj, vc)))
 
     q = max(cands, key=score).copy()

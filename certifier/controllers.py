@@ -2,7 +2,7 @@
 
 Every controller derives from :class:`Controller` and implements
 :meth:`Controller.law`, which maps the CasADi signals of one sample
-(:class:`dynamics.simulate.Signals`) to the input u and the rate of the
+(:class:`robocert.dynamics.signals.Signals`) to the input u and the rate of the
 controller's own state z (parameter estimates of the adaptive laws). The
 model terms D, C, g are those of ``robot.sym``; for a closed chain they are
 evaluated at the q' the simulator hands over (the real-time sigma), and the
@@ -24,9 +24,9 @@ Members (seed 000 = Gunawardana thesis, seed 001 = Rueda Meza thesis):
   ||qdot|| <= r / T_i (T_i <= Ti_max) and m >= m of the domain certificate; the
   simulated loop restarts every initiation from the previous iterate, so the
   certificate's ``restart`` values r*, m* are used when it has them
-  (:func:`certifier.domain.restart_radii`).
+  (:func:`robocert.certifier.domain.restart_radii`).
 * :class:`TomeiAdaptivePD` - Tomei's adaptive PD (section 1.1 of seed 000) with
-  the regressor E(q) of g; eqs. 1.5-1.6 via :mod:`certifier.gains`.
+  the regressor E(q) of g; eqs. 1.5-1.6 via :mod:`robocert.certifier.gains`.
 * :class:`PDAdaptiveFeedforward` - PD plus adaptive feedforward for the DC
   motor of eq. 5.1 of seed 001, eqs. 5.3-5.5 with condition 5.6 on lambda.
 
@@ -44,16 +44,16 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-
-from certifier.domain import certificate_proven, realtime_constants
-from certifier.gains import (
+from robocert.certifier.domain import certificate_proven, realtime_constants
+from robocert.certifier.gains import (
     PD_CONDITION,
     check_pd_gravity,
     check_tomei,
     gain_matrix,
 )
-from dynamics.simulate import Signals
-from robocert.errors import ControllerGainError, ModelError
+from robocert.dynamics.signals import Signals
+
+from robocert.errors import CertificateError, ControllerGainError, ModelError
 
 __all__ = [
     "Guarantee",
@@ -90,8 +90,30 @@ class Guarantee:
     proven: bool = True
 
     def to_dict(self) -> dict[str, Any]:
+        """The guarantee as a dict (the ``guarantee`` block of simulation.json)."""
         return {"condition": self.condition, "holds": self.holds, "values": self.values,
                 "note": self.note, "proven": self.proven}
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "guarantee") -> Guarantee:
+        """Rebuild a guarantee from :meth:`to_dict`.
+
+        Raises:
+            CertificateError: a key is missing or has the wrong type (names the field).
+        """
+        if not isinstance(data, dict):
+            raise CertificateError(f"{where}: expected a table, got {type(data).__name__}")
+        for key, types, what in (("condition", str, "a string"),
+                                 ("holds", (bool, type(None)), "true, false or null"),
+                                 ("values", dict, "a table"), ("note", str, "a string"),
+                                 ("proven", bool, "true or false")):
+            if key not in data:
+                raise CertificateError(f"{where}: missing field '{key}'")
+            if not isinstance(data[key], types):
+                raise CertificateError(f"{where}: field '{key}' must be {what}, got "
+                                       f"{data[key]!r}")
+        return cls(data["condition"], data["holds"], dict(data["values"]), data["note"],
+                   data["proven"])
 
 
 def enforce(guarantee: Guarantee, override: bool = False) -> Guarantee:
@@ -314,7 +336,7 @@ class InverseDynamics(Controller):
 
         Args:
             T_i: initiation period of the real-time sigma (s); m: its iterations.
-            domain: the domain certificate (dict of :mod:`certifier.domain`): ``Ti_max``,
+            domain: the domain certificate (dict of :mod:`robocert.certifier.domain`): ``Ti_max``,
                 ``m``, ``r`` and whether c1 and c2 are proven (top-level ``proven``, else
                 ``c1.proven`` and ``c2.proven``; missing flags count as not proven).
             qdot_peak: max ||qdot_d|| of the reference (rad/s); eq. 5.23 is checked on it,
@@ -322,7 +344,7 @@ class InverseDynamics(Controller):
             qdot_source: which speed ``qdot_peak`` is (named in the condition text).
 
         The condition is checked before the run; the simulated speed is checked against
-        r / T_i again after it (:func:`certifier.verification.verify`). With c1 or c2
+        r / T_i again after it (:func:`robocert.certifier.verification.verify`). With c1 or c2
         not proven, ``holds`` is None (r, Ti_max and m are then estimates).
         """
         cond = "m >= m_cert (eq. 5.24) and "
@@ -335,7 +357,7 @@ class InverseDynamics(Controller):
             return Guarantee(cond + "||qdot|| <= r / T_i (eq. 5.23)", None, {},
                              "no domain certificate (run robocert certify)")
         # the real-time iteration starts from the previous iterate: Theorem 5.2 with
-        # restarts (certifier.domain.restart_radii) when the certificate has it
+        # restarts (robocert.certifier.domain.restart_radii) when the certificate has it
         ti_max, m_cert, r, restarts = realtime_constants(domain)
         if restarts:
             cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
@@ -422,7 +444,7 @@ class TomeiAdaptivePD(Controller):
                   gamma: float | None = None, beta: float | None = None,
                   **_: Any) -> Guarantee:
         """eq. 1.5 and eq. 1.6 with the certified uniform bounds."""
-        from certifier.gains import TOMEI_CONDITION
+        from robocert.certifier.gains import TOMEI_CONDITION
 
         if None in (sigma1, sigma2, gamma, beta):
             return Guarantee(TOMEI_CONDITION, None, {},
@@ -455,7 +477,7 @@ class PDAdaptiveFeedforward(Controller):
     cancel (the seed's "K / tau" there is read as K / gamma).
 
     Args:
-        plant: a 1-dof plant (e.g. :class:`dynamics.plants.DCMotor`).
+        plant: a 1-dof plant (e.g. :class:`robocert.dynamics.plants.DCMotor`).
         Kp, Kv, gamma, lam: positive design constants.
         theta0: initial estimate (theta_1, theta_2).
         K_min, tau_max: the designer's bounds on K and tau for eq. 5.6

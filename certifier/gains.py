@@ -25,10 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from robocert.errors import CertificateError, ControllerGainError
+from robocert.errors import CertificateError, ControllerGainError, StageFileError
 
 __all__ = [
     "certified_value",
+    "check_bound_consistent",
+    "LOWER_BOUNDS",
     "gain_matrix",
     "check_pd_gravity",
     "pd_gravity_gains",
@@ -42,10 +44,98 @@ TOMEI_CONDITION = "delta > max{2 sigma2/sqrt(sigma1 lm(Kp)), [lM(Kd)^2/(2 lm(Kp)
                   "+ 4 sigma2 + gamma/sqrt(2)]/lm(Kd)} (eq. 1.6)"
 
 
+#: Bounds that are lower bounds of a minimised quantity (the others bound a maximum).
+LOWER_BOUNDS = ("sigma1",)
+
+
+def _number_field(bound: dict[str, Any], key: str, path: str | Path, where: str) -> float | None:
+    """``bound[key]`` as a float (None when absent or null); StageFileError naming it."""
+    val = bound.get(key)
+    if val is None:
+        return None
+    if isinstance(val, bool) or not isinstance(val, int | float) or not np.isfinite(val):
+        raise StageFileError(path, "", f"{where}.{key}", f"expected a number, got "
+                                                         f"{type(val).__name__} {val!r}")
+    return float(val)
+
+
+def check_bound_consistent(bound: Any, name: str,
+                           path: str | Path = "certificate.json") -> float | None:
+    """The ``value`` of a serial certificate's bound after the checks that need no proof.
+
+    A maximum's bound (beta, sigma2, gamma, c4) must be at least its ``attained`` value
+    and a minimum's (sigma1) at most; a ``proven`` bound must have its proven ``upper``
+    (``lower`` for sigma1) equal to its value (a bound as robocert writes it, with a
+    ``method``, always states it, and its method is not one that found no bound) and,
+    when the file lists the proven candidates, be the tightest of them (never tighter
+    than ``attained``). These
+    hold for every certificate as written, whatever its digest, so an edit of ``value``
+    or ``proven`` alone is refused.
+
+    Raises:
+        StageFileError: naming the file and the field ``bounds.<name>.<key>``.
+    """
+    where = f"bounds.{name}"
+    if not isinstance(bound, dict):
+        raise StageFileError(path, "", where, f"expected an object, got {type(bound).__name__}")
+    value = _number_field(bound, "value", path, where)
+    attained = _number_field(bound, "attained", path, where)
+    proven = bound.get("proven", False)
+    if not isinstance(proven, bool):
+        raise StageFileError(path, "", f"{where}.proven", f"expected true or false, got "
+                                                          f"{proven!r}")
+    if value is None:
+        return None
+    lower = name in LOWER_BOUNDS
+    tol = 1e-9 * max(1.0, abs(value))
+    if attained is not None and (attained - value > tol if not lower
+                                 else value - attained > tol):
+        raise StageFileError(path, "", f"{where}.value",
+                             f"{value!r} is {'above' if lower else 'below'} the attained "
+                             f"{attained!r}, so it is not a bound; certify again")
+    if not proven:
+        return value
+    side = "lower" if lower else "upper"
+    stated = _number_field(bound, side, path, where)
+    method = bound.get("method")
+    if isinstance(method, str) and (side not in bound or method.startswith("no ")):
+        # a bound as robocert writes it: proven ones carry their proven side, and a
+        # method that found no bound cannot be proven
+        raise StageFileError(path, "", f"{where}.proven",
+                             f"true, but the bound has no proven {side} value (method: "
+                             f"{method[:60]!r}); certify again")
+    if side in bound and (stated is None or abs(stated - value) > tol):
+        raise StageFileError(path, "", f"{where}.{side}",
+                             f"a proven bound has {side} = value, got {stated!r} and "
+                             f"{value!r}; certify again")
+    details = bound.get("details")
+    cands = details.get("proven_candidates") if isinstance(details, dict) else None
+    if isinstance(cands, dict) and cands:
+        nums = [v for v in cands.values() if isinstance(v, int | float)
+                and not isinstance(v, bool)]
+        if len(nums) != len(cands):
+            raise StageFileError(path, "", f"{where}.details.proven_candidates",
+                                 "expected numbers")
+        best = max(nums) if lower else min(nums)
+        if attained is not None:
+            best = min(best, attained) if lower else max(best, attained)
+        frm = details.get("value_from")
+        if abs(best - value) > tol or (frm is not None and frm not in cands):
+            raise StageFileError(path, "", f"{where}.value",
+                                 f"proven, but {value!r} is not the tightest of its proven "
+                                 f"candidates ({best!r}); certify again")
+    return value
+
+
 def certified_value(cert: dict[str, Any], name: str, require_proven: bool = True,
                     require_global: bool = True, task: Any = None,
                     path: str | Path = "certificate.json") -> float:
     """The ``value`` of bound ``name`` of a certificate dict, refusing unusable ones.
+
+    The bound is first checked for what needs no proof
+    (:func:`check_bound_consistent`: value beyond attained, a proven value equal to its
+    proven bound and its tightest candidate); a contradiction is a
+    :class:`~robocert.errors.StageFileError`, not a bound that is merely unusable.
 
     Args:
         cert: the certificate (the parsed certificate.json).
@@ -59,24 +149,30 @@ def certified_value(cert: dict[str, Any], name: str, require_proven: bool = True
         CertificateError: the certificate belongs to another robot or other settings
             (with ``task``), or the bound is missing, has no value, is not proven (when
             ``require_proven``) or is only local (when ``require_global``).
+        StageFileError: the bound contradicts itself (:func:`check_bound_consistent`).
     """
     if task is not None:
         from robocert.provenance import check_source
 
         check_source(cert, task, path)
-    bound = cert.get("bounds", {}).get(name)
+    bounds = cert.get("bounds", {})
+    if not isinstance(bounds, dict):
+        raise StageFileError(path, "", "bounds", f"expected an object, got "
+                                                 f"{type(bounds).__name__}")
+    bound = bounds.get(name)
     robot = cert.get("robot", "?")
-    if bound is None or bound.get("value") is None:
+    value = None if bound is None else check_bound_consistent(bound, name, path)
+    if bound is None or value is None:
         raise CertificateError(f"certificate of {robot}: no value for {name} "
                                f"({(bound or {}).get('method', 'not computed')})")
     if require_proven and not bound.get("proven", False):
-        raise CertificateError(f"certificate of {robot}: {name} = {bound['value']:.6g} is not "
+        raise CertificateError(f"certificate of {robot}: {name} = {value:.6g} is not "
                                "proven (pass require_proven=False to use it anyway)")
     if require_global and bound.get("scope") != "global":
         raise CertificateError(f"certificate of {robot}: {name} is {bound.get('scope')} "
                                f"(limits {bound.get('limits')}); global stability needs a "
                                "uniform bound")
-    return float(bound["value"])
+    return value
 
 
 def gain_matrix(k: Any, n: int, name: str) -> np.ndarray:

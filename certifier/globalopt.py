@@ -5,7 +5,7 @@ It returns two different numbers that must not be confused:
 
 * ``attained``: a value of ``f`` evaluated at a witness point (a lower bound of the max);
 * ``upper``: a proven upper bound of the max, from interval enclosures
-  (:mod:`certifier.interval`) over the boxes that are not excluded.
+  (:mod:`robocert.certifier.interval`) over the boxes that are not excluded.
 
 This is how a constant such as ``c_1`` of Definition 5.1 of the Gunawardana thesis (an
 upper bound of ``||psi_q'^{-1}||`` over the part of ``D'`` where ``phi(q') = 0``) or the
@@ -32,13 +32,41 @@ from dataclasses import dataclass
 
 import casadi
 import numpy as np
+from robocert.certifier.interval import IntervalFunction
 
-from certifier.interval import IntervalFunction
 from robocert.errors import IntervalError
 
 __all__ = ["GlobalMaxResult", "global_max", "global_min"]
 
 _TINY = 1e-300
+
+
+# ----------------------------------------------------------------------------- the rules
+# The four rules the proven bound rests on, as small functions (each one is tested on its
+# own against dense sampling).
+def _excluded(gl: np.ndarray, gh: np.ndarray) -> np.ndarray:
+    """Boxes (rows) on which some constraint's enclosure [gl, gh] excludes 0: no point of
+    the box satisfies g(x) = 0, so the box holds no feasible point."""
+    return ((gl > 0) | (gh < 0)).any(axis=1)
+
+
+def _kept(ub: np.ndarray, incumbent: float) -> np.ndarray:
+    """Indices of the boxes to keep: a box whose proven bound is at most the incumbent (a
+    value attained at a feasible point) cannot hold a larger value."""
+    return np.flatnonzero(ub > incumbent)
+
+
+def _improves(value: float, feasible: bool, incumbent: float) -> bool:
+    """Whether a candidate becomes the incumbent: a feasible point with a finite value
+    above the current one."""
+    return bool(feasible and np.isfinite(value) and value > incumbent)
+
+
+def _proven_upper(top: float, attained: float) -> float:
+    """The proven bound of the max: every box still live has its bound at most ``top`` (the
+    best one), and every box discarded had a bound at most the incumbent of that moment,
+    which is at most ``attained``."""
+    return max(top, attained)
 
 
 @dataclass(frozen=True)
@@ -184,10 +212,10 @@ def global_max(
 
     def offer(x: np.ndarray) -> None:
         x = np.clip(np.asarray(x, dtype=float).ravel(), lower, upper_box)
-        if feasible(x):
-            v = value(x)
-            if np.isfinite(v) and v > best["value"]:
-                best["value"], best["x"] = v, x
+        ok = feasible(x)
+        v = value(x) if ok else np.nan
+        if _improves(v, ok, best["value"]):
+            best["value"], best["x"] = v, x
 
     local = _LocalSolver(f, constraints, lower, upper_box)
     rng = np.random.default_rng(seed)
@@ -219,8 +247,7 @@ def global_max(
             ub = np.fmin(ub, np.asarray(upper_bound(lo, hi), dtype=float).reshape(-1))
         if g_itv is not None:
             gl, gh = g_itv.enclose_centered(lo, hi)
-            out = ((gl > 0) | (gh < 0)).any(axis=1)
-            ub = np.where(out, -np.inf, ub)
+            ub = np.where(_excluded(gl, gh), -np.inf, ub)
         return ub, split
 
     store = _BoxStore(n)
@@ -274,7 +301,7 @@ def global_max(
             i = int(np.argmax(np.where(np.isnan(vals), -np.inf, vals)))
             if vals[i] > best["value"]:
                 offer(centres[i])
-        keep = np.flatnonzero(ub > best["value"])
+        keep = _kept(ub, best["value"])
         if keep.size:
             new_slots = store.put(clo[keep], chi[keep], np.argmax(split[keep], axis=1))
             for j, s in zip(keep, new_slots, strict=True):
@@ -282,7 +309,7 @@ def global_max(
                 counter += 1
     att = best["value"]
     top = -heap[0][0] if heap else -np.inf
-    proven = max(top, att)
+    proven = _proven_upper(top, att)
     if best["x"] is None and heap:
         gap = np.inf
     elif best["x"] is None:

@@ -26,9 +26,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-
-from certifier.multistart import MultiStartNLP
-from dynamics.sigma import newton_batch
+from robocert.certifier.multistart import MultiStartNLP
+from robocert.dynamics.sigma import newton_batch
 
 __all__ = ["ManifoldSample", "sample_manifold", "inverse_norms", "closest_point",
            "revolute_mask"]

@@ -9,23 +9,39 @@ library cached on disk under a hash of the generated source, and loaded with
 ``casadi.external``; without a compiler the CasADi virtual machine evaluates
 the same Function (same results, slower).
 
+Cached artefacts are checked before they are used (:func:`cached_artefact`):
+each one has a JSON record beside it (``<artefact>.json``) holding the SHA-256
+of its bytes, the hash of the source it was built from, the compiler command
+and versions. A missing or damaged record, or bytes that do not match it, make
+the artefact be rebuilt; it is built in a temporary folder next to it and moved
+into place with ``os.replace`` (record last) while holding a lock file, so
+concurrent processes never see a partial file. When rebuilding is impossible
+(cache folder not writable, the cache path is a file, no working compiler) the
+CasADi virtual machine is used and one warning line per reason is logged.
+
 Environment:
     ROBOCERT_CACHE: cache directory for compiled code (default
         ``~/.cache/robocert``).
-    ROBOCERT_NO_CC: set to ``1`` to disable compilation (pure CasADi fallback).
+    ROBOCERT_NO_CC: set to ``1`` to disable compilation (pure CasADi fallback,
+        no warning).
     CC: C compiler (default ``cc``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import functools
 import hashlib
+import json
+import logging
 import os
 import shutil
 import subprocess
 import tempfile
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Generator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -33,10 +49,20 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock between processes
+    fcntl = None  # type: ignore[assignment]
+
 __all__ = ["FastFunction", "FastEvaluators", "compile_function", "compile_library",
-           "cache_dir", "compiler_available"]
+           "cache_dir", "compiler_available", "cached_artefact", "verify_artefact",
+           "record_path", "ArtefactUnavailable", "warn_once"]
 
 _LOCK = threading.Lock()
+_LOG = logging.getLogger(__name__)
+_WARNED: set[tuple[str, str]] = set()
+_RECORD_FORMAT = 1
+_VM = "evaluating with the CasADi virtual machine"
 
 
 def cache_dir() -> Path:
@@ -50,6 +76,172 @@ def compiler_available() -> str | None:
     if os.environ.get("ROBOCERT_NO_CC", "") == "1":
         return None
     return shutil.which(os.environ.get("CC", "cc"))
+
+
+def warn_once(reason: str, detail: str, message: str) -> None:
+    """Log ``message`` as one warning line, once per process for ``(reason, detail)``."""
+    with _LOCK:
+        if (reason, detail) in _WARNED:
+            return
+        _WARNED.add((reason, detail))
+    _LOG.warning("robocert: %s", " ".join(message.split()))
+
+
+class ArtefactUnavailable(RuntimeError):
+    """A cached artefact is neither valid nor buildable.
+
+    ``reason`` is ``"cache"`` (the cache folder cannot be written) or
+    ``"compile"`` (the build command failed); ``detail`` names the folder or
+    the command.
+    """
+
+    def __init__(self, reason: str, detail: str, message: str) -> None:
+        super().__init__(message)
+        self.reason, self.detail = reason, detail
+
+
+def record_path(artefact: Path) -> Path:
+    """The JSON record kept beside ``artefact``."""
+    return artefact.with_name(artefact.name + ".json")
+
+
+def _sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=8)
+def _compiler_version(program: str) -> str:
+    """First line of ``program --version`` ("" when it cannot be asked)."""
+    try:
+        proc = subprocess.run([program, "--version"], capture_output=True, text=True,
+                              check=False, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    lines = (proc.stdout or proc.stderr).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def verify_artefact(artefact: Path, source_sha256: str) -> str | None:
+    """Why ``artefact`` must not be used, or None when its record vouches for its bytes.
+
+    The record must name the artefact, the expected source hash, and the size
+    and SHA-256 of the bytes now on disk. Nothing is loaded or executed.
+    """
+    try:
+        if not artefact.is_file():
+            return "missing" if not artefact.exists() else "not a regular file"
+        record = json.loads(record_path(artefact).read_text())
+    except FileNotFoundError:
+        return "no record"
+    except (OSError, ValueError) as exc:
+        return f"unreadable record ({exc})"
+    if not isinstance(record, dict) or record.get("format") != _RECORD_FORMAT:
+        return "record of an unknown format"
+    if record.get("artefact") != artefact.name:
+        return "record of another artefact"
+    if record.get("source_sha256") != source_sha256:
+        return "built from another source"
+    try:
+        size = artefact.stat().st_size
+        if record.get("size") != size:
+            return f"size {size} bytes, record says {record.get('size')}"
+        if record.get("sha256") != _sha256_file(artefact):
+            return "content digest differs from the record"
+    except OSError as exc:
+        return f"unreadable ({exc})"
+    return None
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Generator[None, None, None]:
+    """Hold an exclusive lock on ``path`` (created if needed) between processes."""
+    with path.open("a") as fh:
+        if fcntl is not None:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            if fcntl is not None:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def cached_artefact(artefact: Path, source_sha256: str,
+                    build: Callable[[Path], list[str]]) -> Path:
+    """``artefact`` verified against its record, built first when it is missing or invalid.
+
+    Args:
+        artefact: where the built file lives in the cache.
+        source_sha256: hash of everything the build depends on (source text,
+            compiler, flags); recorded and checked.
+        build: ``build(folder)`` writes the sources into the (empty, temporary)
+            ``folder`` and returns the command that, run inside ``folder``,
+            produces ``folder / artefact.name``.
+
+    Returns:
+        ``artefact``, whose bytes match its record.
+
+    Raises:
+        ArtefactUnavailable: the cache folder cannot hold the build (reason
+            ``"cache"``) or the build command failed (reason ``"compile"``).
+    """
+    why = verify_artefact(artefact, source_sha256)
+    if why is None:
+        return artefact
+    if why != "missing":
+        _LOG.info("rebuilding %s: %s", artefact, why)
+    folder = artefact.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with _locked(artefact.with_name(artefact.name + ".lock")):
+            # Another process may have finished the same build while we waited.
+            if verify_artefact(artefact, source_sha256) is None:
+                return artefact
+            with tempfile.TemporaryDirectory(prefix=".build-", dir=folder) as tmp:
+                _build_into(artefact, source_sha256, build, Path(tmp))
+    except OSError as exc:
+        raise ArtefactUnavailable(
+            "cache", str(folder),
+            f"compiled-code cache {folder} is not usable ({exc.strerror or exc})") from exc
+    why = verify_artefact(artefact, source_sha256)
+    if why is not None:
+        raise ArtefactUnavailable("cache", str(folder),
+                                  f"{artefact} does not match its record after building ({why})")
+    return artefact
+
+
+def _build_into(artefact: Path, source_sha256: str, build: Callable[[Path], list[str]],
+                tmp: Path) -> None:
+    """Build in ``tmp``, then move the artefact and then its record into place."""
+    command = build(tmp)
+    out = tmp / artefact.name
+    try:
+        proc = subprocess.run(command, cwd=tmp, capture_output=True, text=True, check=False)
+        failure = ""
+        if proc.returncode:
+            failure = proc.stderr.strip()[-300:] or f"exit status {proc.returncode}"
+    except OSError as exc:
+        failure = str(exc)
+    if failure or not out.is_file():
+        raise ArtefactUnavailable("compile", command[0],
+                                  f"building {artefact.name} failed ({failure or 'no output'})")
+    record = {
+        "format": _RECORD_FORMAT,
+        "artefact": artefact.name,
+        "source_sha256": source_sha256,
+        "sha256": _sha256_file(out),
+        "size": out.stat().st_size,
+        "command": command,
+        "compiler_version": _compiler_version(command[0]),
+        "casadi_version": ca.__version__,
+        "built": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    (tmp / "record.json").write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(out, artefact)
+    os.replace(tmp / "record.json", record_path(artefact))
 
 
 _BATCH_C = r"""
@@ -94,14 +286,19 @@ def compile_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",)
     """Like :func:`compile_function`, also returning the shared library's path.
 
     The shared library also exports ``<name>_robocert_batch``, a plain C loop
-    over many points used by :meth:`FastFunction.batch`.
+    over many points used by :meth:`FastFunction.batch`. A cached library is
+    loaded only after its bytes matched its record (:func:`cached_artefact`).
 
     Returns ``(function, library path)``; ``(f, None)`` when no compiler is
-    available or compilation fails, so callers always get a working Function
+    available, the cache cannot hold a valid library or compilation fails
+    (one warning line per reason), so callers always get a working Function
     with identical semantics.
     """
     cc = compiler_available()
     if cc is None:
+        if os.environ.get("ROBOCERT_NO_CC", "") != "1":
+            program = os.environ.get("CC", "cc")
+            warn_once("no-compiler", program, f"no C compiler '{program}' found; {_VM}")
         return f, None
     with tempfile.TemporaryDirectory() as tmp:
         cname = f"{f.name()}.c"
@@ -109,24 +306,36 @@ def compile_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",)
         gen.add(f)
         gen.generate(str(Path(tmp)) + os.sep)
         source = (Path(tmp) / cname).read_bytes() + _BATCH_C.replace("NAME", f.name()).encode()
-    digest = hashlib.sha256(source + " ".join(flags).encode() + cc.encode()).hexdigest()[:20]
-    out_dir = cache_dir()
-    lib = out_dir / f"{f.name()}_{digest}.so"
-    with _LOCK:
-        if not lib.exists():
-            out_dir.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=out_dir) as build:
-                src = Path(build) / cname
-                src.write_bytes(source)
-                tmp_lib = Path(build) / lib.name
-                proc = subprocess.run(
-                    [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(tmp_lib), "-lm"],
-                    capture_output=True, text=True, check=False,
-                )
-                if proc.returncode != 0:
-                    return f, None
-                os.replace(tmp_lib, lib)  # atomic: no half-written library is ever loaded
-    return ca.external(f.name(), str(lib)), lib
+    source_sha256 = hashlib.sha256(source + " ".join(flags).encode() + cc.encode()).hexdigest()
+    lib_name = f"{f.name()}_{source_sha256[:20]}.so"
+
+    def build(folder: Path) -> list[str]:
+        (folder / cname).write_bytes(source)
+        return [cc, *flags, "-fPIC", "-shared", cname, "-o", lib_name, "-lm"]
+
+    try:
+        with _LOCK:
+            lib = cached_artefact(cache_dir() / lib_name, source_sha256, build)
+    except ArtefactUnavailable as exc:
+        warn_once(exc.reason, exc.detail, f"{exc}; {_VM}")
+        return f, None
+    try:
+        loaded = ca.external(f.name(), str(lib))
+    except RuntimeError as exc:
+        warn_once("load", str(lib.parent), f"cannot load {lib} ({str(exc).strip()[:200]}); {_VM}")
+        return f, None
+    if not _same_signature(loaded, f):
+        warn_once("load", str(lib.parent), f"{lib} does not match {f.name()}; {_VM}")
+        return f, None
+    return loaded, lib
+
+
+def _same_signature(a: ca.Function, b: ca.Function) -> bool:
+    """Same inputs and outputs (count and sparsity) in both Functions."""
+    if (a.n_in(), a.n_out()) != (b.n_in(), b.n_out()):
+        return False
+    return all(a.sparsity_in(i) == b.sparsity_in(i) for i in range(a.n_in())) and \
+        all(a.sparsity_out(i) == b.sparsity_out(i) for i in range(a.n_out()))
 
 
 def _densified(f: ca.Function) -> ca.Function:
@@ -162,8 +371,11 @@ class FastFunction:
         self.is_compiled = lib is not None
         self._batch_c = None
         if lib is not None:
-            self._batch_c = getattr(ctypes.CDLL(str(lib)), f"{f.name()}_robocert_batch")
-            self._batch_c.restype = ctypes.c_int
+            try:
+                self._batch_c = getattr(ctypes.CDLL(str(lib)), f"{f.name()}_robocert_batch")
+                self._batch_c.restype = ctypes.c_int
+            except (OSError, AttributeError):
+                self._batch_c = None   # batch() then goes through Function.map
         self._buf, self._eval = self.function.buffer()
         #: Evaluate on the bound buffers (the zero-copy path for real-time loops):
         #: write into :attr:`inputs`, call ``evaluate()``, read :attr:`outputs`. Keep the

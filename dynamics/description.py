@@ -34,16 +34,68 @@ Example (``examples/robots/rr.toml``)::
     velocity_max = 3.0                 # optional: deg/s (R) or m/s (P)
     acceleration_max = 30.0            # optional: deg/s^2 (R) or m/s^2 (P)
 
+General form. Instead of ``alpha``, ``a``, ``d`` and ``theta`` a link may give
+its joint's placement and axis directly (the form a URDF file uses)::
+
+    [[link]]
+    name = "forearm"
+    joint = "R"
+    origin = {xyz = [0.0, -0.1197, 0.425], rpy = [0.0, 90.0, 0.0]}
+                                       # m, deg: joint frame in the previous
+                                       # link's frame, Rz(yaw) Ry(pitch) Rx(roll)
+    axis = [0.0, 1.0, 0.0]             # joint axis in the joint frame (normalised)
+    mass = 2.275
+    com = [0.0, 0.0, 0.25]             # m, centre of mass in the link frame
+    inertia = [0.0494, 0.0494, 0.0041] # kg m^2 about the CoM ...
+    inertia_rpy = [0.0, 0.0, 0.0]      # optional, deg: ... in axes rotated by rpy
+                                       # from the link frame (also for DH links)
+
+The link frame is the joint frame rotated by q about ``axis`` (revolute) or
+translated by q along it (prismatic). A revolute link without ``limits`` is a
+continuous joint. ``joint = "F"`` (general form only; keys ``origin``, ``mass``,
+``com``, ``inertia``, optional ``name``, ``inertia_rpy``) is a fixed joint: its
+body is lumped into the moving link before it, its frame is kept as a tool frame
+(:attr:`SerialDescription.tool_frames`) and its origin is composed into the next
+link's. A modified-DH row is the shorthand
+``origin`` = Rot_x(alpha) Trans_x(a) Rot_z(theta) Trans_z(d), ``axis`` = z
+(:attr:`Link.placement`, :attr:`Link.axis`); the two forms may be mixed in one
+file. Closed chains (:mod:`robocert.dynamics.closed_description`) take DH rows
+only. URDF files are read by :mod:`robocert.dynamics.urdf`.
+
 An optional ``[base]`` table places the base frame in the world:
 ``position = [x, y, z]`` (m) and ``rpy = [roll, pitch, yaw]`` (deg, applied as
 Rz(yaw) Ry(pitch) Rx(roll)).
 
+Physical ranges. Every number must be finite and within the range of a real
+robot, so that a typo such as ``mass = 1e308`` is reported here instead of
+ending in overflowing matrices (file units):
+
+    ===========================================  ==========================
+    a, d, com, base position, closure points     |x| <= 1e3 m
+    mass                                         0 <= m <= 1e6 kg
+    inertia entries                              |I_ij| <= 1e6 kg m^2
+    rotor_inertia                                0 <= x <= 1e6 kg m^2 (kg)
+    origin xyz                                   |x| <= 1e3 m
+    alpha, theta, rpy (base, origin, inertia)    |x| <= 360 deg
+    axis                                         finite, norm > 1e-9
+    limits (and assembly reference), revolute    |x| <= 3600 deg
+    limits (and assembly reference), prismatic   |x| <= 1e3 m
+    gravity                                      |g| <= 1e3 m/s^2 (norm)
+    viscous, coulomb                             0 <= x <= 1e6 (SI)
+    gear_ratio                                   0 < x <= 1e6
+    motor_torque_max                             0 < x <= 1e6 N m
+    velocity_max                                 0 < x <= 1e6 deg/s (m/s)
+    acceleration_max                             0 < x <= 1e8 deg/s^2 (m/s^2)
+    ===========================================  ==========================
+
 Every violation raises :class:`robocert.errors.RobotFileError` naming the file,
-the link and the field. Nothing from a file is ever evaluated.
+the link and the field (and, for a range, the range allowed). Nothing from a
+file is ever evaluated.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -51,26 +103,63 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
+from robocert.dynamics.joints import Body, Placement, lump_bodies, mdh_placement, rpy_matrix
 
-from robocert.errors import InputError, RobotFileError
+from robocert.errors import RobotFileError
+from robocert.fields import FieldReader, load_toml
 
 __all__ = [
+    "MAX_ACCELERATION",
+    "MAX_ANGLE_DEG",
+    "MAX_FRICTION",
+    "MAX_GEAR_RATIO",
+    "MAX_GRAVITY",
+    "MAX_INERTIA",
+    "MAX_JOINT_ANGLE_DEG",
+    "MAX_LENGTH",
+    "MAX_MASS",
+    "MAX_TORQUE",
+    "MAX_VELOCITY",
     "FieldReader",
     "Link",
+    "Placement",
     "SerialDescription",
+    "ToolFrame",
     "load_toml",
     "parse_serial",
     "parse_link",
     "parse_base",
+    "parse_gravity",
+    "joint_range",
+    "merge_fixed",
     "rpy_matrix",
+    "unit_axis",
 ]
+
+#: Physical ranges of robot-file numbers (file units; see the module docstring).
+MAX_LENGTH = 1e3            # m: a, d, com, base position, closure points, prismatic limits
+MAX_MASS = 1e6              # kg
+MAX_INERTIA = 1e6           # kg m^2: inertia entries, rotor_inertia
+MAX_ANGLE_DEG = 360.0       # deg: alpha, theta, base rpy
+MAX_JOINT_ANGLE_DEG = 3600.0  # deg: revolute limits and reference angles
+MAX_GRAVITY = 1e3           # m/s^2, norm of the gravity vector
+MAX_FRICTION = 1e6          # N m s/rad (N s/m), N m (N)
+MAX_GEAR_RATIO = 1e6
+MAX_TORQUE = 1e6            # N m at the motor
+MAX_VELOCITY = 1e6          # deg/s (m/s)
+MAX_ACCELERATION = 1e8      # deg/s^2 (m/s^2)
 
 _LINK_REQUIRED = ("joint", "alpha", "a", "d", "theta", "mass", "com", "inertia")
 _LINK_OPTIONAL = (
     "name", "limits", "rotor_inertia", "viscous", "coulomb", "gear_ratio",
-    "motor_torque_max", "velocity_max", "acceleration_max",
+    "motor_torque_max", "velocity_max", "acceleration_max", "inertia_rpy",
 )
+_MDH_KEYS = ("alpha", "a", "d", "theta")
+_GENERAL_KEYS = ("origin", "axis")
+_LINK_REQUIRED_GENERAL = ("joint", *_GENERAL_KEYS, "mass", "com", "inertia")
+_Z_AXIS = np.array([0.0, 0.0, 1.0])
+_FIXED_REQUIRED = ("joint", "origin", "mass", "com", "inertia")
+_FIXED_KEYS = (*_FIXED_REQUIRED, "name", "inertia_rpy")
 _SERIAL_KEYS = ("name", "kind", "gravity", "base", "link", "description")
 
 
@@ -96,6 +185,14 @@ class Link:
         motor_torque_max: motor torque limit (N m), or None.
         velocity_max: joint speed limit (rad/s or m/s), or None.
         acceleration_max: joint acceleration limit (rad/s^2 or m/s^2), or None.
+        origin: in the general form, the joint frame in the previous link's frame
+            (at q = 0); None for a modified-DH link (then alpha, a, d, theta hold).
+        joint_axis: in the general form, the unit joint axis in the joint frame; None
+            for a modified-DH link (the axis is z).
+        joint_name: the joint's own name (URDF files), or None.
+
+    In the general form ``alpha``, ``a``, ``d`` and ``theta`` are nan; code that
+    needs the geometry of any link uses :attr:`placement` and :attr:`axis`.
     """
 
     name: str
@@ -115,6 +212,44 @@ class Link:
     motor_torque_max: float | None = None
     velocity_max: float | None = None
     acceleration_max: float | None = None
+    origin: Placement | None = None
+    joint_axis: np.ndarray | None = None
+    joint_name: str | None = None
+
+    @classmethod
+    def general(cls, name: str, joint: str, origin: Placement, axis: Any, mass: float,
+                com: Any, inertia: Any, **optional: Any) -> Link:
+        """A link in the general form (``alpha``, ``a``, ``d``, ``theta`` nan).
+
+        ``axis`` is normalised; ``optional`` takes the fields after ``inertia``
+        (``limits``, ``rotor_inertia``, ...).
+        """
+        u = np.asarray(axis, dtype=float)
+        nan = float("nan")
+        return cls(name, joint, nan, nan, nan, nan, float(mass), np.asarray(com, dtype=float),
+                   np.asarray(inertia, dtype=float), origin=origin,
+                   joint_axis=u / np.linalg.norm(u), **optional)
+
+    @property
+    def is_mdh(self) -> bool:
+        """True for a link given by modified-DH parameters (alpha, a, d, theta)."""
+        return self.origin is None
+
+    @property
+    def placement(self) -> Placement:
+        """Joint frame in the previous link's frame at q = 0 (both forms).
+
+        For a DH link Rot_x(alpha) Trans_x(a) Rot_z(theta) Trans_z(d), the joint
+        offsets theta and d included.
+        """
+        if self.origin is not None:
+            return self.origin
+        return mdh_placement(self.alpha, self.a, self.d, self.theta)
+
+    @property
+    def axis(self) -> np.ndarray:
+        """Unit joint axis in the link frame (z for a DH link)."""
+        return _Z_AXIS.copy() if self.joint_axis is None else self.joint_axis
 
     @property
     def revolute(self) -> bool:
@@ -130,8 +265,27 @@ class Link:
 
 
 @dataclass(frozen=True)
+class ToolFrame:
+    """A frame rigidly attached to a link (a URDF link reached through fixed joints).
+
+    Attributes:
+        name: the frame's name.
+        link: 0-based index of the link it is attached to, -1 for the base.
+        placement: the frame in that link's frame (the base frame for -1).
+    """
+
+    name: str
+    link: int
+    placement: Placement
+
+
+@dataclass(frozen=True)
 class SerialDescription:
-    """A validated serial robot: links, gravity, base placement and its source file."""
+    """A validated serial robot: links, gravity, base placement and its source file.
+
+    ``tool_frames`` are frames fixed to a link (e.g. a URDF tool flange); their
+    bodies are already lumped into the links.
+    """
 
     name: str
     links: tuple[Link, ...]
@@ -139,6 +293,26 @@ class SerialDescription:
     base_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     base_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     source: str = "<memory>"
+    tool_frames: tuple[ToolFrame, ...] = ()
+
+    def frames_at_zero(self) -> list[Placement]:
+        """World placement of every link frame at q = 0 (numpy, no symbolic model)."""
+        current = Placement(np.asarray(self.base_position, dtype=float),
+                            np.asarray(self.base_rotation, dtype=float))
+        out = []
+        for link in self.links:
+            current = current.compose(link.placement)
+            out.append(current)
+        return out
+
+    def axes_at_zero(self) -> np.ndarray:
+        """World joint axes at q = 0, shape (n, 3) (row i: the axis of joint i + 1)."""
+        return np.array([f.rotation @ link.axis
+                         for f, link in zip(self.frames_at_zero(), self.links, strict=True)])
+
+    def origins_at_zero(self) -> np.ndarray:
+        """World origins of the joint frames at q = 0 (points on the joint axes), (n, 3)."""
+        return np.array([f.xyz for f in self.frames_at_zero()])
 
     @property
     def n(self) -> int:
@@ -151,145 +325,10 @@ class SerialDescription:
         return "".join(link.joint for link in self.links)
 
 
-def load_toml(path: str | Path, error: type[RobotFileError] = RobotFileError) -> dict[str, Any]:
-    """Read a TOML file with the standard library, turning failures into ``error``."""
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise error(path, "", "", "file not found") from None
-    except IsADirectoryError:
-        raise error(path, "", "", "is a directory, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise error(path, "", "", f"not valid TOML ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise error(path, "", "", f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
-                                  f"offset {exc.start}); TOML files must be UTF-8") from None
-    except OSError as exc:
-        raise error(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
-
-
-def _count_words(lengths: tuple[int, ...]) -> str:
-    """``(3,)`` -> "3 numbers", ``(1, 1)`` -> "1 number", ``(3, 6, 9)`` -> "3, 6 or 9 numbers"."""
-    uniq = list(dict.fromkeys(lengths))
-    words = [str(k) for k in uniq]
-    text = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
-    return text + (" number" if uniq == [1] else " numbers")
-
-
-class FieldReader:
-    """Typed field access to one TOML table that names the file, item and field on any error.
-
-    Args:
-        file: the file the table came from (used in messages).
-        item: the item inside the file, e.g. ``"link 2 (forearm)"`` or ``"[domain]"``.
-        table: the parsed table.
-        error: the :class:`~robocert.errors.InputError` subclass to raise.
-        origins: optional per-field file names (e.g. ``"--set"`` for CLI overrides).
-    """
-
-    def __init__(self, file: str, item: str, table: Mapping[str, Any],
-                 error: type[InputError] = RobotFileError,
-                 origins: Mapping[str, str] | None = None) -> None:
-        self.file, self.item, self.table, self.error = file, item, table, error
-        self.origins = origins or {}
-
-    def fail(self, fld: str, reason: str) -> InputError:
-        return self.error(self.origins.get(fld, self.file), self.item, fld, reason)
-
-    def check_keys(self, allowed: tuple[str, ...], required: tuple[str, ...] = ()) -> None:
-        for key in self.table:
-            if key not in allowed:
-                raise self.fail(key, f"unknown key (allowed: {', '.join(allowed)})")
-        for key in required:
-            if key not in self.table:
-                raise self.fail(key, "missing required field")
-
-    def has(self, fld: str) -> bool:
-        return fld in self.table
-
-    def number(self, fld: str, default: float | None = None, *, positive: bool = False,
-               nonnegative: bool = False) -> float:
-        if fld not in self.table:
-            if default is None:
-                raise self.fail(fld, "missing required field")
-            return default
-        val = self.table[fld]
-        if isinstance(val, bool) or not isinstance(val, int | float):
-            raise self.fail(fld, f"expected a number, got {type(val).__name__} {val!r}")
-        val = float(val)
-        if not math.isfinite(val):
-            raise self.fail(fld, f"must be finite, got {val}")
-        if positive and val <= 0.0:
-            raise self.fail(fld, f"must be > 0, got {val}")
-        if nonnegative and val < 0.0:
-            raise self.fail(fld, f"must be >= 0, got {val}")
-        return val
-
-    def optional_number(self, fld: str, *, positive: bool = False) -> float | None:
-        if fld not in self.table:
-            return None
-        return self.number(fld, positive=positive)
-
-    def vector(self, fld: str, length: int | tuple[int, ...]) -> np.ndarray:
-        if fld not in self.table:
-            raise self.fail(fld, "missing required field")
-        val = self.table[fld]
-        lengths = (length,) if isinstance(length, int) else length
-        if not isinstance(val, list):
-            raise self.fail(fld, f"expected a list of {_count_words(lengths)}, "
-                                 f"got {type(val).__name__}")
-        flat: list[Any] = []
-        for entry in val:
-            flat.extend(entry if isinstance(entry, list) else [entry])
-        if len(flat) not in lengths:
-            raise self.fail(fld, f"expected {_count_words(lengths)}, got {len(flat)}")
-        for entry in flat:
-            if isinstance(entry, bool) or not isinstance(entry, int | float):
-                raise self.fail(fld, f"expected numbers, got {entry!r}")
-        arr = np.asarray(flat, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise self.fail(fld, "must contain finite numbers only (no nan/inf)")
-        return arr
-
-    def boolean(self, fld: str, default: bool) -> bool:
-        if fld not in self.table:
-            return default
-        val = self.table[fld]
-        if not isinstance(val, bool):
-            raise self.fail(fld, f"expected true or false, got {val!r}")
-        return val
-
-    def integer(self, fld: str, default: int | None = None, *, minimum: int | None = None) -> int:
-        if fld not in self.table:
-            if default is None:
-                raise self.fail(fld, "missing required field")
-            return default
-        val = self.table[fld]
-        if isinstance(val, bool) or not isinstance(val, int):
-            raise self.fail(fld, f"expected an integer, got {val!r}")
-        if minimum is not None and val < minimum:
-            raise self.fail(fld, f"must be >= {minimum}, got {val}")
-        return val
-
-    def string(self, fld: str, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
-        if fld not in self.table:
-            if default is None:
-                raise self.fail(fld, "missing required field")
-            return default
-        val = self.table[fld]
-        if not isinstance(val, str):
-            raise self.fail(fld, f"expected a string, got {type(val).__name__} {val!r}")
-        if choices and val not in choices:
-            raise self.fail(fld, f"must be one of {', '.join(map(repr, choices))}, got {val!r}")
-        return val
-
-
 def _inertia_matrix(reader: FieldReader) -> np.ndarray:
     raw = reader.table.get("inertia")
     is_matrix = isinstance(raw, list) and len(raw) == 3 and all(isinstance(r, list) for r in raw)
-    vals = reader.vector("inertia", (3, 6, 9))
+    vals = reader.vector("inertia", (3, 6, 9), maximum=MAX_INERTIA, unit="kg m^2")
     if vals.size == 9 and not is_matrix:
         raise reader.fail("inertia", "9 numbers must be given as a 3x3 nested list")
     if vals.size == 3:
@@ -310,56 +349,136 @@ def _inertia_matrix(reader: FieldReader) -> np.ndarray:
 
 
 def parse_link(table: Any, file: str, index: int,
-               error: type[RobotFileError] = RobotFileError) -> Link:
-    """Validate one ``[[link]]`` table (1-based ``index`` for messages)."""
+               error: type[RobotFileError] = RobotFileError, general: bool = True) -> Link:
+    """Validate one ``[[link]]`` table (1-based ``index`` for messages).
+
+    ``general=False`` refuses the general form (``origin``/``axis``), for chains
+    that need DH rows.
+    """
     if not isinstance(table, Mapping):
         raise error(file, f"link {index}", "", "expected a table")
     label = f"link {index}"
     if isinstance(table.get("name"), str):
         label += f" ({table['name']})"
     r = FieldReader(file, label, table, error)
-    r.check_keys(_LINK_REQUIRED + _LINK_OPTIONAL, _LINK_REQUIRED)
-    joint = r.string("joint", choices=("R", "P"))
+    is_general = any(k in table for k in _GENERAL_KEYS)
+    if is_general:
+        if not general:
+            key = next(k for k in _GENERAL_KEYS if k in table)
+            raise r.fail(key, "the general form (origin, axis) is not available here; "
+                              "give alpha, a, d, theta")
+        for key in _MDH_KEYS:
+            if key in table:
+                raise r.fail(key, "give either alpha, a, d, theta or origin and axis, "
+                                  "not both")
+        if table.get("joint") == "F":
+            r.check_keys(_FIXED_KEYS, _FIXED_REQUIRED)
+        else:
+            r.check_keys(_LINK_REQUIRED_GENERAL + _LINK_OPTIONAL, _LINK_REQUIRED_GENERAL)
+    else:
+        r.check_keys(_LINK_REQUIRED + _GENERAL_KEYS + _LINK_OPTIONAL, _LINK_REQUIRED)
+    joint = r.string("joint", choices=("R", "P", "F") if is_general else ("R", "P"))
     limits = None
     if r.has("limits"):
-        lim = r.vector("limits", 2)
+        lim = r.vector("limits", 2, **joint_range(joint))
         if lim[0] > lim[1]:
             raise r.fail("limits", f"lower {lim[0]} > upper {lim[1]}")
         if joint == "R":
             lim = np.deg2rad(lim)
         limits = (float(lim[0]), float(lim[1]))
     scale = math.pi / 180.0 if joint == "R" else 1.0
-    vmax = r.optional_number("velocity_max", positive=True)
-    amax = r.optional_number("acceleration_max", positive=True)
+    rate = "deg" if joint == "R" else "m"
+    vmax = r.optional_number("velocity_max", positive=True, maximum=MAX_VELOCITY,
+                             unit=f"{rate}/s")
+    amax = r.optional_number("acceleration_max", positive=True, maximum=MAX_ACCELERATION,
+                             unit=f"{rate}/s^2")
+    if is_general:
+        nan = float("nan")
+        alpha = a = d = theta = nan
+        origin: Placement | None = _parse_origin(table["origin"], r)
+        axis: np.ndarray | None = unit_axis(r.vector("axis", 3), r, "axis") \
+            if joint != "F" else _Z_AXIS.copy()
+    else:
+        alpha = math.radians(r.number("alpha", maximum=MAX_ANGLE_DEG, unit="deg"))
+        a = r.number("a", maximum=MAX_LENGTH, unit="m")
+        d = r.number("d", maximum=MAX_LENGTH, unit="m")
+        theta = math.radians(r.number("theta", maximum=MAX_ANGLE_DEG, unit="deg"))
+        origin, axis = None, None
+    mass = r.number("mass", nonnegative=True, maximum=MAX_MASS, unit="kg")
+    com = r.vector("com", 3, maximum=MAX_LENGTH, unit="m")
+    inertia = _inertia_matrix(r)
+    if r.has("inertia_rpy"):
+        rot = rpy_matrix(*np.deg2rad(r.vector("inertia_rpy", 3, maximum=MAX_ANGLE_DEG,
+                                               unit="deg")))
+        inertia = rot @ inertia @ rot.T
+        inertia = 0.5 * (inertia + inertia.T)
     return Link(
         name=r.string("name", f"link{index}"),
         joint=joint,
-        alpha=math.radians(r.number("alpha")),
-        a=r.number("a"),
-        d=r.number("d"),
-        theta=math.radians(r.number("theta")),
-        mass=r.number("mass", nonnegative=True),
-        com=r.vector("com", 3),
-        inertia=_inertia_matrix(r),
+        alpha=alpha,
+        a=a,
+        d=d,
+        theta=theta,
+        mass=mass,
+        com=com,
+        inertia=inertia,
         limits=limits,
-        rotor_inertia=r.number("rotor_inertia", 0.0, nonnegative=True),
-        viscous=r.number("viscous", 0.0, nonnegative=True),
-        coulomb=r.number("coulomb", 0.0, nonnegative=True),
-        gear_ratio=r.number("gear_ratio", 1.0, positive=True),
-        motor_torque_max=r.optional_number("motor_torque_max", positive=True),
+        rotor_inertia=r.number("rotor_inertia", 0.0, nonnegative=True, maximum=MAX_INERTIA,
+                               unit="kg m^2" if joint == "R" else "kg"),
+        viscous=r.number("viscous", 0.0, nonnegative=True, maximum=MAX_FRICTION),
+        coulomb=r.number("coulomb", 0.0, nonnegative=True, maximum=MAX_FRICTION),
+        gear_ratio=r.number("gear_ratio", 1.0, positive=True, maximum=MAX_GEAR_RATIO),
+        motor_torque_max=r.optional_number("motor_torque_max", positive=True,
+                                           maximum=MAX_TORQUE, unit="N m"),
         velocity_max=None if vmax is None else vmax * scale,
         acceleration_max=None if amax is None else amax * scale,
+        origin=origin,
+        joint_axis=axis,
     )
 
 
-def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Rotation Rz(yaw) Ry(pitch) Rx(roll), angles in radians."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
-                              math.sin(pitch), math.cos(yaw), math.sin(yaw))
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
+def unit_axis(vec: np.ndarray, reader: FieldReader, fld: str) -> np.ndarray:
+    """``vec`` normalised; a zero (norm <= 1e-9) axis is refused naming ``fld``."""
+    norm = float(np.linalg.norm(vec))
+    if not norm > 1e-9:
+        raise reader.fail(fld, f"must be a non-zero direction, got {vec.tolist()}")
+    return vec / norm
+
+
+def _parse_origin(table: Any, reader: FieldReader) -> Placement:
+    """The ``origin = {xyz = [...], rpy = [...]}`` table of a general-form link (rpy in deg)."""
+    if not isinstance(table, Mapping):
+        raise reader.fail("origin", "expected a table {xyz = [x, y, z], rpy = [r, p, y]}")
+    sub = FieldReader(reader.file, reader.item, table, reader.error)
+    for key in table:
+        if key not in ("xyz", "rpy"):
+            raise reader.fail(f"origin.{key}", "unknown key (allowed: xyz, rpy)")
+    try:
+        xyz = sub.vector("xyz", 3, maximum=MAX_LENGTH, unit="m") if sub.has("xyz") \
+            else np.zeros(3)
+        rpy = sub.vector("rpy", 3, maximum=MAX_ANGLE_DEG, unit="deg") if sub.has("rpy") \
+            else np.zeros(3)
+    except RobotFileError as exc:
+        raise reader.fail(f"origin.{exc.field}", exc.reason) from None
+    return Placement(xyz, rpy_matrix(*np.deg2rad(rpy)))
+
+
+def joint_range(joint: str) -> dict[str, Any]:
+    """``maximum`` and ``unit`` of a joint coordinate in a file: 3600 deg (R) or 1e3 m (P)."""
+    if joint == "R":
+        return {"maximum": MAX_JOINT_ANGLE_DEG, "unit": "deg"}
+    return {"maximum": MAX_LENGTH, "unit": "m"}
+
+
+def parse_gravity(reader: FieldReader) -> np.ndarray:
+    """The optional ``gravity`` vector of a table (default [0, 0, -9.81] m/s^2), |g| <= 1e3."""
+    if not reader.has("gravity"):
+        return np.array([0.0, 0.0, -9.81])
+    gravity = reader.vector("gravity", 3, maximum=MAX_GRAVITY, unit="m/s^2")
+    norm = float(np.linalg.norm(gravity))
+    if norm > MAX_GRAVITY:
+        raise reader.fail("gravity", f"norm must be <= {MAX_GRAVITY:g} m/s^2, got {norm:g}")
+    return gravity
 
 
 def parse_base(table: Any, file: str, item: str = "base",
@@ -369,15 +488,21 @@ def parse_base(table: Any, file: str, item: str = "base",
         raise error(file, item, "", "expected a table with 'position' and/or 'rpy'")
     r = FieldReader(file, item, table, error)
     r.check_keys(("position", "rpy"))
-    pos = r.vector("position", 3) if r.has("position") else np.zeros(3)
-    rot = rpy_matrix(*np.deg2rad(r.vector("rpy", 3))) if r.has("rpy") else np.eye(3)
+    pos = r.vector("position", 3, maximum=MAX_LENGTH, unit="m") if r.has("position") \
+        else np.zeros(3)
+    rot = rpy_matrix(*np.deg2rad(r.vector("rpy", 3, maximum=MAX_ANGLE_DEG, unit="deg"))) \
+        if r.has("rpy") else np.eye(3)
     return pos, rot
 
 
 def parse_serial(data: Mapping[str, Any], file: str,
                  error: type[RobotFileError] = RobotFileError,
                  item: str = "robot") -> SerialDescription:
-    """Validate the tables of a serial robot (top level of a robot file, or a chain)."""
+    """Validate the tables of a serial robot (top level of a robot file, or a chain).
+
+    The general link form (``origin``, ``axis``) is accepted at the top level of a
+    file (``item == "robot"``); the chains of a closed chain take DH rows.
+    """
     r = FieldReader(file, item, data, error)
     r.check_keys(_SERIAL_KEYS, ("link",))
     if r.has("kind") and data["kind"] != "serial":
@@ -386,10 +511,50 @@ def parse_serial(data: Mapping[str, Any], file: str,
     links_raw = data["link"]
     if not isinstance(links_raw, list) or not links_raw:
         raise r.fail("link", "expected at least one [[link]] table")
-    links = tuple(parse_link(t, file, i + 1, error) for i, t in enumerate(links_raw))
-    gravity = r.vector("gravity", 3) if r.has("gravity") else np.array([0.0, 0.0, -9.81])
+    parsed = [parse_link(t, file, i + 1, error, general=item == "robot")
+              for i, t in enumerate(links_raw)]
+    links, tools = merge_fixed(parsed)
+    if not links:
+        raise r.fail("link", "expected at least one moving (R or P) link")
+    gravity = parse_gravity(r)
     pos, rot = parse_base(data["base"], file, f"{item} base" if item != "robot" else "base",
                           error) if r.has("base") else (np.zeros(3), np.eye(3))
     name = r.string("name", Path(file).stem)
     return SerialDescription(name=name, links=links, gravity=gravity, base_position=pos,
-                             base_rotation=rot, source=str(file))
+                             base_rotation=rot, source=str(file), tool_frames=tools)
+
+
+def merge_fixed(links: list[Link]) -> tuple[tuple[Link, ...], tuple[ToolFrame, ...]]:
+    """Merge fixed (``"F"``) links into the moving link before them.
+
+    A fixed link's body is lumped into the previous moving link (dropped before
+    the first one: it belongs to the base), its frame becomes a tool frame, and
+    its placement is composed into the next moving link's origin (which is then
+    in the general form). Without fixed links ``links`` comes back unchanged.
+    """
+    if all(link.joint != "F" for link in links):
+        return tuple(links), ()
+    out: list[Link] = []
+    extra: dict[int, list[Body]] = {}
+    tools: list[ToolFrame] = []
+    pending = Placement()
+    for link in links:
+        if link.joint == "F":
+            pending = pending.compose(link.placement)
+            owner = len(out) - 1
+            tools.append(ToolFrame(link.name, owner, pending))
+            if owner >= 0:
+                extra.setdefault(owner, []).append(
+                    Body(link.mass, link.com, link.inertia).moved(pending))
+            continue
+        if not pending.is_identity():
+            nan = float("nan")
+            link = dataclasses.replace(link, alpha=nan, a=nan, d=nan, theta=nan,
+                                       origin=pending.compose(link.placement),
+                                       joint_axis=link.axis)
+        out.append(link)
+        pending = Placement()
+    for k, bodies in extra.items():
+        body = lump_bodies([Body(out[k].mass, out[k].com, out[k].inertia), *bodies])
+        out[k] = dataclasses.replace(out[k], mass=body.mass, com=body.com, inertia=body.inertia)
+    return tuple(out), tuple(tools)

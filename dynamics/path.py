@@ -17,7 +17,7 @@ guess on the wanted branch) and returns its path derivatives
 
 and det psi_q' (eq. 4.6), all from one unrolled SX graph with common
 subexpressions shared. The Functions are built on first use and compiled
-through :meth:`dynamics.backend.FastEvaluators.fast` (cached per robot).
+through :meth:`robocert.dynamics.backend.FastEvaluators.fast` (cached per robot).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def path_state_function(robot: Any, newton_steps: int = 2) -> ca.Function:
     steps (the actuated block of qf equals q exactly); the caller decides
     whether it is small enough and whether qf stayed near the guess.
     """
-    from dynamics.realtime import sigma_newton_function
+    from robocert.dynamics.realtime import sigma_newton_function
 
     n, nf = robot.n, robot.n_full
     q, qs, qss = ca.SX.sym("q", n), ca.SX.sym("q_s", n), ca.SX.sym("q_ss", n)

@@ -9,7 +9,7 @@ with K = K_i / (R f + K_b K_i) (rad/(V s)) and tau = J R / (R f + K_b K_i)
 (s). The input ``u`` is the armature voltage v (V) and the output the shaft
 angle q (rad). Written like a robot, v = D qdd + C qd + g with D = tau / K,
 C = 1 / K and g = 0, so the simulator and the controllers of
-:mod:`certifier.controllers` treat it exactly like a one-joint robot.
+:mod:`robocert.certifier.controllers` treat it exactly like a one-joint robot.
 
 Robot file (``kind = "dc_motor"``)::
 
@@ -27,10 +27,10 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from robocert.dynamics.backend import FastEvaluators
+from robocert.dynamics.model import FunctionNamespace as _Namespace
 
-from dynamics.backend import FastEvaluators
-from dynamics.description import FieldReader, load_toml
-from dynamics.serial import _Namespace
+from robocert.fields import FieldReader, load_toml
 
 __all__ = ["DCMotor", "parse_dc_motor", "load_dc_motor"]
 
@@ -69,6 +69,7 @@ class DCMotor(FastEvaluators):
             D=F("D", [q], [d], ["q"], ["D"], opts),
             C=F("C", [q, dq], [c], ["q", "dq"], ["C"], opts),
             g=F("g", [q], [ca.SX(0.0)], ["q"], ["g"], opts),
+            dg=F("dg", [q], [ca.SX(0.0)], ["q"], ["dg"], opts),
             friction=F("friction", [dq], [ca.SX(0.0)], ["dq"], ["tau_f"], opts),
             inverse_dynamics=F("inverse_dynamics", [q, dq, ddq], [d * ddq + c * dq],
                                ["q", "dq", "ddq"], ["tau"], opts),
@@ -93,6 +94,10 @@ class DCMotor(FastEvaluators):
     def g(self, q: Any) -> np.ndarray:
         """No gravity: zeros(1)."""
         return np.zeros(1)
+
+    def dg(self, q: Any) -> np.ndarray:
+        """No gravity, hence dg/dq = zeros((1, 1))."""
+        return np.zeros((1, 1))
 
     def friction(self, dq: Any) -> np.ndarray:
         """No friction beyond the model's own viscous term: zeros(1)."""
@@ -124,13 +129,20 @@ def parse_dc_motor(data: Mapping[str, Any], file: str, compiled: bool = True) ->
     """Build a :class:`DCMotor` from a ``kind = "dc_motor"`` robot file's tables.
 
     Raises:
-        robocert.errors.RobotFileError: unknown or missing key, non-positive tau or K.
+        robocert.errors.RobotFileError: unknown or missing key, tau or K outside
+            [1e-6, 1e6] (s and rad/(V s)).
     """
     r = FieldReader(file, "robot", data)
     r.check_keys(_KEYS, ("tau", "K"))
     r.string("kind", choices=("dc_motor",))
     r.string("description", "")
-    return DCMotor(r.number("tau", positive=True), r.number("K", positive=True),
+    # tau in [1e-6, 1e6] s and K in [1e-6, 1e6] rad/(V s) keep tau/K and 1/K finite.
+    tau = r.number("tau", positive=True, maximum=1e6, unit="s")
+    gain = r.number("K", positive=True, maximum=1e6, unit="rad/(V s)")
+    for fld, val, unit in (("tau", tau, "s"), ("K", gain, "rad/(V s)")):
+        if val < 1e-6:
+            raise r.fail(fld, f"must be within [1e-06, 1e+06] {unit}, got {val:g}")
+    return DCMotor(tau, gain,
                    name=r.string("name", Path(file).stem), compiled=compiled)
 
 

@@ -6,7 +6,7 @@ linear solve inside the iterations:
 
 * :func:`sigma_iteration_function` - eq. 5.3 of the Gunawardana thesis with
   psi_q'(q'_*)^{-1} formed once at the start point q'_*. Since the inverse is
-  [[0, I], [phi_p^{-1}, -phi_p^{-1} phi_a]] (see :mod:`dynamics.closed`), the
+  [[0, I], [phi_p^{-1}, -phi_p^{-1} phi_a]] (see :mod:`robocert.dynamics.closed`), the
   first step sets the actuated block to q exactly and changes the passive
   block by -phi_p*^{-1} (phi - phi_a* (q'_a - q)); the later steps are
   q'_p <- q'_p - phi_p*^{-1} phi(q, q'_p). Only phi_p* (size n' - n) is inverted,
@@ -17,10 +17,12 @@ linear solve inside the iterations:
   reduced inverse dynamics u = D qdd + C qd + g (eqs. 4.10-4.14).
 
 :class:`RealtimeSolver` compiles such a Function (through
-:func:`dynamics.backend.compile_function`, cached on disk; pure CasADi when no
+:func:`robocert.dynamics.backend.compile_function`, cached on disk; pure CasADi when no
 compiler is present) and calls it through a ``casadi.FunctionBuffer`` bound to
 preallocated arrays. :func:`c_loop_benchmark` times the generated C in a
-tight C loop (warm-started from the previous solution, as in control).
+tight C loop (warm-started from the previous solution, as in control); its
+harness executable is cached and checked against its record before it runs,
+like the libraries (:func:`robocert.dynamics.backend.cached_artefact`).
 """
 
 from __future__ import annotations
@@ -34,9 +36,16 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from robocert.dynamics.backend import (
+    ArtefactUnavailable,
+    FastFunction,
+    cache_dir,
+    cached_artefact,
+    compiler_available,
+    warn_once,
+)
+from robocert.dynamics.closed import ClosedChainRobot
 
-from dynamics.backend import FastFunction, cache_dir, compiler_available
-from dynamics.closed import ClosedChainRobot
 from robocert.errors import ModelError
 
 __all__ = [
@@ -261,20 +270,27 @@ def c_loop_benchmark(function: ca.Function, q0: Any, qf0: Any, dq_per_call: Any,
                .replace("@QS@", fmt(repr(float(v)) for v in qf0))
                .replace("@EXTRA_DECL@", " ".join(decl)).replace("@EXTRA_ARG@", " ".join(args))
                .replace("@EXTRA_RES@", " ".join(ress)))
-    digest = hashlib.sha256((source + harness + cc).encode()).hexdigest()[:20]
-    build = cache_dir() / "cloop" / f"{name}_{digest}"
-    exe = build / "bench"
-    if not exe.exists():
-        build.mkdir(parents=True, exist_ok=True)
-        (build / f"{name}.c").write_text(source)
-        (build / "main.c").write_text(harness)
-        proc = subprocess.run([cc, "-O3", str(build / "main.c"), "-o", str(build / "bench.tmp"),
-                               "-lm"], capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise ModelError(f"C-loop benchmark did not compile: {proc.stderr[-500:]}")
-        os.replace(build / "bench.tmp", exe)
-    proc = subprocess.run([str(exe), str(int(calls)), str(int(repeats))], capture_output=True,
-                          text=True, check=False)
+    source_sha256 = hashlib.sha256((source + harness + cc).encode()).hexdigest()
+    exe_name = f"{name}_{source_sha256[:20]}.bin"
+
+    def build(folder: Path) -> list[str]:
+        (folder / f"{name}.c").write_text(source)
+        (folder / "main.c").write_text(harness)
+        return [cc, "-O3", "main.c", "-o", exe_name, "-lm"]
+
+    with tempfile.TemporaryDirectory() as private:
+        try:
+            try:
+                exe = cached_artefact(cache_dir() / "cloop" / exe_name, source_sha256, build)
+            except ArtefactUnavailable as exc:
+                if exc.reason != "cache":
+                    raise
+                warn_once(exc.reason, exc.detail, f"{exc}; the C-loop harness is built uncached")
+                exe = cached_artefact(Path(private) / exe_name, source_sha256, build)
+        except ArtefactUnavailable as exc:
+            raise ModelError(f"C-loop benchmark did not compile: {exc}") from exc
+        proc = subprocess.run([str(exe), str(int(calls)), str(int(repeats))],
+                              capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise ModelError(f"C-loop benchmark failed: {proc.stderr[-500:]}")
     rows = [line.split() for line in proc.stdout.strip().splitlines()]

@@ -11,8 +11,8 @@ This module holds
 * the printed closed forms of phi (4.15), psi_q' (4.17), D' (4.20), C' (4.21),
   g' (4.22) and det psi_q', which the tests compare with the model built
   from the robot file,
-* the singularity classification of section 4.3 and the singularity map of
-  Fig. 4.4.
+* the singularity classification of section 4.3 and the data of the
+  singularity map of Fig. 4.4 (the figure itself is drawn in the report layer).
 
 Notes on the printed formulas (checked against the Lagrangian of the model):
 
@@ -31,17 +31,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
+from robocert.dynamics.closed_description import ClosedChainDescription
+from robocert.dynamics.sigma_result import SigmaResult
 
 from robocert.errors import SigmaError
 
-if TYPE_CHECKING:
-    from dynamics.closed import ClosedChainRobot, SigmaResult
-
 __all__ = [
+    "ClosedChainModel",
     "RPDRParams",
     "TABLE_4_1",
     "RPDRSigma",
@@ -55,9 +54,25 @@ __all__ = [
     "rpdr_singularity_type",
     "rpdr_type2_points",
     "rpdr_singularity_map",
-    "plot_singularity_map",
     "REGION_D_DEG",
 ]
+
+
+class ClosedChainModel(Protocol):
+    """What the closed forms read from a closed-chain robot
+    (:class:`~robocert.dynamics.closed.ClosedChainRobot` is one).
+
+    Attributes:
+        desc: the validated description of the robot file.
+        assembly_mode: the file's assembly mode (``"+"`` or ``"-"`` for the RPDR).
+    """
+
+    desc: ClosedChainDescription
+    assembly_mode: str
+
+    def phi(self, qf: Any) -> np.ndarray:
+        """Constraint residual phi(q') (eq. 4.1)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -252,40 +267,6 @@ def rpdr_singularity_map(p: RPDRParams, n_grid: int = 361) -> dict[str, np.ndarr
     return out
 
 
-def plot_singularity_map(p: RPDRParams, path: str | Path, n_grid: int = 361,
-                         region_deg: tuple = REGION_D_DEG) -> Path:
-    """Write a PNG in the style of Fig. 4.4: |det psi_q'| over q1, q2 for both
-    assembly modes, the type-1 curve, the type-2 points and the region D."""
-    from matplotlib.patches import Rectangle
-
-    from robocert.plotting import figure, save
-
-    data = rpdr_singularity_map(p, n_grid)
-    fig, axes = figure(1, 2, figsize=(12, 5.4))
-    ext = (-180.0, 180.0, -180.0, 180.0)
-    (r1, r2) = region_deg
-    for ax, key, sign in zip(axes, ("det_plus", "det_minus"), ("+", "-"), strict=True):
-        img = ax.imshow(np.abs(data[key]) / (p.a3 * p.a4), origin="lower", extent=ext,
-                        cmap="viridis", vmin=0.0, vmax=1.0, aspect="equal")
-        ax.contour(data["q1_deg"], data["q2_deg"], data["reach"], levels=[0.0],
-                   colors="red", linewidths=1.5)
-        t2 = data["type2_deg"]
-        ax.plot(t2[:, 0], t2[:, 1], "o", ms=9, mfc="none", mec="magenta", mew=2)
-        ax.add_patch(Rectangle((r1[0], r2[0]), r1[1] - r1[0], r2[1] - r2[0], fill=False,
-                               ec="white", lw=2, ls="--"))
-        ax.text(r1[0], r2[1] + 4, "D", color="white", fontsize=12, weight="bold")
-        ax.set_title(f"assembly mode {sign} (sign of the root in eq. 4.23)")
-        ax.set_xlabel("q1 [deg]")
-        ax.set_ylabel("q2 [deg]")
-        ax.set_facecolor("0.85")
-        ax.set_xticks(np.arange(-180, 181, 60))
-        ax.set_yticks(np.arange(-180, 181, 60))
-    fig.colorbar(img, ax=axes, label="|det psi_q'| / (a3 a4) = |sin(q1+q3-q2-q4)|")
-    fig.suptitle("RPDR singularities: red = type 1 (n odd, workspace boundary), "
-                 "magenta = type 2 (n even, elbows coincide); grey = no assembly")
-    return save(fig, path, dpi=110)
-
-
 class RPDRSigma:
     """Closed-form sigma bound to a robot built from an RPDR file."""
 
@@ -294,7 +275,7 @@ class RPDRSigma:
         self.mode = mode
 
     @classmethod
-    def from_robot(cls, robot: ClosedChainRobot, reference: np.ndarray) -> RPDRSigma:
+    def from_robot(cls, robot: ClosedChainModel, reference: np.ndarray) -> RPDRSigma:
         """Read a1..a4, c from the robot and the mode from the file.
 
         Raises:
@@ -312,11 +293,9 @@ class RPDRSigma:
                              f"{robot.assembly_mode!r} of eq. 4.23")
         return cls(params, mode)
 
-    def solve(self, robot: ClosedChainRobot, q: np.ndarray, q_start: np.ndarray | None,
+    def solve(self, robot: ClosedChainModel, q: np.ndarray, q_start: np.ndarray | None,
               tol: float) -> SigmaResult:
         """Evaluate eqs. 4.23-4.24 (branch and 2 pi shifts nearest to q_start if given)."""
-        from dynamics.closed import SigmaResult
-
         modes = (self.mode,) if q_start is None else (self.mode, -self.mode)
         best: np.ndarray | None = None
         for mode in modes:
@@ -335,7 +314,7 @@ class RPDRSigma:
         return SigmaResult(best, res, 0, res <= tol)
 
 
-def rpdr_params_from_robot(robot: ClosedChainRobot) -> RPDRParams:
+def rpdr_params_from_robot(robot: ClosedChainModel) -> RPDRParams:
     """RPDRParams (geometry, masses, inertias) read from a closed-chain robot.
 
     Raises:

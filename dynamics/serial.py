@@ -1,4 +1,4 @@
-"""Symbolic dynamics of serial robots in modified DH form (CasADi SX).
+"""Symbolic dynamics of serial robots (CasADi SX), modified-DH or general joint placements.
 
 The model is the Euler-Lagrange form (eq. 1.1 of the Gunawardana thesis; the
 same model and properties are chapter 2-3 of the Rueda Meza thesis)::
@@ -7,7 +7,9 @@ same model and properties are chapter 2-3 of the Rueda Meza thesis)::
 
 with
 
-* frames T_0^i from the modified DH transforms (section 2.1, Table 2.1),
+* frames T_0^i from the modified DH transforms (section 2.1, Table 2.1), or, for
+  a link in the general form, from its joint placement and axis
+  (T_{i-1}^i = origin_i Rot(axis_i, q_i) or origin_i Trans(axis_i q_i)),
 * centre-of-mass positions h_i (eq. 2.1),
 * inertia matrix D(q) (eq. 2.3) plus rotor inertias on the diagonal,
 * Christoffel symbols c_{ijk} = 1/2 (d d_kj/dq_i + d d_ki/dq_j - d d_ij/dq_k)
@@ -36,9 +38,10 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-
-from dynamics.backend import FastEvaluators
-from dynamics.description import Link, SerialDescription
+from robocert.dynamics.backend import FastEvaluators
+from robocert.dynamics.description import Link, SerialDescription
+from robocert.dynamics.joints import Placement, rot_x_snapped, rpy_from_matrix
+from robocert.dynamics.model import FunctionNamespace
 
 __all__ = ["SerialRobot", "SerialSymbols", "link_parameters", "PARAMS_PER_LINK"]
 
@@ -65,10 +68,20 @@ def _skew(v: ca.SX) -> ca.SX:
 
 
 def _rot_x(alpha: float) -> np.ndarray:
-    c, s = np.cos(alpha), np.sin(alpha)
-    # Snap exact zeros so that symbolic axes of e.g. alpha = 90 deg are exactly orthogonal.
-    c, s = (0.0 if abs(c) < 1e-15 else c), (0.0 if abs(s) < 1e-15 else s)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    # Exact zeros so that symbolic axes of e.g. alpha = 90 deg are exactly orthogonal.
+    return rot_x_snapped(alpha)
+
+
+def _rot_axis(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rotation by ``angle`` about the unit ``axis``: u u^T + cos (1 - u u^T) + sin [u]x.
+
+    The constant matrices keep their exact zeros, so that e.g. axis z gives Rot_z
+    with structurally zero entries.
+    """
+    u = np.asarray(axis, dtype=float)
+    uu = np.outer(u, u)
+    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return ca.SX(uu) + ca.cos(angle) * ca.SX(np.eye(3) - uu) + ca.sin(angle) * ca.SX(k)
 
 
 def _rot_z(theta: ca.SX) -> ca.SX:
@@ -98,11 +111,28 @@ class SerialSymbols:
 
 
 def chain_kinematics(desc: SerialDescription, q: ca.SX) -> tuple[list, list, list]:
-    """World rotations R_0^i, origins and joint axes z_i of frames 1..n."""
+    """World rotations R_0^i, origins and joint axes z_i of frames 1..n.
+
+    The origin of frame i lies on joint axis i; z_i is that axis in the world frame
+    (the third column of R_0^i for a DH link).
+    """
     rot: Any = ca.SX(desc.base_rotation)
     pos: Any = ca.SX(desc.base_position)
     rotations, origins, axes = [], [], []
     for i, link in enumerate(desc.links):
+        if not link.is_mdh:
+            placement, axis = link.placement, link.axis
+            pos = pos + rot @ ca.SX(placement.xyz)
+            rot = rot @ ca.SX(placement.rotation)
+            z = rot @ ca.SX(axis)
+            if link.revolute:
+                rot = rot @ _rot_axis(axis, q[i])
+            else:
+                pos = pos + z * q[i]
+            rotations.append(rot)
+            origins.append(pos)
+            axes.append(z)
+            continue
         rx = _rot_x(link.alpha)
         theta = link.theta + q[i] if link.revolute else ca.SX(link.theta)
         d = link.d + q[i] if not link.revolute else ca.SX(link.d)
@@ -196,15 +226,16 @@ def recursive_newton_euler(desc: SerialDescription, sym: SerialSymbols, qd: Any,
 class SerialRobot(FastEvaluators):
     """A serial robot with symbolic CasADi dynamics and fast numeric evaluation.
 
-    Build it with :func:`dynamics.load_robot` or from a
-    :class:`~dynamics.description.SerialDescription`. Numeric methods take and
+    Build it with :func:`robocert.dynamics.load_robot` or from a
+    :class:`~robocert.dynamics.description.SerialDescription`. Numeric methods take and
     return numpy arrays (radians, metres, SI units). ``robot.sym`` holds the
     named ``casadi.Function`` objects for composing your own problems:
     ``D(q)``, ``C(q, dq)``, ``g(q)``, ``dg(q)``, ``V(q)``, ``christoffel(q)``
     (n*n*n vector, index ``i + n*j + n*n*k`` is c_{ijk}), ``inverse_dynamics(q,
     dq, ddq)``, ``forward_dynamics(q, dq, u)``,
     ``com(q)`` (3 x n, column i = h_i), ``frames(q)`` (4 x 4n, world
-    transforms), ``kinetic_energy(q, dq)``, ``friction(dq)``. The regressor
+    transforms), ``axes(q)`` (3 x n, column i = world joint axis z_i),
+    ``kinetic_energy(q, dq)``, ``friction(dq)``. The regressor
     is :attr:`regressor_function` (built on first use: it is the costliest).
 
     Args:
@@ -262,7 +293,7 @@ class SerialRobot(FastEvaluators):
         frames = ca.horzcat(*[ca.vertcat(ca.horzcat(r, o), ca.SX([[0, 0, 0, 1]]))
                               for r, o in zip(s.rotations, s.origins, strict=True)])
         F = ca.Function
-        self.sym = _Namespace(
+        self.sym = FunctionNamespace(
             D=F("D", [q], [dmat], ["q"], ["D"], opts),
             V=F("V", [q], [pot], ["q"], ["V"], opts),
             g=F("g", [q], [grav], ["q"], ["g"], opts),
@@ -276,6 +307,7 @@ class SerialRobot(FastEvaluators):
             kinetic_energy=F("kinetic_energy", [q, dq], [kin], ["q", "dq"], ["T"], opts),
             com=F("com", [q], [ca.horzcat(*s.com)], ["q"], ["h"], opts),
             frames=F("frames", [q], [frames], ["q"], ["T"], opts),
+            axes=F("axes", [q], [ca.horzcat(*s.axes)], ["q"], ["z"], opts),
             friction=F("friction", [dq], [fric], ["dq"], ["tau_f"], opts),
         )
 
@@ -344,6 +376,33 @@ class SerialRobot(FastEvaluators):
         t = np.asarray(self.fast("frames")(q))
         return np.stack([t[:, 4 * i:4 * i + 4] for i in range(self.n)])
 
+    def joint_axes(self, q: Any) -> np.ndarray:
+        """World joint axes z_i (unit vectors), shape (n, 3); row i is joint i + 1."""
+        return np.asarray(self.fast("axes")(q)).T.reshape(self.n, 3)
+
+    def joint_origins(self, q: Any) -> np.ndarray:
+        """World origins of the link frames (each on its joint axis), shape (n, 3)."""
+        return self.frames(q)[:, :3, 3]
+
+    def tool_frame(self, name: str, q: Any) -> np.ndarray:
+        """World transform (4 x 4) of a tool frame of the description, or of a link frame.
+
+        Raises:
+            KeyError: no tool frame or link of that name (the message lists them).
+        """
+        for frame in self.desc.tool_frames:
+            if frame.name == name:
+                if frame.link < 0:
+                    parent = Placement(np.asarray(self.desc.base_position, dtype=float),
+                                       np.asarray(self.desc.base_rotation, dtype=float))
+                    return parent.compose(frame.placement).matrix()
+                return self.frames(q)[frame.link] @ frame.placement.matrix()
+        for i, link in enumerate(self.desc.links):
+            if link.name == name:
+                return self.frames(q)[i]
+        known = [f.name for f in self.desc.tool_frames] + [l.name for l in self.desc.links]
+        raise KeyError(f"no frame named {name!r} (frames: {', '.join(known)})")
+
     def friction(self, dq: Any) -> np.ndarray:
         """Viscous plus Coulomb friction torque F_v qd + F_c sign(qd)."""
         return np.atleast_1d(self.fast("friction")(dq))
@@ -364,7 +423,13 @@ class SerialRobot(FastEvaluators):
         return self.desc.joint_types
 
     def dh_table(self) -> str:
-        """The modified DH table as text (angles in degrees)."""
+        """The modified DH table as text (angles in degrees).
+
+        When a link is in the general form, the table lists every link's joint
+        placement instead (origin xyz, rpy and axis).
+        """
+        if any(not l.is_mdh for l in self.desc.links):
+            return self.placement_table()
         head = (f"{'i':>2} {'joint':>5} {'alpha[deg]':>10} {'a[m]':>8} {'d[m]':>8} "
                 f"{'theta[deg]':>10} {'mass[kg]':>9}")
         rows = [head]
@@ -373,19 +438,22 @@ class SerialRobot(FastEvaluators):
                         f"{l.d:>8.4f} {np.degrees(l.theta):>10.3f} {l.mass:>9.4f}")
         return "\n".join(rows)
 
+    def placement_table(self) -> str:
+        """Joint placements as text: origin xyz (m), rpy (deg), axis, mass."""
+        rows = [f"{'i':>2} {'joint':>5} {'xyz[m]':>26} {'rpy[deg]':>26} {'axis':>23} "
+                f"{'mass[kg]':>9}"]
+        for i, l in enumerate(self.desc.links, start=1):
+            p = l.placement
+            xyz = " ".join(f"{v:8.4f}" for v in p.xyz)
+            rpy = " ".join(f"{v + 0.0:8.3f}" for v in np.degrees(rpy_from_matrix(p.rotation)))
+            axis = " ".join(f"{v:7.4f}" for v in l.axis)
+            rows.append(f"{i:>2} {l.joint:>5} {xyz:>26} {rpy:>26} {axis:>23} {l.mass:>9.4f}")
+        return "\n".join(rows)
+
     def __repr__(self) -> str:
         return f"SerialRobot({self.name!r}, {self.joint_types}, source={self.desc.source!r})\n" \
                + self.dh_table()
 
 
-class _Namespace:
-    """Attribute access to a fixed set of named Functions."""
-
-    def __init__(self, **items: ca.Function) -> None:
-        self.__dict__.update(items)
-
-    def __iter__(self):  # type: ignore[no-untyped-def]
-        return iter(self.__dict__.items())
-
-    def __repr__(self) -> str:
-        return f"Functions({', '.join(self.__dict__)})"
+#: Former name of :class:`~robocert.dynamics.model.FunctionNamespace` (kept for importers).
+_Namespace = FunctionNamespace

@@ -12,20 +12,24 @@ the Gunawardana thesis). Two schemes:
 
 The residual reported is ||psibar(q', q)||_2 at the returned q'. Batched
 versions evaluate many q at once (leading axis = points).
+
+The solvers take any :class:`~robocert.dynamics.model.ConstrainedSystem`
+(a :class:`~robocert.dynamics.closed.ClosedChainRobot` is one).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from robocert.dynamics.model import ConstrainedSystem
+from robocert.dynamics.sigma_result import BatchSigmaResult, SigmaResult
 
-from dynamics.closed import ClosedChainRobot, SigmaResult
 from robocert.errors import SigmaError
 
 __all__ = [
     "BatchSigmaResult",
+    "SigmaResult",
     "psibar",
     "psi_jac_inverse",
     "fixed_matrix_iteration",
@@ -36,22 +40,12 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class BatchSigmaResult:
-    """sigma at N points: q_full (N, n'), residual (N,), iterations (N,), converged (N,)."""
-
-    q_full: np.ndarray
-    residual: np.ndarray
-    iterations: np.ndarray
-    converged: np.ndarray
-
-
-def psibar(robot: ClosedChainRobot, qf: np.ndarray, q: np.ndarray) -> np.ndarray:
+def psibar(robot: ConstrainedSystem, qf: np.ndarray, q: np.ndarray) -> np.ndarray:
     """psibar(q', q) = [phi(q'); q'_a - q] (eq. 4.7)."""
     return np.concatenate([robot.phi(qf), qf[:robot.n] - q])
 
 
-def psi_jac_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
+def psi_jac_inverse(robot: ConstrainedSystem, qf: np.ndarray) -> np.ndarray:
     """psi_q'(q')^{-1}, n' x n', from its block form [[0, I], [phi_p^-1, -phi_p^-1 phi_a]].
 
     Raises:
@@ -75,12 +69,12 @@ def psi_jac_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
     return inv
 
 
-def fixed_matrix_iteration(robot: ClosedChainRobot, q: Any, q_start: Any, m: int = 8,
+def fixed_matrix_iteration(robot: ConstrainedSystem, q: Any, q_start: Any, m: int = 8,
                            J0inv: np.ndarray | None = None, tol: float = 1e-10) -> SigmaResult:
     """m steps of eq. 5.3 from q'_* = q_start with the matrix fixed at q'_*.
 
     Args:
-        robot: the closed-chain robot.
+        robot: the closed-chain model.
         q: actuated coordinates (n,).
         q_start: start point q'_* (n'), normally the previous solution.
         m: number of iterations (fixed; no convergence test inside the loop).
@@ -111,7 +105,7 @@ def fixed_matrix_iteration(robot: ClosedChainRobot, q: Any, q_start: Any, m: int
     return SigmaResult(qf, res, m, res <= tol)
 
 
-def newton(robot: ClosedChainRobot, q: Any, q_start: Any, tol: float = 1e-12,
+def newton(robot: ConstrainedSystem, q: Any, q_start: Any, tol: float = 1e-12,
            max_iter: int = 50) -> SigmaResult:
     """Newton's method on psibar(q', q) = 0 from q_start.
 
@@ -132,7 +126,7 @@ def newton(robot: ClosedChainRobot, q: Any, q_start: Any, tol: float = 1e-12,
                      f"(residual {res:.3g} after {max_iter} steps)", q=q, residual=res)
 
 
-def newton_continuation(robot: ClosedChainRobot, q: Any, q_ref: Any, max_step: float = 0.1,
+def newton_continuation(robot: ConstrainedSystem, q: Any, q_ref: Any, max_step: float = 0.1,
                         tol: float = 1e-12) -> SigmaResult:
     """sigma(q) on the branch of q_ref: Newton along the segment alpha(q_ref) -> q.
 
@@ -152,12 +146,12 @@ def newton_continuation(robot: ClosedChainRobot, q: Any, q_ref: Any, max_step: f
     return SigmaResult(qf, res.residual, total, res.converged)
 
 
-def _batch_psibar(robot: ClosedChainRobot, qf: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _batch_psibar(robot: ConstrainedSystem, qf: np.ndarray, q: np.ndarray) -> np.ndarray:
     phi = np.asarray(robot.fast("phi").batch(qf)).reshape(len(qf), -1)
     return np.concatenate([phi, qf[:, :robot.n] - q], axis=1)
 
 
-def _batch_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
+def _batch_inverse(robot: ConstrainedSystem, qf: np.ndarray) -> np.ndarray:
     n, nf = robot.n, robot.n_full
     jac = np.asarray(robot.fast("psi_jac").batch(qf)).reshape(len(qf), nf, nf)
     phi_a, phi_p = jac[:, :-n, :n], jac[:, :-n, n:]
@@ -175,7 +169,7 @@ def _batch_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
     return inv
 
 
-def fixed_matrix_iteration_batch(robot: ClosedChainRobot, Q: Any, Q_start: Any, m: int = 8,
+def fixed_matrix_iteration_batch(robot: ConstrainedSystem, Q: Any, Q_start: Any, m: int = 8,
                                  tol: float = 1e-10) -> BatchSigmaResult:
     """eq. 5.3 at N points: Q (N, n), Q_start (N, n'); no exception per point.
 
@@ -194,14 +188,14 @@ def fixed_matrix_iteration_batch(robot: ClosedChainRobot, Q: Any, Q_start: Any, 
     return BatchSigmaResult(qf, res, np.full(len(q), m), np.nan_to_num(res, nan=np.inf) <= tol)
 
 
-def _safe_inverse(robot: ClosedChainRobot, qf: np.ndarray) -> np.ndarray:
+def _safe_inverse(robot: ConstrainedSystem, qf: np.ndarray) -> np.ndarray:
     try:
         return psi_jac_inverse(robot, qf)
     except SigmaError:
         return np.full((robot.n_full, robot.n_full), np.nan)
 
 
-def newton_batch(robot: ClosedChainRobot, Q: Any, Q_start: Any, tol: float = 1e-12,
+def newton_batch(robot: ConstrainedSystem, Q: Any, Q_start: Any, tol: float = 1e-12,
                  max_iter: int = 50) -> BatchSigmaResult:
     """Newton's method at N points at once (vectorised; no exception per point)."""
     q = np.asarray(Q, dtype=float).reshape(-1, robot.n)

@@ -14,12 +14,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from dynamics import load_robot
+from robocert.dynamics import SerialRobot, load_robot
 
 
 def main() -> None:
     robot = load_robot(Path(__file__).parent / "robots" / "puma560.toml")
+    if not isinstance(robot, SerialRobot):
+        raise SystemExit(f"expected a serial robot, got {type(robot).__name__}")
     print(robot)
     q = np.radians([10.0, -45.0, 60.0, 20.0, 30.0, -15.0])  # rad
     dq = np.array([0.5, -0.3, 0.8, 1.0, -0.6, 0.2])  # rad/s

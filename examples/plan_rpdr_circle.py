@@ -19,19 +19,20 @@ import math
 from pathlib import Path
 
 import numpy as np
+from robocert.certifier.domain import DomainSpec, certify_domain
+from robocert.dynamics import load_robot
+from robocert.planner.guarantee import ManifoldBounds, plan_path
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.paths import circle
+from robocert.planner.timing import limits_from_robot
 
-from certifier.domain import DomainSpec, certify_domain
-from planner.guarantee import ManifoldBounds, plan_path
-from planner.ik import ClosedChainIK
-from planner.paths import circle
-from planner.timing import limits_from_robot
 from robocert.errors import PlanningError
 from robocert.tasks import load_task
 
 
 def main() -> None:
     task = load_task(Path(__file__).resolve().parent / "tasks" / "rpdr_circle.toml")
-    robot = task.robot()
+    robot = load_robot(task.robot_path)
     cert = certify_domain(robot, DomainSpec.from_task(task, robot))
     dom = (cert.domain.lower, cert.domain.upper)
     # c1 >= ||psi_q'^-1|| on D' bounds the passive joints' speed: a proven D' margin

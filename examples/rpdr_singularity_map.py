@@ -9,11 +9,13 @@ elbows coincide), the dashed box the PD region D of section 4.3. The
 parameters are read from examples/robots/rpdr.toml.
 
 Run: python examples/rpdr_singularity_map.py [output.png] [--grid 361]
+(default output: rpdr_singularity_map.png in $ROBOCERT_EXAMPLE_OUT, else here)
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -21,16 +23,21 @@ ROOT = Path(__file__).resolve().parents[1]
 if __package__ in (None, ""):
     sys.path.insert(0, str(ROOT))
 
-from dynamics import load_robot  # noqa: E402
-from dynamics.rpdr import plot_singularity_map, rpdr_params_from_robot  # noqa: E402
+from robocert.dynamics import ClosedChainRobot, load_robot  # noqa: E402
+from robocert.dynamics.rpdr import rpdr_params_from_robot  # noqa: E402
+
+from robocert.report.rpdr_figures import plot_singularity_map  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("output", nargs="?", default="rpdr_singularity_map.png")
+    default = Path(os.environ.get("ROBOCERT_EXAMPLE_OUT", ".")) / "rpdr_singularity_map.png"
+    parser.add_argument("output", nargs="?", default=str(default))
     parser.add_argument("--grid", type=int, default=361, help="grid points per axis")
     args = parser.parse_args()
     robot = load_robot(ROOT / "examples" / "robots" / "rpdr.toml", compiled=False)
+    if not isinstance(robot, ClosedChainRobot):
+        raise SystemExit(f"expected a closed-chain robot, got {type(robot).__name__}")
     path = plot_singularity_map(rpdr_params_from_robot(robot), args.output, n_grid=args.grid)
     print(f"wrote {path}")
 

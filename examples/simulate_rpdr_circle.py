@@ -7,7 +7,8 @@ the midpoint of the joint axes) timed rest to rest in 0.5 s by the planner, or
 ``trajectory.npz`` from ``robocert plan examples/tasks/rpdr_circle.toml --out
 DIR`` when DIR is given. Prints the sigma errors before and after the
 iterations and the tracking error; writes the plots in the layout of Figs.
-5.5-5.7 to ``out/rpdr_circle/`` under the current folder.
+5.5-5.7 to ``rpdr_circle/`` in $ROBOCERT_EXAMPLE_OUT (default ``out/`` under the
+current folder).
 
     python examples/simulate_rpdr_circle.py [DIR]
 """
@@ -15,17 +16,18 @@ iterations and the tracking error; writes the plots in the layout of Figs.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
+from robocert.certifier.controllers import InverseDynamics
+from robocert.dynamics import load_robot
+from robocert.dynamics.simulate import SampledReference, SigmaSchedule, simulate
+from robocert.planner.paths import circle
+from robocert.planner.trajectory import timed_path
 
-from certifier.controllers import InverseDynamics
-from certifier.verification import plot_figures
-from dynamics import load_robot
-from dynamics.simulate import SampledReference, SigmaSchedule, simulate
-from planner.paths import circle
-from planner.trajectory import timed_path
+from robocert.report.simulation_figures import plot_figures
 
 HERE = Path(__file__).resolve().parent
 
@@ -50,7 +52,8 @@ def main() -> None:
         res = simulate(robot, ctrl, ref, t_end, ref.q[0], ref.dq[0], f_s=1000.0,
                        sigma=SigmaSchedule(ti, 8), integrator="rk",
                        meta={"title": f"RPDR circle, T_i = {1e3 * ti:g} ms"})
-        out = Path("out") / "rpdr_circle" / f"Ti_{1e3 * ti:g}ms"
+        out = (Path(os.environ.get("ROBOCERT_EXAMPLE_OUT", "out")) / "rpdr_circle"
+               / f"Ti_{1e3 * ti:g}ms")
         out.mkdir(parents=True, exist_ok=True)
         plot_figures(res, out)
         print(f"T_i = {1e3 * ti:5g} ms: sigma error before <= "

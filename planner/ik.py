@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from robocert.dynamics.backend import FastFunction
+from robocert.planner.paths import CartesianPath, JointPath
 
-from dynamics.backend import FastFunction
-from planner.paths import CartesianPath, JointPath
 from robocert.errors import BranchSwitchError, ModelError, UnreachablePathError
 
 __all__ = ["ClosedChainIK", "IKSamples"]
@@ -70,7 +70,7 @@ class ClosedChainIK:
     """Inverse kinematics F(q', p) = 0 of a closed-chain robot (built once per robot).
 
     Args:
-        robot: a :class:`dynamics.closed.ClosedChainRobot` (``robot.sym.phi``,
+        robot: a :class:`robocert.dynamics.closed.ClosedChainRobot` (``robot.sym.phi``,
             ``robot.sym.end_effector``, ``robot.reference``).
 
     Raises:

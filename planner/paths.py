@@ -8,13 +8,13 @@ spline of the full coordinates q' through the inverse-kinematics samples
 thesis, and for planning-time dynamics).
 
 Inside one spline piece q_ss is linear and q_sss constant; the continuous-time
-checks of :mod:`planner.guarantee` rely on that, so :meth:`JointPath.knots`
+checks of :mod:`robocert.planner.guarantee` rely on that, so :meth:`JointPath.knots`
 are always part of the planning and verification grids.
 
 End-effector curves (:class:`CartesianPath`) are parameterised by arc length
 (m): :func:`circle` (centre, radius, plane) and :func:`segment` (a straight
 line for pick and place, section 4.3 of the Gunawardana thesis). They are
-mapped to joint space by :mod:`planner.ik`.
+mapped to joint space by :mod:`robocert.planner.ik`.
 """
 
 from __future__ import annotations

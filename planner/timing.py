@@ -19,6 +19,11 @@ Constraints handed to toppra:
   bounded from q_s at the ends and ||q_ss||, which is linear on each spline
   piece). With it, x(s) <= v^2 / ||q_s(s)||^2 holds on the whole path, not
   only at the grid points;
+* with a certified speed map (:class:`~robocert.planner.speed_limit.SpeedLimit`,
+  ``Limits.speed_limit``) the bound v is path-dependent: interval i gets
+  v_i = L(B_i) f_i (1 - margin), B_i a proven box of q on it grown by the crossing
+  rule of the map, and grid point i the smaller of v_k^2 / max ||q_s||^2 over its
+  adjacent intervals k, so ||qdot|| <= v_i on the whole interval;
 * per-joint velocity boxes the same way, x <= min_j v_j^2 / max q_s,j^2;
 * per-joint accelerations and actuator torques (joint side: gear ratio times
   motor torque) as one linear second-order constraint, imposed at both ends of
@@ -39,16 +44,18 @@ from typing import Any
 
 import numpy as np
 import toppra.algorithm as ta
+from robocert.dynamics.path import path_dynamics
+from robocert.planner.paths import JointPath
+from robocert.planner.speed_limit import SpeedLimit, interval_boxes
 from toppra.constraint import DiscretizationType, LinearConstraint
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
-from dynamics.path import path_dynamics
-from planner.paths import JointPath
 from robocert.errors import InfeasibleDurationError, PlanningError
 
 __all__ = ["Limits", "PathData", "Timing", "limits_from_robot", "path_grid", "path_data",
            "parameterize", "actuated_links", "check_duration", "uniform_timing",
-           "velocity_xbound", "second_order_terms", "quiet_toppra"]
+           "velocity_xbound", "interval_speed_bounds", "second_order_terms",
+           "quiet_toppra"]
 
 
 
@@ -78,12 +85,15 @@ class Limits:
         velocity: per-joint |qdot_j| bounds (rad/s or m/s), shape (n,).
         acceleration: per-joint |qddot_j| bounds (rad/s^2 or m/s^2), shape (n,).
         torque: per-joint |tau_j| bounds, joint side (N m or N), shape (n,).
+        speed_limit: a path-dependent bound on ||qdot||_2 from a certified speed map,
+            kept together with ``v_norm`` (None: none).
     """
 
     v_norm: float
     velocity: np.ndarray
     acceleration: np.ndarray
     torque: np.ndarray
+    speed_limit: SpeedLimit | None = None
 
     def scaled(self, **factors: float) -> Limits:
         """A copy with the named limits multiplied by the given factors."""
@@ -91,7 +101,7 @@ class Limits:
 
 
 def actuated_links(robot: Any) -> list[Any]:
-    """The :class:`~dynamics.description.Link` of each actuated joint (q order)."""
+    """The :class:`~robocert.dynamics.description.Link` of each actuated joint (q order)."""
     if hasattr(robot, "desc") and hasattr(robot.desc, "full_index"):
         return [robot.desc.chains[c].links[j] for c, j in robot.desc.full_index[:robot.n]]
     return list(robot.desc.links)
@@ -162,19 +172,39 @@ def _interval_max_2norm(qs: np.ndarray, qss: np.ndarray, s: np.ndarray) -> np.nd
 
 def _adjacent_max(per_interval: np.ndarray) -> np.ndarray:
     """Per grid point: the larger value of its (one or two) adjacent intervals."""
-    out = np.empty(len(per_interval) + 1, dtype=per_interval.dtype)
+    out = np.empty((len(per_interval) + 1, *per_interval.shape[1:]), dtype=per_interval.dtype)
     out[0], out[-1] = per_interval[0], per_interval[-1]
     out[1:-1] = np.maximum(per_interval[:-1], per_interval[1:])
     return out
 
 
+def _adjacent_min(per_interval: np.ndarray) -> np.ndarray:
+    """Per grid point: the smaller value of its (one or two) adjacent intervals."""
+    return -_adjacent_max(-per_interval)
+
+
+def interval_speed_bounds(data: PathData, speed_limit: SpeedLimit
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(v_i, cell_i): the speed map's bound on every grid interval, from a proven box
+    of q there (:func:`robocert.planner.speed_limit.interval_boxes`) grown by the
+    crossing rule, and the cell it comes from."""
+    low, up = interval_boxes(data.s, data.q, data.qs, data.qss)
+    return speed_limit.box_bounds(low, up)
+
+
 def velocity_xbound(data: PathData, limits: Limits) -> np.ndarray:
-    """Upper bounds of x = sdot^2 at grid points that keep both velocity limits between them."""
-    with np.errstate(divide="ignore"):
+    """Upper bounds of x = sdot^2 at grid points that keep both velocity limits (and the
+    speed map's bound, when there is one) between them."""
+    with np.errstate(divide="ignore", invalid="ignore"):
         xmax = np.full(len(data.s), np.inf)
         if np.isfinite(limits.v_norm):
             nmax = _adjacent_max(_interval_max_2norm(data.qs, data.qss, data.s))
             xmax = np.minimum(xmax, limits.v_norm ** 2 / nmax ** 2)
+        if limits.speed_limit is not None:
+            v_int, _ = interval_speed_bounds(data, limits.speed_limit)
+            n_int = _interval_max_2norm(data.qs, data.qss, data.s)
+            x_int = np.where(v_int > 0.0, v_int ** 2 / n_int ** 2, 0.0)
+            xmax = np.minimum(xmax, _adjacent_min(x_int))
         fin = np.isfinite(limits.velocity)
         if fin.any():
             jmax = _adjacent_max(_interval_max_norm(data.qs, data.qss, data.s)[:, fin])

@@ -1,10 +1,11 @@
-"""Sampled trajectories: arrays, .npz / CSV files and plots.
+"""Sampled trajectories: arrays and their .npz / CSV files.
 
 A :class:`Trajectory` holds t (s), the actuated q, qdot, qddot (rad, rad/s,
 rad/s^2; m for prismatic joints) and the full coordinates q' = sigma(q) and
 qdot' = rho(q') qdot (eq. 1.9 of the Gunawardana thesis) at the same times,
-plus what is needed to plot it against its guarantee: v_max (the bound
-r / T_i of eq. 5.23), the box D' and the end-effector positions.
+plus what is needed to show it against its guarantee: v_max (the bound
+r / T_i of eq. 5.23), the box D' and the end-effector positions (the figures
+are drawn by :mod:`robocert.report.plan_figures`).
 """
 
 from __future__ import annotations
@@ -14,10 +15,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from robocert.planner.dense import closed_chain_state
+from robocert.planner.guarantee import Plan, plan_path
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.timing import Limits, limits_from_robot
 
 from robocert.errors import InputError
 
-__all__ = ["Trajectory", "sample_plan"]
+__all__ = ["Trajectory", "concatenate", "sample_plan", "timed_path"]
 
 _ARRAYS = ("t", "q", "dq", "ddq", "q_full", "dq_full", "ee")
 
@@ -61,7 +66,8 @@ class Trajectory:
         """||qdot(t)||_2 at the samples (rad/s)."""
         return np.linalg.norm(self.dq, axis=1)
 
-    def _names(self) -> tuple[str, ...]:
+    def full_names(self) -> tuple[str, ...]:
+        """Names of the entries of q' (``q1``, ``q2``, ... when none were given)."""
         nf = self.q_full.shape[1]
         return self.names if len(self.names) == nf else tuple(f"q{i + 1}" for i in range(nf))
 
@@ -71,7 +77,7 @@ class Trajectory:
         path = Path(path)
         np.savez(path, t=self.t, q=self.q, dq=self.dq, ddq=self.ddq, q_full=self.q_full,
                  dq_full=self.dq_full, ee=self.ee, v_max=np.array(self.v_max),
-                 lower=self.lower, upper=self.upper, names=np.array(self._names()))
+                 lower=self.lower, upper=self.upper, names=np.array(self.full_names()))
         return path
 
     @classmethod
@@ -95,7 +101,7 @@ class Trajectory:
             raise InputError(path, "", "", "file not found") from None
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
-        names = self._names()
+        names = self.full_names()
         n = self.n
         cols = [("t", self.t)]
         cols += [(f"q{j + 1}", self.q[:, j]) for j in range(n)]
@@ -160,66 +166,34 @@ class Trajectory:
                    upper=np.array([float(x) for x in meta.get("upper", [])]),
                    names=full_names)
 
-    # ----------------------------------------------------------------- plots
-    def plot(self, out_dir: str | Path, prefix: str = "trajectory") -> list[Path]:
-        """Write PNGs: joint positions (q' against D'), velocities with the v_max line,
-        ||qdot|| against v_max, and the end-effector path (when known). Returns the paths."""
-        from robocert.plotting import figure, save
 
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        names = self._names()
-        files: list[Path] = []
-        deg = np.degrees
+def concatenate(parts: list[Trajectory]) -> Trajectory:
+    """Legs one after the other in time (each starts where the previous one stops)."""
+    if len(parts) == 1:
+        return parts[0]
+    offset, chunks = 0.0, []
+    for k, tr in enumerate(parts):
+        sl = slice(0 if k == 0 else 1, None)
+        chunks.append((tr.t[sl] + offset, tr, sl))
+        offset += tr.duration
+    first = parts[0]
 
-        fig, ax = figure(figsize=(7, 4))
-        for j, nm in enumerate(names):
-            line, = ax.plot(self.t, deg(self.q_full[:, j]), label=nm)
-            if self.lower.size:
-                ax.axhline(deg(self.lower[j]), color=line.get_color(), ls=":", lw=0.8)
-                ax.axhline(deg(self.upper[j]), color=line.get_color(), ls=":", lw=0.8)
-        ax.set(xlabel="t [s]", ylabel="q' [deg]", title="joint positions (dotted: D')")
-        ax.legend(fontsize=7)
-        files.append(save(fig, out / f"{prefix}_positions.png", dpi=110))
+    def cat(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(tr, attr)[sl] for _, tr, sl in chunks])
 
-        fig, ax = figure(figsize=(7, 4))
-        for j in range(self.n):
-            ax.plot(self.t, self.dq[:, j], label=f"qdot{j + 1}")
-        if np.isfinite(self.v_max):
-            for sign in (1, -1):
-                ax.axhline(sign * self.v_max, color="k", ls="--", lw=0.8)
-        ax.set(xlabel="t [s]", ylabel="rad/s", title="actuated joint velocities (dashed: v_max)")
-        ax.legend(fontsize=7)
-        files.append(save(fig, out / f"{prefix}_velocities.png", dpi=110))
-
-        fig, ax = figure(figsize=(7, 4))
-        ax.plot(self.t, self.qdot_norm, label="||qdot||")
-        if np.isfinite(self.v_max):
-            ax.axhline(self.v_max, color="r", ls="--", label="v_max = r / T_i")
-        ax.set(xlabel="t [s]", ylabel="rad/s", title="||qdot|| against r / T_i (eq. 5.23)")
-        ax.legend(fontsize=7)
-        files.append(save(fig, out / f"{prefix}_qdot_norm.png", dpi=110))
-
-        if self.ee.size:
-            fig, ax = figure(figsize=(5, 5))
-            ax.plot(self.ee[:, 0], self.ee[:, 1], label="end effector")
-            ax.plot(self.ee[0, 0], self.ee[0, 1], "go", label="start")
-            ax.plot(0.0, 0.0, "k^", label="joint axes")
-            ax.set(xlabel="x [m]", ylabel="y [m]", title="end-effector path")
-            ax.set_aspect("equal")
-            ax.legend(fontsize=7)
-            files.append(save(fig, out / f"{prefix}_workspace.png", dpi=110))
-        return files
+    return Trajectory(np.concatenate([c[0] for c in chunks]), cat("q"), cat("dq"), cat("ddq"),
+                      cat("q_full"), cat("dq_full"), cat("ee") if first.ee.size else first.ee,
+                      first.v_max, first.lower, first.upper, first.names)
 
 
-def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> Trajectory:
-    """Sample a :class:`planner.guarantee.Plan` every ``dt`` seconds (end point included).
+def sample_plan(robot: Any, plan: Plan, dt: float = 1e-3,
+                domain: tuple[np.ndarray, np.ndarray] | None = None) -> Trajectory:
+    """Sample a :class:`robocert.planner.guarantee.Plan` every ``dt`` seconds (end point included).
 
     q' is solved by Newton from the plan's q' spline (same branch) and qdot' = rho qdot
-    (:func:`planner.guarantee.closed_chain_state`).
+    (:func:`robocert.planner.dense.closed_chain_state`). ``domain`` is D' (lower, upper)
+    to record with the samples.
     """
-    from planner.guarantee import closed_chain_state
-
     timing, path = plan.timing, plan.path
     t = np.arange(0.0, timing.duration, dt)
     t = np.append(t, timing.duration) if timing.duration - t[-1] > 1e-12 else t
@@ -243,17 +217,13 @@ def sample_plan(robot: Any, plan: Any, dt: float = 1e-3, domain: Any = None) -> 
 
 
 def timed_path(robot: Any, cartesian: Any, duration: float, dt: float = 1e-3,
-               limits: Any = None, profile: str = "scaled") -> Trajectory:
+               limits: Limits | None = None, profile: str = "scaled") -> Trajectory:
     """An end-effector path of a closed chain timed to ``duration`` seconds and sampled.
 
-    Inverse kinematics with branch continuity (:class:`planner.ik.ClosedChainIK`),
+    Inverse kinematics with branch continuity (:class:`robocert.planner.ik.ClosedChainIK`),
     the minimum-time parameterisation slowed to ``duration`` (rest to rest) or a
     constant speed (``profile="uniform"``), then samples every ``dt`` seconds.
     """
-    from planner.guarantee import plan_path
-    from planner.ik import ClosedChainIK
-    from planner.timing import limits_from_robot
-
     path, _ = ClosedChainIK(robot).joint_path(cartesian)
     plan = plan_path(robot, path, limits if limits is not None else limits_from_robot(robot),
                      mode="duration", duration=duration, profile=profile)

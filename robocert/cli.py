@@ -1,19 +1,28 @@
 """The ``robocert`` command line: parses arguments and calls the packages.
 
-    robocert demo [--out DIR]                       models and the pipeline on the examples
+    robocert run TASK --out DIR [--set k=v]         every stage of the task + report.html
+    robocert report DIR                             report.html again from DIR's files
+    robocert show ROBOT...                          print the models (D, g, dg/dq, C)
+    robocert demo [--out DIR]                       the RPDR circle task end to end
     robocert certify FILE --out DIR [--set k=v]     certificate.json + report.md
     robocert plan TASK --out DIR [--set k=v]        trajectory.npz/.csv + plan.json
     robocert simulate TASK --out DIR [--set k=v]    simulation.npz/.json + plots
 
 FILE is a robot file or a task file. Any :class:`robocert.errors.RobocertError`
 is printed as one line on stderr and exits with code 2, without a traceback.
+The output folder is checked before any computation
+(:func:`robocert.io.check_output_dir`). Ctrl-C (SIGINT) prints one line and
+exits with 130, SIGTERM with 143; a stage interrupted before its commit leaves
+the output folder as it was (:func:`robocert.io.output_dir`).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from robocert.errors import RobocertError
@@ -25,11 +34,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robocert", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="the bundled examples, from model to verified controller")
+    run = sub.add_parser("run", help="every stage a task has sections for, then report.html")
+    run.add_argument("file", type=Path, help="task file or robot file (TOML)")
+    run.add_argument("--out", required=True, help="output folder")
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="SECTION.KEY=VALUE", help="override a task setting")
+    report = sub.add_parser("report", help="render DIR/report.html again from DIR's files")
+    report.add_argument("dir", type=Path, help="output folder of robocert run")
+    show = sub.add_parser("show", help="print the models of robots (D, g, dg/dq, C)")
+    show.add_argument("robots", nargs="+", type=Path, help="robot files or task files")
+
+    demo = sub.add_parser("demo", help="the RPDR circle task, from certificate to verified "
+                                       "controller (robocert run)")
     demo.add_argument("--robots", nargs="*", type=Path, default=None,
-                      help="robot files to print (default: the PUMA 560 and the RR arm)")
-    demo.add_argument("--out", type=Path, default=Path("out") / "demo",
-                      help="output folder of the pipeline runs (default: out/demo)")
+                      help="with --models-only: robot files to print (default: the PUMA 560 "
+                           "and the RR arm)")
+    demo.add_argument("--out", default=str(Path("out") / "demo"),
+                      help="output folder of the run (default: out/demo)")
     demo.add_argument("--models-only", action="store_true",
                       help="only print the models, run no pipeline")
 
@@ -38,32 +59,88 @@ def build_parser() -> argparse.ArgumentParser:
                        ("simulate", "simulate and verify a controller for a task")):
         cmd = sub.add_parser(name, help=text)
         cmd.add_argument("file", type=Path, help="robot file or task file (TOML)")
-        cmd.add_argument("--out", type=Path, required=True, help="output folder")
+        cmd.add_argument("--out", required=True, help="output folder")
         cmd.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="SECTION.KEY=VALUE", help="override a task setting")
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 success, 2 bad input or refused)."""
-    args = build_parser().parse_args(argv)
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like Ctrl-C so that staging folders are removed."""
+
+
+@contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while the command runs (main thread only)."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated
+
     try:
-        if args.command == "demo":
-            from robocert.demo import run_demo
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
-            run_demo(args.robots, None if args.models_only else args.out)
-            return 0
-        from robocert.io import check_output_dir
-        from robocert.tasks import load_task
 
-        check_output_dir(args.out)
-        task = load_task(args.file, args.overrides)
-        from robocert import stages
+def _run(args: argparse.Namespace) -> None:
+    from robocert.io import check_output_dir
 
-        getattr(stages, args.command)(task, args.out)
+    if args.command == "demo":
+        from robocert.demo import run_demo
+
+        if not args.models_only:
+            check_output_dir(args.out)
+        run_demo(args.robots, None if args.models_only else Path(args.out))
+        return
+    if args.command == "show":
+        from robocert.demo import show
+
+        show(args.robots)
+        return
+    if args.command == "report":
+        from robocert.pipeline.run import write_report
+
+        print(f"report: {write_report(args.dir)}")
+        return
+    from robocert.tasks import load_task
+
+    check_output_dir(args.out)
+    if args.command == "run":
+        from robocert.pipeline.run import run_task
+
+        outcome = run_task(load_task(args.file, args.overrides), Path(args.out))
+        print("\n".join(outcome.summary))
+        return
+    task = load_task(args.file, args.overrides)
+    for line in task.override_warnings(args.command):
+        print(f"robocert: warning: {line}", file=sys.stderr)
+    from robocert import stages
+
+    getattr(stages, args.command)(task, Path(args.out))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 success, 2 bad input or refused, 130 Ctrl-C,
+    143 SIGTERM)."""
+    try:
+        with _sigterm_unwinds():
+            args = build_parser().parse_args(argv)
+            _run(args)
     except RobocertError as exc:
         print(f"robocert: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("robocert: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("robocert: terminated", file=sys.stderr)
+        return 143
     return 0
 
 

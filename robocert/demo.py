@@ -1,9 +1,12 @@
-"""``robocert demo``: the bundled examples, from the model to the verified controller.
+"""``robocert demo`` and ``robocert show``: the bundled examples.
 
-Prints the models of the PUMA 560 and the RR arm at one configuration, then
-runs the whole pipeline on the RPDR circle task (domain certificate, certified
-trajectory, closed-loop simulation) and on the RR arm (serial certificate),
-writing every stage's files under ``--out`` (default ``out/demo``).
+``robocert show ROBOT...`` (and ``robocert demo --models-only``) print the
+models of robots at one configuration: D, g, dg/dq and the nonzero Christoffel
+symbols (:func:`print_models`). ``robocert demo [--out DIR]`` runs the RPDR
+circle task end to end, as ``robocert run examples/tasks/rpdr_circle.toml
+--out DIR`` (default ``out/demo``): domain certificate, certified trajectory,
+closed-loop simulation and ``DIR/report.html``, then prints the run's
+five-line summary.
 """
 
 from __future__ import annotations
@@ -13,53 +16,40 @@ from pathlib import Path
 
 import numpy as np
 
-from dynamics import load_robot
+from robocert.dynamics import load_robot
 
-__all__ = ["run_demo", "print_models", "DEFAULT_ROBOTS"]
+__all__ = ["run_demo", "print_models", "show", "DEFAULT_ROBOTS", "DEMO_TASK"]
 
 _EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DEFAULT_ROBOTS = (_EXAMPLES / "robots" / "puma560.toml", _EXAMPLES / "robots" / "rr.toml")
+#: The task ``robocert demo`` runs.
+DEMO_TASK = _EXAMPLES / "tasks" / "rpdr_circle.toml"
 
 
 def _fmt(a: np.ndarray) -> str:
     return np.array2string(np.asarray(a), precision=4, suppress_small=True, max_line_width=110)
 
 
-def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> None:
-    """Print the models; with ``out``, also run the pipeline on the bundled tasks."""
-    print_models(paths)
+def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> list[str]:
+    """Without ``out``: print the models of ``paths`` (default :data:`DEFAULT_ROBOTS`).
+    With ``out``: run :data:`DEMO_TASK` into ``out`` and print its five-line summary,
+    which is returned."""
     if out is None:
-        return
-    from robocert import stages
-    from robocert.io import read_json
+        print_models(paths)
+        return []
+    from robocert.pipeline.run import run_task
     from robocert.tasks import load_task
 
-    rr = Path(out) / "rr"
-    cert = stages.certify(load_task(_EXAMPLES / "robots" / "rr.toml"), rr)
-    bounds = ", ".join(f"{k} = {v['value']:.4g}" for k, v in cert["bounds"].items())
-    cls = cert["classes"]
-    print(f"RR arm certificate ({rr}): BD = {cls['BD']}, BGJ = {cls['BGJ']}, {bounds}")
-    circle = Path(out) / "rpdr_circle"
-    task = load_task(_EXAMPLES / "tasks" / "rpdr_circle.toml")
-    dom = stages.certify(task, circle)
-    rs = dom["restart"]
-    restarts = (f"; restarting from the previous iterate r* = {rs['r']:.5f} rad, "
-                f"m* = {rs['m']}" if rs.get("valid") else "; restarts not covered")
-    print(f"RPDR domain certificate ({circle}): c1 = {dom['c1']['value']:.4f}, "
-          f"c2 = {dom['c2']['value']:.4f}, r = {dom['r']:.5f} rad, m = {dom['m']}{restarts}")
-    stages.plan(task, circle)
-    plan = read_json(circle / "plan.json")
-    print(f"RPDR circle plan: {plan['duration']:.4f} s, max ||qdot|| <= "
-          f"{plan['qdot_norm_max']:.4f} rad/s (v_max = {plan['v_max']:.4f}), "
-          f"verified: {plan['verified']}")
-    stages.simulate(task, circle)
-    sim = read_json(circle / "simulation.json")
-    within = {True: "within the guarantee", False: "OUTSIDE the guarantee",
-              None: "not certified"}[sim.get("within_guarantee")]
-    print(f"RPDR circle simulation: max tracking error {sim['max_tracking_error']:.2e} rad, "
-          f"sigma error after the iterations <= {sim['max_sigma_error_after']:.1e} rad, "
-          f"verdict: {sim['verdict']}, {within}")
-    print(f"reports: {rr / 'report.md'}, {circle / 'report.md'}")
+    outcome = run_task(load_task(DEMO_TASK), Path(out))
+    print("\n".join(outcome.summary))
+    return outcome.summary
+
+
+def show(paths: Sequence[Path]) -> None:
+    """``robocert show``: the models of robot files, or of the robots that task files name."""
+    from robocert.tasks import load_task
+
+    print_models([load_task(p).robot_path for p in paths])
 
 
 def print_models(paths: Sequence[Path] | None = None, q_deg: float = 30.0) -> None:
@@ -70,8 +60,14 @@ def print_models(paths: Sequence[Path] | None = None, q_deg: float = 30.0) -> No
     """
     for path in paths or DEFAULT_ROBOTS:
         robot = load_robot(path)
-        if not hasattr(robot, "christoffel"):
+        if hasattr(robot, "n_full"):
             print(f"{robot.name}: closed chain, {robot.n} actuated of {robot.n_full} joints\n")
+            continue
+        if not hasattr(robot, "christoffel"):
+            q, dq = np.zeros(robot.n), np.ones(robot.n)
+            print(f"=== {robot.name}, from {path}: a {robot.n}-dof plant")
+            print(f"D = {_fmt(robot.D(q))}, C(q, qdot) = {_fmt(robot.C(q, dq))}, "
+                  f"g = {_fmt(robot.g(q))} at q = 0, qdot = 1\n")
             continue
         q = np.array([np.radians(q_deg) if l.revolute else 0.1 for l in robot.desc.links])
         dq = np.ones(robot.n)

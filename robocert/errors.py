@@ -8,7 +8,8 @@ never need to parse messages.
     RobocertError
     ├── InputError                 a file or an override is wrong (file, item, field)
     │   ├── RobotFileError         robot description (TOML)
-    │   └── TaskFileError          task file or --set override
+    │   ├── TaskFileError          task file or --set override
+    │   └── StageFileError         a stage's output file is altered, incomplete or unreadable
     ├── ModelError                 a model cannot be built or evaluated as asked
     │   └── SigmaError             q' = sigma(q) not found (no assembly, singular)
     ├── OptimizationError          a solver did not converge where a value was needed
@@ -37,6 +38,7 @@ __all__ = [
     "InputError",
     "RobotFileError",
     "TaskFileError",
+    "StageFileError",
     "ModelError",
     "SigmaError",
     "OptimizationError",
@@ -89,6 +91,16 @@ class RobotFileError(InputError):
 
 class TaskFileError(InputError):
     """A task file, or a ``--set section.key=value`` override, is invalid."""
+
+
+class StageFileError(InputError):
+    """A file an earlier stage wrote (certificate.json, plan.json, ...) cannot be used.
+
+    It is missing its digest, does not match it or the folder's manifest (changed,
+    replaced or left half-moved by an interrupted stage), is not a UTF-8 JSON
+    object, or a field has the wrong type. ``file`` names the file, ``field``
+    the dotted field when one is wrong.
+    """
 
 
 class ModelError(RobocertError):

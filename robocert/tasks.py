@@ -17,23 +17,37 @@ treated as a task with no sections. Overrides ``--set section.key=value`` take
 a TOML value (``--set domain.qdot_max=3``, ``--set simulate.Kv=[0.65,0.6]``,
 ``--set simulate.controller=pd_gravity``); a bare word is read as a string.
 Errors name the task file, or ``--set`` for an overridden field.
+
+A stage reads only some sections (:data:`STAGE_READS`); an override of a section
+the running stage does not read changes nothing, and
+:meth:`Task.override_warnings` gives one line for each such override
+(``--set simulate.Kp=3: the plan stage does not read [simulate]``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tomllib
 
-from dynamics.description import FieldReader, load_toml
 from robocert.errors import TaskFileError
+from robocert.fields import FieldReader, load_toml
 
-__all__ = ["Task", "load_task", "parse_override", "SECTIONS"]
+__all__ = ["Task", "load_task", "parse_override", "SECTIONS", "STAGE_READS"]
 
 #: Stage sections a task file may hold.
 SECTIONS = ("certify", "domain", "plan", "simulate")
+
+#: The sections each stage reads: its own, and those of the earlier stages whose files
+#: it computes when they are missing or checks against the task (their ``source`` block).
+STAGE_READS: dict[str, tuple[str, ...]] = {
+    "certify": ("certify", "domain"),
+    "plan": ("certify", "domain", "plan"),
+    "simulate": ("certify", "domain", "plan", "simulate"),
+}
 
 
 @dataclass
@@ -45,12 +59,14 @@ class Task:
         path: the task file, or None when the input was a robot file.
         sections: section name -> table, overrides applied.
         origins: section name -> {key: "--set"} for overridden keys.
+        overrides: (section, text) of every ``--set section.key=value``, in order.
     """
 
     robot_path: Path
     path: Path | None = None
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)
     origins: dict[str, dict[str, str]] = field(default_factory=dict)
+    overrides: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def source(self) -> str:
@@ -64,16 +80,23 @@ class Task:
     def has(self, section: str) -> bool:
         return section in self.sections
 
+    def unused_overrides(self, sections_read: Iterable[str]) -> list[str]:
+        """The ``--set`` texts (``"simulate.Kp=3"``) whose section is not in ``sections_read``."""
+        read = set(sections_read)
+        return [text for section, text in self.overrides if section not in read]
+
+    def override_warnings(self, stage: str,
+                          sections_read: Iterable[str] | None = None) -> list[str]:
+        """One line per override the stage ignores: ``"--set simulate.Kp=3: the plan stage
+        does not read [simulate]"`` (``sections_read``: default :data:`STAGE_READS`)."""
+        read = set(STAGE_READS.get(stage, ()) if sections_read is None else sections_read)
+        return [f"--set {text}: the {stage} stage does not read [{section}]"
+                for section, text in self.overrides if section not in read]
+
     def reader(self, section: str) -> FieldReader:
         """A :class:`FieldReader` on ``[section]`` that names the right file in errors."""
         return FieldReader(self.source, f"[{section}]", self.sections.get(section, {}),
                            TaskFileError, self.origins.get(section, {}))
-
-    def robot(self, compiled: bool = True) -> Any:
-        """Load the robot model."""
-        from dynamics import load_robot
-
-        return load_robot(self.robot_path, compiled=compiled)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -98,7 +121,7 @@ def parse_override(text: str) -> tuple[str, str, Any]:
 
 
 def _is_robot_file(data: dict[str, Any]) -> bool:
-    return "link" in data or "chain" in data or "kind" in data
+    return "link" in data or "chain" in data or "kind" in data or "urdf" in data
 
 
 def load_task(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Task:
@@ -109,7 +132,7 @@ def load_task(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
         RobotFileError: the file is neither a readable robot nor a task file.
     """
     path = Path(path)
-    data = load_toml(path, TaskFileError)
+    data = {"urdf": str(path)} if path.suffix.lower() == ".urdf" else load_toml(path, TaskFileError)
     if _is_robot_file(data):
         task = Task(robot_path=path)
     else:
@@ -137,4 +160,5 @@ def load_task(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
         section, key, value = parse_override(text)
         task.sections.setdefault(section, {})[key] = value
         task.origins.setdefault(section, {})[key] = "--set"
+        task.overrides.append((section, text.strip()))
     return task

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-
-from dynamics.description import SerialDescription
+from robocert.dynamics.description import SerialDescription
 
 
 def _rx(alpha: float) -> np.ndarray:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from robocert.certifier.classes import Classification, classify, decide_zero_vector
+from robocert.dynamics import load_robot
+from robocert.dynamics.description import Link, SerialDescription
+from robocert.dynamics.serial import SerialRobot
 
-from certifier.classes import classify, decide_zero_vector
-from dynamics import load_robot
-from dynamics.description import Link, SerialDescription
-from dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
 # (file, BD, BGJ): Fig. 1.2 / 3.2 break both, Fig. 2.2 / 3.3 have parallel axes (3.2a),
@@ -93,3 +93,22 @@ def test_prismatic_axis_expression_rejected(robots_dir):
     q = robot.symbols.q
     with pytest.raises(CertificateError, match="depends on prismatic joint 2"):
         decide_zero_vector(robot, ca.vertcat(q[1], 0, 0), degree=1)
+
+
+@pytest.mark.parametrize("name", ["rp_fig3_2", "rp_fig3_4", "rr"])
+def test_classification_round_trip(robots_dir, name):
+    d = classify(load_robot(robots_dir / f"{name}.toml")).to_dict()
+    back = Classification.from_dict(d)
+    assert back.to_dict() == d
+    assert [p.parallel.zero for p in back.pairs] == [p["axes_always_parallel"]
+                                                     for p in d["pairs"]]
+
+
+def test_classification_from_dict_names_the_field(robots_dir):
+    d = classify(load_robot(robots_dir / "rp_fig3_2.toml")).to_dict()
+    with pytest.raises(CertificateError, match=r"classes: missing field 'pairs'"):
+        Classification.from_dict({k: v for k, v in d.items() if k != "pairs"})
+    bad = {**d, "pairs": [{**d["pairs"][0], "prismatic_joint": "2"}]}
+    with pytest.raises(CertificateError,
+                       match=r"classes\.pairs: field 'prismatic_joint' must be int, got str"):
+        Classification.from_dict(bad)

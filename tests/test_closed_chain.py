@@ -8,10 +8,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from robocert.dynamics import load_robot
+from robocert.dynamics.closed import ClosedChainRobot, parse_closed_chain
+from robocert.dynamics.rpdr import (
+    TABLE_4_1,
+    rpdr_g_full,
+    rpdr_psi_jac,
+    rpdr_sigma_analytic,
+)
 from scipy.integrate import solve_ivp
 
-from dynamics import load_robot
-from dynamics.closed import ClosedChainRobot, parse_closed_chain
 from robocert.errors import RobotFileError, SigmaError
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
@@ -78,6 +84,19 @@ def test_coordinates_and_attributes(robot: ClosedChainRobot) -> None:
      r"assembly: field 'colour': unknown key"),
     ((('name = "left"\n', 'name = "left"\ngravity = [0.0, 0.0, -9.81]\n'),),
      r"chain 1 \(left\): field 'gravity': gravity is set once, at the top level"),
+    # physical ranges (robocert.dynamics.description)
+    ((('point_a = [0.3048, 0.0, 0.0]', 'point_a = [1e308, 0.0, 0.0]'),),
+     r"closure 1 \(end effector\): field 'point_a': entries must be within \[-1000, 1000\] m, "
+     r"got 1e\+308"),
+    ((('reference = [0.0, 180.0, 120.0, -120.0]', 'reference = [0.0, 1e300, 120.0, -120.0]'),),
+     r"assembly: field 'reference': entry 2 \(right\.link2\) must be within "
+     r"\[-3600, 3600\] deg, got 1e\+300"),
+    ((('gravity = [0.0, -9.81, 0.0]', 'gravity = [0.0, -1e308, 0.0]'),),
+     r"robot: field 'gravity': entries must be within \[-1000, 1000\] m/s\^2, got -1e\+308"),
+    ((('gravity = [0.0, -9.81, 0.0]', 'gravity = [800.0, -800.0, 0.0]'),),
+     r"robot: field 'gravity': norm must be <= 1000 m/s\^2, got 1131\.37"),
+    ((('position = [0.3048, 0.0, 0.0]', 'position = [1e308, 0.0, 0.0]'),),
+     r"chain 2 \(right\) base: field 'position': entries must be within \[-1000, 1000\] m"),
 ])
 def test_file_errors(tmp_path: Path, edits: tuple, match: str) -> None:
     with pytest.raises(RobotFileError, match=match):
@@ -307,3 +326,24 @@ def test_skew_symmetry_and_christoffel_form(robot: ClosedChainRobot, q_deg: tupl
     np.testing.assert_allclose(robot.rhodot(qf, dqf), np.column_stack(
         [(robot.rho(qf + h * dqf)[:, i] - robot.rho(qf - h * dqf)[:, i]) / (2 * h)
          for i in range(2)]), atol=1e-7)
+
+
+@pytest.mark.parametrize("q_deg", [(-120.0, -130.0), (-95.0, -150.0), (10.0, 175.0)])
+def test_reduced_dg_against_printed_closed_forms(robot: ClosedChainRobot,
+                                                 q_deg: tuple) -> None:
+    """dg/dq of the reduced model against central differences of g(q) = rho^T g'(sigma(q))
+    built only from the printed closed forms (4.17), (4.22), (4.23)-(4.24)."""
+    def g_printed(q: np.ndarray) -> np.ndarray:
+        qf = rpdr_sigma_analytic(q, -1, TABLE_4_1)[0]   # the file's mode "-"
+        jac = rpdr_psi_jac(qf, TABLE_4_1)
+        rho = np.vstack([np.eye(2), -np.linalg.solve(jac[:2, 2:], jac[:2, :2])])  # eq. 4.9
+        return rho.T @ rpdr_g_full(qf, TABLE_4_1)                                 # eq. 4.14
+
+    q, h = np.radians(q_deg), 1e-6
+    np.testing.assert_allclose(robot.g(q), g_printed(q), rtol=1e-9, atol=1e-12)
+    fd = np.column_stack([(g_printed(q + h * e) - g_printed(q - h * e)) / (2 * h)
+                          for e in np.eye(2)])
+    dg = robot.dg(q)
+    assert dg.shape == (2, 2)
+    np.testing.assert_allclose(dg, dg.T, atol=1e-12)
+    np.testing.assert_allclose(dg, fd, rtol=1e-6, atol=1e-7)

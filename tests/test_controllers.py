@@ -8,9 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-from certifier.controllers import (
+from robocert.certifier.controllers import (
     CONTROLLERS,
     InverseDynamics,
     PDAdaptiveFeedforward,
@@ -19,10 +17,12 @@ from certifier.controllers import (
     TomeiAdaptivePD,
     enforce,
 )
-from certifier.domain import DomainSpec, certify_domain
-from dynamics import load_robot
-from dynamics.plants import DCMotor, load_dc_motor
-from dynamics.simulate import SetPoint, Sinusoid, simulate
+from robocert.certifier.domain import DomainSpec, certify_domain
+from robocert.dynamics import load_robot
+from robocert.dynamics.plants import DCMotor, load_dc_motor
+from robocert.dynamics.simulate import SetPoint, Sinusoid, simulate
+from scipy.integrate import solve_ivp
+
 from robocert.errors import ControllerGainError, ModelError, RobotFileError
 from robocert.tasks import load_task
 
@@ -138,7 +138,7 @@ def test_inverse_dynamics_theorem_5_2() -> None:
 def rpdr_certificates():  # type: ignore[no-untyped-def]
     """Domain certificates of the box of rpdr_circle.toml, proven and with prove = false."""
     task = load_task(TASKS / "rpdr_circle.toml")
-    robot = task.robot()
+    robot = load_robot(task.robot_path)
     spec = DomainSpec.from_task(task, robot)
     return (robot, certify_domain(robot, spec).to_dict(),
             certify_domain(robot, dataclasses.replace(spec, prove=False)).to_dict())
@@ -156,7 +156,7 @@ def test_inverse_dynamics_with_real_certificates(  # type: ignore[no-untyped-def
     assert r == pytest.approx(0.5 * 0.5 / (c1 ** 2 * c2), rel=1e-12)          # eq. 5.19
     assert r == pytest.approx(0.003075, abs=2e-6) and m_cert == 7
     # the simulated loop restarts from the previous iterate: r* = 0.0029516 rad and m* = 7
-    # (certifier.domain.restart_radii), so 3.0 rad/s is covered only with exact starts
+    # (robocert.certifier.domain.restart_radii), so 3.0 rad/s is covered only with exact starts
     rs = proven["restart"]
     assert rs["valid"] and rs["r"] == pytest.approx(0.0029516, abs=2e-6) and rs["m"] == 7
     ctrl = InverseDynamics(robot, 900.0, 60.0)

@@ -3,11 +3,13 @@
 Independent references: the closed forms of section 4.2 in dynamics/rpdr.py (sigma of
 eqs. 4.23-4.24, psi_q' of eq. 4.17, det psi_q'), dense sampling of the manifold and of
 the box, central finite differences, and the iteration (5.3) itself run against the
-closed-form sigma.
+closed-form sigma. The seed's printed numbers (section 5.7) come from
+robocert/report/seeds.toml; the files of the stage from robocert.pipeline.certify_domain.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -15,29 +17,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from certifier.domain import (
+from robocert.certifier.domain import (
     DomainBound,
     DomainCertificate,
     DomainSpec,
     certify_domain,
     iterations,
     radii,
-    report_section,
     restart_radii,
-    seed_consistency,
 )
-from dynamics import load_robot
-from dynamics.rpdr import (
+from robocert.dynamics import load_robot
+from robocert.dynamics.rpdr import (
     TABLE_4_1,
     rpdr_det_psi_jac,
     rpdr_psi_jac,
     rpdr_sigma_analytic,
     rpdr_type2_points,
 )
-from dynamics.sigma import fixed_matrix_iteration, psi_jac_inverse, psibar
+from robocert.dynamics.sigma import fixed_matrix_iteration, psi_jac_inverse, psibar
+
 from robocert.cli import main
-from robocert.errors import DomainRefusedError, TaskFileError
+from robocert.errors import CertificateError, DomainRefusedError, TaskFileError
+from robocert.io import output_dir
+from robocert.pipeline.certify_domain import run as certify_run
+from robocert.report.domain import report_section, seed_case, seed_consistency
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +96,7 @@ def test_c1_bounds_every_sampled_point_and_is_attained(cert: DomainCertificate) 
     # the seed's c1 = 5.7 is the value near the middle of the circle, not the maximum
     assert cert.centre["inv_norm"] == pytest.approx(5.70, abs=0.01)
     assert cert.c1.attained == pytest.approx(8.0787, abs=1e-4)
-    # proven by certifier.proven.prove_c1 at the spec's rel_gap (0.2%): 8.0850
+    # proven by robocert.certifier.proven.prove_c1 at the spec's rel_gap (0.2%): 8.0850
     assert cert.c1.value == pytest.approx(8.0850, abs=2e-3)
     assert cert.c1.gap == pytest.approx((cert.c1.value - cert.c1.attained) / cert.c1.attained,
                                         rel=1e-12)
@@ -146,12 +149,15 @@ def test_radii_period_and_iterations_follow_the_equations(cert: DomainCertificat
     assert cert.c2_box.lower[0] <= cert.domain.lower[0] - cert.r_prime
 
 
-def test_seed_numbers_checked_against_their_own_equations() -> None:
-    chk = seed_consistency()
+def test_seed_numbers_checked_against_their_own_equations(cert: DomainCertificate) -> None:
+    case = seed_case(cert)
+    assert case is not None and case.id == "rpdr_domain_5_7"
+    chk = seed_consistency(case)
     assert chk["r_prime_516"] == pytest.approx(0.5 / (5.7 * 1.17))           # 0.0750, not 0.0154
     assert chk["r_prime_if_c1_squared"] == pytest.approx(0.0154, abs=5e-5)
     assert chk["r_519"] == pytest.approx(0.0066, abs=5e-5)
     assert chk["Ti_523"] == pytest.approx(1.1e-3, abs=1e-5)
+    assert chk["f_i_523"] == pytest.approx(6.0 / 0.0066, rel=1e-12)         # 909 Hz, printed 910
     assert chk["m_bound_524"] == pytest.approx(7.23, abs=5e-3) and chk["m_524"] == 8
     assert chk["B_norm"] == pytest.approx(1.17, abs=5e-3)
     assert radii(2.0, 0.5, 0.5) == pytest.approx((0.5, 0.25, 0.125))
@@ -316,11 +322,18 @@ def test_same_spec_same_certificate_and_unproven_mode(robot) -> None:
     assert "Status: **NOT proven**" in report_section(a)
 
 
-def test_cli_warns_when_not_proven(tmp_path: Path, capsys, cert: DomainCertificate) -> None:
+def _certify_files(robot, out: Path, overrides: tuple[str, ...] = ()) -> dict:
+    """The certify stage on the circle task: certificate.json, report.md, PNG in ``out``."""
+    with output_dir(out) as stage:
+        return certify_run(robot, load_task(TASK, overrides), stage)
+
+
+def test_stage_warns_when_not_proven(tmp_path: Path, capsys, robot,
+                                     cert: DomainCertificate) -> None:
     assert cert.proven is True and cert.to_dict()["proven"] is True
     assert "Status: **proven**" in report_section(cert)
     out = tmp_path / "out"
-    assert main(["certify", str(TASK), "--out", str(out), "--set", "domain.prove=false"]) == 0
+    _certify_files(robot, out, ("domain.prove=false",))
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert re.fullmatch(r"robocert: warning: .*rpdr_circle\.toml: c1 and c2 not proven; "
@@ -409,11 +422,12 @@ def test_cli_bad_domain_exit_code_2_one_line(tmp_path: Path, capsys, sets: list[
     assert not out.exists()
 
 
-def test_cli_certify_writes_certificate_report_and_png(tmp_path: Path,
-                                                       cert: DomainCertificate) -> None:
+def test_stage_writes_certificate_report_and_png(tmp_path: Path, robot,
+                                                 cert: DomainCertificate) -> None:
     out = tmp_path / "out"
-    assert main(["certify", str(TASK), "--out", str(out)]) == 0
+    returned = _certify_files(robot, out)
     data = json.loads((out / "certificate.json").read_text())
+    assert returned == data
     assert data["kind"] == "parallel"
     for key in ("domain", "c1", "c2", "zeta1", "zeta2", "r_prime", "r", "qdot_max",
                 "Ti_max", "f_i_min", "e", "m"):
@@ -425,7 +439,108 @@ def test_cli_certify_writes_certificate_report_and_png(tmp_path: Path,
     assert set(data["c2"]) >= {"value", "B", "proven"}
     assert data["c1"]["value"] == pytest.approx(cert.c1.value, rel=1e-12)
     assert data["m"] == cert.m
+    assert data["task"].endswith("rpdr_circle.toml")
+    assert set(data["source"]) >= {"robot_file", "robot_sha256", "sections"}
     report = (out / "report.md").read_text()
+    assert report.startswith("# Certificate: Rice Planar Delta Robot\n\nTask: ")
     assert "| 2 | c1 = max ||psi_q'^-1|| on phi = 0 | 5.7 |" in report
     assert "Certificate computed in" in report
     assert (out / "domain_manifold.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the file holds the certificate: read back, it writes the same content
+    back = DomainCertificate.from_dict(data)
+    skip = ("task", "source", "digest")
+    assert back.to_dict() == {k: v for k, v in data.items() if k not in skip}
+    assert back.c1.value == cert.c1.value and back.B.shape == (4, 4)
+
+
+# ------------------------------------------------------------------- result object
+def test_to_dict_from_dict_round_trip(cert: DomainCertificate) -> None:
+    d = cert.to_dict()
+    back = DomainCertificate.from_dict(d)
+    assert back == cert and back.to_dict() == d
+    assert json.loads(json.dumps(d)) == d                      # JSON-ready as it stands
+    assert np.array_equal(back.B, cert.B) and np.array_equal(back.c1.witness, cert.c1.witness)
+    assert np.array_equal(back.revolute, [True] * 4)
+    assert back.m == cert.m and isinstance(back.m, int) and back.restart == cert.restart
+    assert back.proven is cert.proven and back.Ti == cert.Ti
+    # a constant psi_q' (c2 = 0): infinite radii are written as null and read back as inf
+    flat = dataclasses.replace(cert, r_prime=math.inf, zeta2=math.inf, r=math.inf,
+                               qdot_max=6.0, Ti_max=math.inf, f_i_min=0.0, m=1,
+                               m_bound=-math.inf)
+    fd = flat.to_dict()
+    assert fd["r"] is None and fd["m_bound"] is None and fd["e_over_r_prime"] == 0.0
+    again = DomainCertificate.from_dict(fd)
+    assert again.r == math.inf and again.m_bound == -math.inf and again == flat
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda d: d.pop("r"), r"field 'r': missing"),
+    (lambda d: d["c1"].pop("proven"), r"field 'c1\.proven': missing"),
+    (lambda d: d.update(m=7.0), r"field 'm': expected int, got float"),
+    (lambda d: d["c2"]["on_domain"].update(B="x"), r"field 'c2\.on_domain\.B': expected a list"),
+    (lambda d: d["domain"].update(lower=[1.0, "a"]), r"field 'domain\.lower': expected a list"),
+    (lambda d: d.update(kind="serial"), r"field 'kind': expected 'parallel'"),
+    (lambda d: d.update(zeta1=True), r"field 'zeta1': expected a number, got bool"),
+])
+def test_from_dict_names_the_bad_field(cert: DomainCertificate, edit, message: str) -> None:
+    d = cert.to_dict()
+    edit(d)
+    with pytest.raises(CertificateError, match=r"^domain certificate: " + message):
+        DomainCertificate.from_dict(d)
+
+
+def test_spec_from_python_without_a_task(robot) -> None:
+    """Keyword arguments in radians give the same spec as the task file in degrees."""
+    spec = DomainSpec(lower=np.radians(LO_DEG), upper=np.radians(HI_DEG), e=5e-4,
+                      qdot_max=6.0)
+    from_task = DomainSpec.from_task(load_task(TASK), robot)
+    assert np.allclose(spec.lower, from_task.lower, rtol=0, atol=1e-15)
+    assert np.allclose(spec.upper, from_task.upper, rtol=0, atol=1e-15)
+    assert (spec.e, spec.zeta1, spec.qdot_max, spec.Ti) == (from_task.e, from_task.zeta1,
+                                                             from_task.qdot_max, from_task.Ti)
+    reader = load_task(TASK).reader("domain")
+    assert DomainSpec.from_reader(reader, robot, "x.toml").source == "x.toml"
+
+
+# --------------------------------------------------------------------------- report
+_SEED_NUMBERS = ("5.7", "1.17", "0.0154", "0.0066", "1.1", "910", "7.23", "0.39", "0.40",
+                 "1.168", "0.0750", "0.00658", "909.1")
+
+
+def _has_number(text: str, number: str) -> bool:
+    return re.search(r"(?<![\d.])" + re.escape(number) + r"(?![\d])", text) is not None
+
+
+def test_report_of_the_seed_case_compares_with_the_seed(cert: DomainCertificate) -> None:
+    text = report_section(cert, "domain_manifold.png")
+    assert "| step | quantity | seed (section 5.7) | ours, used | ours, attained |" in text
+    for row in ("| 1 | D' (deg / m) | same box |", "| 4 | r' (eq. 5.16), rad | 0.0154 |",
+                "| 4 | r (eq. 5.19), rad | 0.0066 |", "| 5 | Ti_max = r / ||qdot||max, ms | 1.1 |",
+                "| 5 | f_i >= 1 / Ti_max, Hz | 910 |", "| 5 | m (eq. 5.24) | 8 (7.23) |",
+                "| 3 | c2 = ||B||, b_ij over D' (eqs. 5.17-5.18) | 1.17 |"):
+        assert row in text
+    assert all(_has_number(text, n) for n in _SEED_NUMBERS)
+    # the seed's own numbers through eqs. 5.16, 5.19, 5.23, 5.24, recomputed here
+    assert f"eq. 5.16 with the printed c1, c2 = {0.5 / (5.7 * 1.17):.4f} rad" in text
+    assert f"zeta1 / c1^2 = {0.5 / 5.7 ** 2:.4f} rad" in text
+    assert f"eq. 5.19 with the printed c1, c2 = {0.25 / (5.7 ** 2 * 1.17):.5f} rad" in text
+    assert f"printed r / 6 rad/s = {1e3 * 0.0066 / 6:.3f} ms" in text
+    bound = math.log(5e-4 * 0.5 / (5.7 * 0.0066)) / math.log(0.5)
+    assert f"eq. 5.24 with the printed c1, r = {bound:.2f}" in text
+    assert "Theorem 5.2 does NOT cover it" in text
+    assert f"covers ||qdot|| <= {cert.r / 1e-3:.2f} rad/s" in text
+    assert "near 1e-6 rad even at Ti = 10 ms" in text
+    assert f"||psi_q'^-1|| there = {cert.centre['inv_norm']:.4f}" in text
+
+
+def test_report_of_another_box_has_no_seed_numbers(robot) -> None:
+    lo = np.radians(LO_DEG + [10.0, 0.0, 0.0, 0.0])             # q1 >= -20 deg
+    other = certify_domain(robot, DomainSpec(lo, np.radians(HI_DEG), e=5e-4, qdot_max=6.0,
+                                             prove=False))
+    assert seed_case(other) is None
+    text = report_section(other)
+    assert "| step | quantity | ours, used | ours, attained |" in text
+    assert "seed" not in text.lower()
+    for n in ("5.7", "1.17", "0.0154", "0.0066", "910", "7.23", "0.0750", "0.00658"):
+        assert not _has_number(text, n), n
+    assert _has_number(text, "-20")

@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from robocert.dynamics import load_robot
+from robocert.dynamics.description import Link, SerialDescription
+from robocert.dynamics.model import FunctionNamespace, Robot
+from robocert.dynamics.serial import SerialRobot
 
-from dynamics import load_robot
-from dynamics.description import Link, SerialDescription
-from dynamics.serial import SerialRobot
 from tests.pinocchio_ref import pinocchio_model
 
 RNG = np.random.default_rng(20261213)
+DYNAMICS = Path(__file__).resolve().parents[1] / "dynamics"
 
 
 def random_description(data: st.DataObject, n: int) -> SerialDescription:
@@ -73,7 +78,7 @@ def test_puma_against_pinocchio(puma: SerialRobot) -> None:
 
 def test_path_dynamics_terms_against_pinocchio(puma: SerialRobot) -> None:
     """tau = a u + b x + c along a path equals RNEA at qdot = q_s sdot, qddot = q_s u + q_ss x."""
-    from dynamics.path import path_dynamics
+    from robocert.dynamics.path import path_dynamics
 
     model = pinocchio_model(puma.desc)
     q, qs, qss = (RNG.uniform(-np.pi, np.pi, (50, 6)) for _ in range(3))
@@ -228,3 +233,60 @@ def test_frames_and_com_match_pinocchio(puma: SerialRobot) -> None:
     for i in range(6):
         ref = data.oMi[i + 1].act(model.inertias[i + 1].lever)
         assert np.allclose(com[i], ref, atol=1e-12)
+
+
+def _dynamics_imports() -> dict[str, set[str]]:
+    """Module -> the robocert.dynamics modules it imports anywhere in its body (also inside
+    functions and ``if TYPE_CHECKING``); the package itself is ``robocert.dynamics``."""
+    names = {f.stem: "robocert.dynamics" + ("" if f.stem == "__init__" else f".{f.stem}")
+             for f in DYNAMICS.glob("*.py")}
+    known = set(names.values())
+    graph: dict[str, set[str]] = {}
+    for stem, mod in names.items():
+        edges: set[str] = set()
+        for node in ast.walk(ast.parse((DYNAMICS / f"{stem}.py").read_text())):
+            if isinstance(node, ast.Import):
+                edges |= {a.name for a in node.names if a.name in known}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                if node.module in known:
+                    edges.add(node.module)
+                edges |= {f"{node.module}.{a.name}" for a in node.names} & known
+        graph[mod] = edges - {mod}
+    return graph
+
+
+def test_no_import_cycle_in_the_dynamics_package() -> None:
+    graph = _dynamics_imports()
+    assert "robocert.dynamics.closed" in graph and "robocert.dynamics.sigma" in graph
+    done: set[str] = set()
+
+    def visit(mod: str, path: tuple[str, ...]) -> None:
+        assert mod not in path, "import cycle: " + " -> ".join(path + (mod,))
+        if mod in done:
+            return
+        for dep in sorted(graph[mod]):
+            visit(dep, path + (mod,))
+        done.add(mod)
+
+    for mod in sorted(graph):
+        visit(mod, ())
+    # the solvers and the closed forms sit below the closed-chain model
+    for low in ("sigma", "rpdr", "sigma_result", "model", "closed_description"):
+        assert "robocert.dynamics.closed" not in graph[f"robocert.dynamics.{low}"]
+
+
+def test_dynamics_draws_no_figures() -> None:
+    for f in DYNAMICS.glob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for mod in mods:
+                assert not mod.startswith(("matplotlib", "robocert.report")), (f.name, mod)
+
+
+def test_serial_robot_satisfies_robot_protocol(puma: SerialRobot) -> None:
+    assert isinstance(puma, Robot)
+    assert isinstance(puma.sym, FunctionNamespace)
+    assert dict(puma.sym)["D"] is puma.sym.D
+    with pytest.raises(AttributeError, match=r"no Function named 'E' \(available: D, V, g, dg"):
+        _ = puma.sym.E

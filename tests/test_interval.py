@@ -16,17 +16,19 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
+import robocert.certifier.interval.matrix as itv_matrix
+import robocert.certifier.interval.opcodes as itv_opcodes
+import robocert.certifier.interval.scalar as itv_scalar
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import certifier.interval as itv
-from certifier.interval import (
+from robocert.certifier.interval import (
     IntervalFunction,
     enclose_matrix,
     inv_norm2_upper,
     norm2_upper,
     sym_eig_bounds,
 )
+
 from robocert.errors import IntervalError, UnsupportedOperationError
 
 OPS = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
@@ -304,7 +306,7 @@ def test_binary_enclosure_is_sound(name, data):
 def test_integer_power_enclosure_is_sound(c, w, n):
     # CasADi expands integer powers into sq/mul, so the integer CONSTPOW path is checked here
     lo, hi = c, c + w
-    el, eh = itv._constpow(float(n))(np.array([lo]), np.array([hi]))
+    el, eh = itv_scalar._constpow(float(n))(np.array([lo]), np.array([hi]))
     for x in (lo, hi, 0.5 * lo + 0.5 * hi):
         if x == 0 and n < 0:
             continue
@@ -312,6 +314,29 @@ def test_integer_power_enclosure_is_sound(c, w, n):
             ctx.prec, ctx.Emin, ctx.Emax = 60, decimal.MIN_EMIN, decimal.MAX_EMAX
             r = Decimal(1) if n == 0 else Decimal(float(x)) ** n  # C: pow(0, 0) = 1
             assert Decimal(float(el[0])) <= r <= Decimal(float(eh[0]))
+
+
+@pytest.mark.parametrize("p", [2.0**31 + 1, 2.0**31 + 2, -(2.0**31 + 1), 2.0**31, 2.0**53 + 2,
+                               1e300, -1e300])
+def test_integer_power_of_any_size_is_sound_for_negative_x(p):
+    # an integer-valued exponent >= 2**31 is still an integer power: (-1)**p = +-1 by parity
+    n = int(p)
+    f = ca.Function("big_pow", [x_s], [ca.constpow(x_s, p)])
+    assert "OP_CONSTPOW" in ops_of(f)
+    assert float(f(-1.0)) == (-1.0) ** (n % 2)  # CasADi's own value at x = -1
+    lo, hi = IntervalFunction(f).enclose(np.array([[-2.0], [-1.0], [-1.0]]),
+                                         np.array([[0.5], [-1.0], [-0.5]]))
+    sign = -1 if n % 2 else 1
+    assert lo[0, 0] <= sign <= hi[0, 0] and lo[1, 0] <= sign <= hi[1, 0]
+    # on [-1, -0.5] the exact values (-1)^n ... (-0.5)^n keep the sign of the parity
+    with decimal.localcontext() as ctx:
+        ctx.prec, ctx.Emin, ctx.Emax = 60, decimal.MIN_EMIN, decimal.MAX_EMAX
+        if abs(n) < 2**32:
+            for x in (Decimal(-1), Decimal("-0.75"), Decimal("-0.5")):
+                r = x ** n
+                assert Decimal(float(lo[2, 0])) <= r <= Decimal(float(hi[2, 0]))
+    if n > 0:  # (the libm margin adds 2**-1060 to an upper end of -0)
+        assert (hi[2, 0] <= 2.0**-1000) if sign < 0 else (lo[2, 0] >= 0.0)
 
 
 def _robot_like():
@@ -440,7 +465,7 @@ def test_mutation_one_ulp_inward_is_detected(monkeypatch):
     f = ca.Function("m", [x_s, y_s], [x_s * y_s])
     pts = np.array([[0.1, 0.3], [1.0 / 3.0, 7.1]])  # products not representable
     assert soundness_violations(f, pts, pts, pts) == []
-    monkeypatch.setitem(itv._BINARY, ca.OP_MUL, _shrunk(itv._BINARY[ca.OP_MUL]))
+    monkeypatch.setitem(itv_opcodes._BINARY, ca.OP_MUL, _shrunk(itv_opcodes._BINARY[ca.OP_MUL]))
     assert len(soundness_violations(f, pts, pts, pts)) == 2
 
 
@@ -453,7 +478,7 @@ def test_mutation_of_libm_margin_is_detected(monkeypatch):
         v = np.sin(al)
         return np.nextafter(v, np.inf), np.nextafter(v, -np.inf)
 
-    monkeypatch.setitem(itv._UNARY, ca.OP_SIN, tight_sin)
+    monkeypatch.setitem(itv_opcodes._UNARY, ca.OP_SIN, tight_sin)
     assert len(soundness_violations(f, pts, pts, pts)) == 3
 
 
@@ -559,7 +584,7 @@ def _exact_violations(lam_lo: np.ndarray, lam_hi: np.ndarray, a: np.ndarray) -> 
 def _box_members(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, k: int
                  ) -> list[np.ndarray]:
     """Symmetric members of a box: the corners lo and hi (symmetrised) and k random ones."""
-    ls, hs = itv._symmetrised(lo[None], hi[None])
+    ls, hs = itv_matrix._symmetrised(lo[None], hi[None])
     ls, hs = ls[0], hs[0]
     out = [ls, hs]
     for _ in range(k):
@@ -571,8 +596,8 @@ def _box_members(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, k: in
 
 
 def _old_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ls, hs = itv._symmetrised(lo, hi)
-    return itv._weyl_eig_bounds(ls, hs, itv._rotated(ls, hs))
+    ls, hs = itv_matrix._symmetrised(lo, hi)
+    return itv_matrix._weyl_eig_bounds(ls, hs, itv_matrix._rotated(ls, hs))
 
 
 @st.composite

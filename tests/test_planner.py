@@ -5,15 +5,16 @@ from __future__ import annotations
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
+from robocert.dynamics import load_robot
+from robocert.planner.guarantee import ManifoldBounds, plan_path
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.paths import circle, via_points
+from robocert.planner.timing import limits_from_robot
 
-from dynamics import load_robot
-from planner.guarantee import ManifoldBounds, plan_path
-from planner.ik import ClosedChainIK
-from planner.paths import circle, via_points
-from planner.timing import limits_from_robot
 from robocert.errors import (
     BranchSwitchError,
     CertificateError,
@@ -120,7 +121,7 @@ def test_seed_half_second_circle(rpdr, circle_path):
 
 
 def test_torque_limited_circle(rpdr, circle_path):
-    from dynamics.path import path_state
+    from robocert.dynamics.path import path_state
 
     jp, _ = circle_path
     lim = limits_from_robot(rpdr, v_norm=V_MAX, torque=[TORQUE, TORQUE])
@@ -149,8 +150,8 @@ def test_torque_limited_circle(rpdr, circle_path):
 @pytest.mark.parametrize("name", ["rr", "rpdr"])
 def test_torque_curvature_against_second_differences(name):
     """d^2 tau / ds^2 along a timed path against central differences of the model's torque."""
-    from dynamics.path import path_torque_curvature_function
-    from dynamics.sigma import newton
+    from robocert.dynamics.path import path_torque_curvature_function
+    from robocert.dynamics.sigma import newton
 
     robot = load_robot(f"examples/robots/{name}.toml")
     rng = np.random.default_rng(7)
@@ -230,8 +231,8 @@ def test_cli_straight_segment_between_working_modes(tmp_path, capsys):
 
 
 def test_sigma_along_matches_newton_and_refuses_other_branch(rpdr, circle_path):
-    from dynamics.sigma import newton
-    from planner.guarantee import sigma_along
+    from robocert.dynamics.sigma import newton
+    from robocert.planner.guarantee import sigma_along
 
     jp, _ = circle_path
     s = np.linspace(*jp.path_interval, 7)
@@ -251,8 +252,8 @@ def test_sigma_along_matches_newton_and_refuses_other_branch(rpdr, circle_path):
 
 def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch):
     """One compiled call gives sigma, det psi_q' and the torque terms; stragglers re-solve."""
-    import planner.guarantee as guarantee
-    from dynamics.sigma import newton
+    import robocert.planner.dense as dense
+    from robocert.dynamics.sigma import newton
 
     jp, _ = circle_path
     s = np.linspace(*jp.path_interval, 9)
@@ -260,7 +261,7 @@ def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch
     guess = jp.full_guess(s)[0]
     guess[:, 2:] += 5e-4      # passive joints 5e-4 rad off: two Newton steps still converge
     calls = []
-    real = guarantee.path_state
+    real = dense.path_state
 
     def first_call_misses_row_4(*args):
         st = real(*args)
@@ -269,8 +270,8 @@ def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch
         calls.append(len(args[1]))
         return st
 
-    monkeypatch.setattr(guarantee, "path_state", first_call_misses_row_4)
-    st = guarantee.closed_chain_state(rpdr, q, qs, qss, guess)
+    monkeypatch.setattr(dense, "path_state", first_call_misses_row_4)
+    st = dense.closed_chain_state(rpdr, q, qs, qss, guess)
     monkeypatch.undo()
     assert calls == [9, 1]        # only the straggler is solved again
     x, u = 1.7, -0.6              # sdot^2 and sddot (1/s^2)
@@ -287,9 +288,9 @@ def test_closed_chain_path_state_and_its_fallback(rpdr, circle_path, monkeypatch
 
 def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
     """q'_ss = rho q_ss + rhodot(q', q'_s) q_s against central differences of sigma(q(s))."""
-    from planner.guarantee import dense_samples, sigma_along
-    from planner.ik import attach_full
-    from planner.timing import uniform_timing
+    from robocert.planner.guarantee import dense_samples, sigma_along
+    from robocert.planner.ik import attach_full
+    from robocert.planner.timing import uniform_timing
 
     # a straight line of the actuated joints: q(s) is exactly linear, so sigma(q(s)) is
     # smooth in s (no spline knots) and the differences are accurate
@@ -330,17 +331,18 @@ def test_dense_passive_curvature_is_that_of_sigma(rpdr, circle_path):
 
 
 def test_passive_boxes_need_the_smallest_margin_and_a_continuing_branch():
-    """The induction of planner.guarantee: the first passive face reached decides."""
+    """The induction of robocert.planner.domain_margin: the first passive face reached
+    decides."""
     from types import SimpleNamespace
 
-    from planner.guarantee import _passive_boxes
+    from robocert.planner.domain_margin import passive_boxes
 
     lo, hi = np.zeros(3), np.full(3, 10.0)                 # q' = (actuated, two passive)
     m = ManifoldBounds(c1=1.0, r_prime=2.0, zeta1=0.5)
 
     def boxes(qa, qb, h=1.0, manifold=m):
         d = SimpleNamespace(q_full=np.array([qa, qb], dtype=float), residual=np.zeros(2))
-        return _passive_boxes(d, np.array([h]), np.array([1.0]), 1, lo, hi, manifold)
+        return passive_boxes(d, np.array([h]), np.array([1.0]), 1, lo, hi, manifold)
 
     # each passive coordinate has room at one end only: the path may leave through one
     # face and come back through the other, so nothing is proven (L h = 5 > m_a = 0.1)
@@ -418,25 +420,20 @@ def test_cli_plan_reuses_matching_certificate_and_rejects_null_r(tmp_path, capsy
     again = json.loads((tmp_path / "plan.json").read_text())
     assert again["v_max"] == first["v_max"] == pytest.approx(cert["restart"]["r"] * 1000.0,
                                                              rel=1e-12)
-    # without a valid restart block v_max falls back to r f_i, which does not cover the
-    # real-time loop's restarts: not proven
-    stale = {**cert, "restart": {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}}
-    (tmp_path / "certificate.json").write_text(json.dumps(stale))
-    assert main(["plan", task, "--out", str(tmp_path)]) == 0
-    old = json.loads((tmp_path / "plan.json").read_text())
-    assert old["v_max_from"] == "r * f_i" and old["v_max_proven"] is False
-    assert old["v_max"] == pytest.approx(cert["r"] * 1000.0, rel=1e-12)
-    # r written as null (JSON has no inf) is unbounded only when c2 = 0
-    cert["r"] = cert["restart"]["r"] = None
-    (tmp_path / "certificate.json").write_text(json.dumps(cert))
-    capsys.readouterr()
-    assert main(["plan", task, "--out", str(tmp_path)]) == 2
-    assert re.search(r"certificate\.json: 'r' is null but c2 = [0-9.e+-]+ is not 0",
-                     capsys.readouterr().err)
+    # a hand-edited certificate (an invalid restart block, r written as null) no longer
+    # matches its digest: refused with one line naming the file and the field. The
+    # fallback to r f_i and the reading of r = null are checked on plain dicts below.
+    for edited in ({**cert, "restart": {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}},
+                   {**cert, "r": None}):
+        (tmp_path / "certificate.json").write_text(json.dumps(edited))
+        capsys.readouterr()
+        assert main(["plan", task, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "certificate.json: field 'digest'" in err
 
 
 def test_certified_rate_reads_null_as_unbounded_only_for_c2_zero():
-    from certifier.domain import certified_rate
+    from robocert.certifier.domain import certified_rate
 
     assert certified_rate({"r": 0.0031}, "r", "c.json") == 0.0031
     assert certified_rate({"r": None, "c2": {"value": 0.0}}, "r", "c.json") == math.inf
@@ -448,3 +445,134 @@ def test_certified_rate_reads_null_as_unbounded_only_for_c2_zero():
     assert certified_rate(both, "r", "c.json") == 0.0031
     both["restart"] = {"valid": False, "reason": "c1 c2 e = 1.2 >= 1"}
     assert certified_rate(both, "r", "c.json", restarts=True) == 0.0031
+
+
+def _rr_task(tmp_path, link2_limits: str, via: str) -> str:
+    """The RR arm with only link 2 limited, and a joint-space [plan] on it."""
+    text = Path("examples/robots/rr.toml").read_text()
+    head, link2 = text.split('name = "link 2"')
+    robot = head + 'name = "link 2"\nlimits = ' + link2_limits + link2
+    (tmp_path / "rr_limited.toml").write_text(robot)
+    task = tmp_path / "task.toml"
+    task.write_text(f'robot = "rr_limited.toml"\n\n[plan]\npath = "joint"\nvia = {via}\n'
+                    'v_max = 1.0\ngridpoints = 200\n')
+    return str(task)
+
+
+def test_serial_joint_limits_apply_joint_by_joint(tmp_path, capsys):
+    """A joint without limits is unbounded; the other joints keep theirs: with link 2 of
+    the RR arm limited to [-10, 10] deg, a path from q = 0 to q2 = -90 deg leaves D'
+    by 80 deg, and one to q2 = -5 deg stays 5 deg inside (link 1 has no face)."""
+    from robocert.cli import main
+
+    out = tmp_path / "out"
+    task = _rr_task(tmp_path, "[-10.0, 10.0]", "[[0.0, 0.0], [0.0, -90.0]]")
+    assert main(["plan", task, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"leaves D' .*bounds \[-10\.0000, 10\.0000\] deg, outside by "
+                     r"80\.0000 deg", err)
+    assert not (out / "plan.json").exists()
+    task = _rr_task(tmp_path, "[-10.0, 10.0]", "[[0.0, 0.0], [0.0, -5.0]]")
+    assert main(["plan", task, "--out", str(out)]) == 0
+    summary = json.loads((out / "plan.json").read_text())
+    assert summary["verified"] and summary["domain_margin_proven"]
+    assert summary["domain_margin_min"] == pytest.approx(math.radians(5.0), abs=1e-9)
+    data = np.load(out / "trajectory.npz")
+    np.testing.assert_array_equal(data["lower"], [-np.inf, math.radians(-10.0)])
+    np.testing.assert_array_equal(data["upper"], [np.inf, math.radians(10.0)])
+
+
+def test_plan_keeps_each_joint_limit_of_a_serial_robot(tmp_path):
+    """robocert.planner.plan on the RR arm with only link 2 limited to [-10, 10] deg: D' is
+    (-inf, inf) x [-10, 10] deg, and the path to q2 = -90 deg is refused, 80 deg outside at
+    its end."""
+    from robocert.planner import plan
+    from robocert.planner.planning import joint_limit_box
+
+    _rr_task(tmp_path, "[-10.0, 10.0]", "[[0.0, 0.0]]")
+    robot = load_robot(tmp_path / "rr_limited.toml")
+    lo, hi = joint_limit_box(robot)
+    np.testing.assert_array_equal(lo, [-np.inf, math.radians(-10.0)])
+    np.testing.assert_array_equal(hi, [np.inf, math.radians(10.0)])
+    path = via_points([[0.0, 0.0], [0.0, -90.0]], degrees=True)
+    with pytest.raises(DomainExitError, match=r"q2 = .* deg, bounds \[-10\.0000, "
+                                              r"10\.0000\] deg, outside by 80\.0000 deg") as info:
+        plan(robot, path, v_max=1.0, gridpoints=200)
+    assert info.value.constraint == "domain[q2]"
+    assert info.value.excess == pytest.approx(math.radians(80.0), abs=1e-9)
+    # without any joint limit there is no box: nothing to leave
+    assert joint_limit_box(load_robot("examples/robots/rr.toml")) is None
+
+
+def _to_json(d):
+    from robocert.io import to_jsonable
+
+    return json.loads(json.dumps(to_jsonable(d), allow_nan=False))
+
+
+def test_plan_result_round_trip(rr):
+    """PlanResult.from_dict(to_dict()) gives the same result, also from plan.json's JSON
+    (null read back as inf where a number has no bound); bad fields are named."""
+    from robocert.planner import PlanResult, plan
+
+    lim = limits_from_robot(rr, acceleration=[4.0, 4.0], torque=[30.0, np.inf])
+    res = plan(rr, [via_points([[0.0, 0.0], [0.6, -0.25]]), via_points([[0.6, -0.25],
+                                                                      [1.2, -0.5]])],
+               limits=lim, v_max=1.5, mode="duration", duration=3.0, gridpoints=200)
+    d = res.to_dict()
+    assert res.legs == 2 and res.verified and res.v_max_from == "plan.v_max"
+    assert res.duration == pytest.approx(3.0, rel=1e-12)
+    assert res.qdot_norm_max <= 1.5 and res.trajectory.duration == pytest.approx(3.0)
+    back = PlanResult.from_dict(d)
+    assert back == res and back.trajectory is None
+    assert _to_json(back.to_dict()) == _to_json(d)
+    assert list(back.to_dict()) == list(d)
+    # through JSON: torque_limit [30, inf] is written [30, null] and read back as inf
+    js = _to_json(d)
+    assert js["torque_limit"] == [30.0, None] and js["r"] is None
+    again = PlanResult.from_dict(js)
+    assert again == res
+    assert again.torque_limit[1] == np.inf and again.v_max == 1.5
+    # the report section reads the result: the same text from plan.json's content
+    from robocert.report.plan import plan_section
+
+    text = plan_section(again)
+    assert text == plan_section(res)
+    assert f"| duration | {res.duration:.4g} s (minimum time {res.t_min:.4g} s) |" in text
+    assert "limits 30, inf |" in text
+    assert "| 1.5 rad/s from plan.v_max, not from a certificate |" in text
+    with pytest.raises(CertificateError, match="field 'qdot_norm_max' is missing"):
+        PlanResult.from_dict({k: v for k, v in js.items() if k != "qdot_norm_max"})
+    with pytest.raises(CertificateError, match="field 'verified' must be a bool"):
+        PlanResult.from_dict({**js, "verified": "yes"})
+    with pytest.raises(CertificateError, match="field 'torque_max' must be a list"):
+        PlanResult.from_dict({**js, "torque_max": 3.0})
+
+
+def test_plan_takes_a_certificate_object(rpdr):
+    """robocert.planner.plan with a DomainCertificate: v_max = r* f_i (the loop restarts
+    from the previous iterate), D' from the certificate, its proven c1 making the D'
+    margin and the torque bound proven."""
+    from robocert.certifier.domain import DomainSpec, certify_domain
+    from robocert.planner import plan
+    from robocert.planner.ik import attach_full
+
+    from robocert.tasks import load_task
+
+    task = load_task("examples/tasks/rpdr_pick_place.toml")
+    cert = certify_domain(rpdr, DomainSpec.from_task(task, rpdr))
+    path = attach_full(rpdr, via_points([[-150.0, -160.0], [-90.0, -100.0]], degrees=True))
+    res = plan(rpdr, path, certificate=cert, f_i=1000.0)
+    assert res.v_max_from == "r* * f_i" and cert.restart["valid"]
+    assert res.v_max == pytest.approx(cert.restart["r"] * 1000.0, rel=1e-12)
+    assert res.r == cert.r and res.r_restart == cert.restart["r"]
+    assert res.v_max_proven is cert.proven is res.r_proven is True
+    assert res.verified and res.qdot_norm_max <= res.v_max
+    assert res.domain_margin_proven and res.torque_upper_proven
+    np.testing.assert_array_equal(res.trajectory.lower, cert.domain.lower)
+    np.testing.assert_array_equal(res.trajectory.upper, cert.domain.upper)
+    # the same from the certificate's dict, as certificate.json holds it
+    again = plan(rpdr, path, certificate=cert.to_dict(), f_i=1000.0)
+    assert again == res
+    with pytest.raises(PlanningError, match="give either v_max or f_i, not both"):
+        plan(rpdr, path, certificate=cert, f_i=1000.0, v_max=1.0)

@@ -9,14 +9,13 @@ small; the mutation tests feed it shrunk bounds and expect it to object.
 from __future__ import annotations
 
 import itertools
+from fractions import Fraction
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
-from scipy.optimize import minimize
-
-from certifier.proven import (
+from robocert.certifier.proven import (
     prove_b,
     prove_c1,
     prove_christoffel_maxima,
@@ -27,8 +26,10 @@ from certifier.proven import (
     reduced_inertia,
     serial_box,
 )
-from dynamics import load_robot
-from dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
+from robocert.dynamics import load_robot
+from robocert.dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
+from scipy.optimize import minimize
+
 from robocert.errors import CertificateError, IntervalError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
@@ -268,6 +269,61 @@ def test_rpdr_b_and_c2_against_dense_sampling():
     on = prove_b(robot, D_PRIME, rel_gap=1e-2, on_manifold=True)
     assert on.on_manifold and np.all(on.upper <= res.upper * (1 + 1e-2))
 
+
+
+class _ClosedChainLike:
+    """The interface :func:`prove_b` reads from a closed chain: ``n_full``, ``sym.psi_jac``
+    and ``sym.phi`` (SX functions of q')."""
+
+    def __init__(self, psi: ca.SX, phi: ca.SX, q: ca.SX) -> None:
+        self.n_full = q.numel()
+        self.sym = type("Sym", (), {})()
+        self.sym.psi_jac = ca.Function("psi_jac", [q], [psi])
+        self.sym.phi = ca.Function("phi", [q], [phi])
+
+
+def _affine_and_cosine(phi_of_q) -> _ClosedChainLike:
+    """psi = [[3 q1 + q2, 1], [0, cos q2]]: b_11 = ||(3, 1)|| = sqrt(10) (an affine entry),
+    b_22 = max |sin q2|, the constant entries 0."""
+    q = ca.SX.sym("q", 2)
+    psi = ca.vertcat(ca.horzcat(3 * q[0] + q[1], 1), ca.horzcat(0, ca.cos(q[1])))
+    return _ClosedChainLike(psi, phi_of_q(q), q)
+
+
+def _at_least_sqrt10(x: float) -> bool:
+    return Fraction(x) ** 2 >= 10  # exact: x >= sqrt(10)
+
+
+def test_prove_b_affine_entry_is_the_norm_of_its_gradient():
+    # B = diag(sqrt 10, sin 1) over q in [-1, 1]^2, so ||B||_2 = sqrt(10) = 3.1623
+    robot = _affine_and_cosine(lambda q: q[0])
+    res = prove_b(robot, (-np.ones(2), np.ones(2)), rel_gap=1e-3)
+    assert _at_least_sqrt10(res.upper[0, 0]) and res.upper[0, 0] <= np.sqrt(10) * (1 + 1e-12)
+    assert res.attained[0, 0] == pytest.approx(np.sqrt(10), rel=1e-15)
+    assert np.sin(1.0) <= res.upper[1, 1] <= np.sin(1.0) * (1 + 1e-3)
+    assert res.upper[0, 1] == res.upper[1, 0] == 0.0
+    assert set(res.entry_status) == set(res.witness) == {(0, 0), (1, 1)}
+    assert _at_least_sqrt10(res.c2.upper) and res.c2.upper <= np.sqrt(10) * (1 + 1e-3)
+    assert res.status == "converged"
+
+
+def test_prove_b_on_manifold_without_witness_keeps_the_proven_bound():
+    # phi = 1e12 (q1^2 - 2) vanishes on q1 = sqrt(2), where no float is: |phi| > 1e-8 at
+    # every float q1, so no search finds a witness, yet the manifold {sqrt 2} x [-1, 1]
+    # lies in the box and B on it is diag(sqrt 10, sin 1)
+    near = np.array([np.nextafter(np.sqrt(2.0), 0.0), np.sqrt(2.0), np.nextafter(np.sqrt(2.0), 2)])
+    assert (1e12 * np.abs(near * near - 2.0) > 1e-8).all()
+    robot = _affine_and_cosine(lambda q: 1e12 * (q[0] ** 2 - 2))
+    box = (np.array([1.0, -1.0]), np.array([2.0, 1.0]))
+    res = prove_b(robot, box, rel_gap=1e-3, on_manifold=True, max_boxes=2_000, n_starts=2)
+    assert res.witness == {}
+    assert res.entry_status == {(0, 0): "budget", (1, 1): "budget"}
+    assert _at_least_sqrt10(res.upper[0, 0]) and res.upper[1, 1] >= np.sin(1.0)
+    assert _at_least_sqrt10(res.c2.upper) and res.status == "budget"
+    # a box the enclosure of phi proves to miss the manifold: B = 0 there
+    off = prove_b(robot, (np.array([1.5, -1.0]), np.array([2.0, 1.0])), on_manifold=True)
+    assert set(off.entry_status.values()) == {"infeasible"}
+    np.testing.assert_array_equal(off.upper, 0.0)
 
 # --------------------------------------------------------------------------- mutations
 def test_shrunk_bounds_are_caught_by_the_check():

@@ -7,10 +7,10 @@ import json
 from pathlib import Path
 
 import pytest
+from robocert.certifier.gains import certified_value, check_bound_consistent
 
-from certifier.gains import certified_value
 from robocert.cli import main
-from robocert.errors import CertificateError
+from robocert.errors import CertificateError, StageFileError
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,3 +65,41 @@ def test_certificate_of_the_same_robot_is_used(tmp_path: Path,
     assert data["within_guarantee"] is True and data["guarantee"]["values"]["beta"] == \
         pytest.approx(10.0, rel=1e-6)
     assert data["certificate"] == str(out / "certificate.json")
+
+
+@pytest.mark.parametrize(("bound", "name", "match"), [
+    ({"value": 1.0, "attained": 17.7, "proven": True, "upper": 1.0, "method": "proven: x",
+      "scope": "global"}, "beta", r"field 'bounds\.beta\.value': 1\.0 is below the attained"),
+    ({"value": 2.0, "attained": 1.5, "proven": True, "lower": 2.0, "method": "proven lower",
+      "scope": "global"}, "sigma1", r"field 'bounds\.sigma1\.value': 2\.0 is above the attained"),
+    ({"value": 12.0, "attained": 10.0, "proven": True, "upper": 17.0, "method": "proven: x",
+      "scope": "global"}, "beta", r"field 'bounds\.beta\.upper': a proven bound has upper = "
+                                  r"value"),
+    ({"value": 12.0, "attained": 10.0, "proven": True, "method": "no uniform bound: outside "
+      "class BGJ", "scope": "global"}, "beta", r"field 'bounds\.beta\.proven': true, but"),
+    ({"value": 12.0, "attained": 10.0, "proven": True, "upper": 12.0, "method": "proven: x",
+      "scope": "global", "details": {"proven_candidates": {"a": 14.0, "b": 13.0}}}, "beta",
+     r"not the tightest of its proven candidates \(13\.0\)"),
+    ({"value": "fast", "proven": True, "scope": "global"}, "beta",
+     r"field 'bounds\.beta\.value': expected a number, got str 'fast'"),
+])
+def test_bounds_that_contradict_themselves_are_refused(bound: dict, name: str,
+                                                       match: str) -> None:
+    # whatever the digest: a bound below its attained value, a proven bound without its
+    # proven value, or not the tightest of its own proven candidates is not a bound
+    cert = {"robot": "x", "bounds": {name: bound}}
+    with pytest.raises(StageFileError, match=match):
+        certified_value(cert, name, path="out/certificate.json")
+    with pytest.raises(StageFileError, match=r"^out/certificate\.json: "):
+        check_bound_consistent(bound, name, "out/certificate.json")
+
+
+def test_consistent_bounds_are_used() -> None:
+    # the tightest proven candidate, never below the attained value
+    bound = {"value": 13.0, "attained": 10.0, "proven": True, "upper": 13.0,
+             "method": "proven: x", "scope": "global",
+             "details": {"proven_candidates": {"a": 14.0, "b": 13.0}, "value_from": "b"}}
+    assert certified_value({"bounds": {"beta": bound}}, "beta") == 13.0
+    # a library dict with only value, proven and scope
+    assert certified_value({"bounds": {"beta": {"value": 10.0, "proven": True,
+                                                "scope": "global"}}}, "beta") == 10.0

@@ -20,13 +20,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from dynamics import load_robot
-from dynamics.closed import ClosedChainRobot
-from dynamics.rpdr import (
+from robocert.dynamics import load_robot
+from robocert.dynamics.closed import ClosedChainRobot
+from robocert.dynamics.rpdr import (
     REGION_D_DEG,
     TABLE_4_1,
-    plot_singularity_map,
     rpdr_C_full,
     rpdr_D_full,
     rpdr_det_psi_jac,
@@ -39,6 +37,8 @@ from dynamics.rpdr import (
     rpdr_singularity_type,
     rpdr_type2_points,
 )
+
+from robocert.report.rpdr_figures import plot_singularity_map
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
 P = TABLE_4_1

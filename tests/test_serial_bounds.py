@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from certifier.bounds import (
+from robocert.certifier.bounds import (
     BetaBound,
     BoundContext,
     BoundOptions,
@@ -20,8 +19,8 @@ from certifier.bounds import (
     lemma35_b,
     theorem33_c4,
 )
-from certifier.classes import classify
-from certifier.gains import (
+from robocert.certifier.classes import classify
+from robocert.certifier.gains import (
     certified_value,
     check_pd_gravity,
     check_tomei,
@@ -29,7 +28,8 @@ from certifier.gains import (
     tomei_delta,
     tomei_delta_min,
 )
-from dynamics import load_robot
+from robocert.dynamics import load_robot
+
 from robocert.errors import CertificateError, ControllerGainError, ModelError
 from tests.conftest import ROBOTS
 

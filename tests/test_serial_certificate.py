@@ -6,10 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from robocert.certifier.bounds import BoundOptions
+from robocert.certifier.serial_certificate import SerialCertificate, certify_serial
+from robocert.dynamics import load_robot
 
-from certifier.serial_certificate import run
 from robocert.cli import main
-from robocert.errors import TaskFileError
+from robocert.errors import CertificateError, TaskFileError
+from robocert.pipeline.certify_serial import run
 from robocert.tasks import load_task
 from tests.conftest import ROBOTS
 
@@ -22,8 +25,8 @@ def task_file(tmp_path, robot: str, body: str):
 
 def test_rr_certificate_files_and_determinism(tmp_path):
     task = load_task(ROBOTS / "rr.toml")  # default settings
-    first = run(task.robot(), task, tmp_path / "a")
-    second = run(task.robot(), task, tmp_path / "b")
+    first = run(load_robot(task.robot_path), task, tmp_path / "a")
+    second = run(load_robot(task.robot_path), task, tmp_path / "b")
     assert first == second
     assert (tmp_path / "a" / "certificate.json").read_text() == \
         (tmp_path / "b" / "certificate.json").read_text()
@@ -52,8 +55,8 @@ def test_rr_certificate_files_and_determinism(tmp_path):
 
 def test_rp_outside_classes_certificate(tmp_path):
     task = task_file(tmp_path, "rp_fig3_2.toml", "c_threshold = 500.0\nplots = false")
-    cert = run(task.robot(), task, tmp_path / "out")
-    assert cert == run(task.robot(), task, tmp_path / "again")
+    cert = run(load_robot(task.robot_path), task, tmp_path / "out")
+    assert cert == run(load_robot(task.robot_path), task, tmp_path / "again")
     b = cert["bounds"]
     assert b["gamma"]["value"] is None and b["beta"]["value"] is None
     assert b["c4"]["scope"] == "local" and b["c4"]["limits"] == {"q2": [-1.5, 1.5]}
@@ -64,6 +67,10 @@ def test_rp_outside_classes_certificate(tmp_path):
     assert cert["plots"] == {}
     report = (tmp_path / "out" / "report.md").read_text()
     assert "only local" in report and "Witness that the robot is outside BGJ" in report
+    # Theorem 3.3 as proven: b + m2 g sqrt(q2bar^2 + 2) = 9.81 (2.05 + 4 sqrt(4.25)) = 101.006,
+    # beside the seed's 78.97 (eq. 3.48, which drops the (1, 2) entry)
+    assert b["c4"]["formula"] == pytest.approx(9.81 * (2.05 + 4 * np.sqrt(4.25)), rel=1e-8)
+    assert "| 78.97 | 101.006 | N m / rad |" in report
 
 
 def test_puma_certificate(tmp_path):
@@ -77,7 +84,7 @@ def test_puma_certificate(tmp_path):
     """
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false")
-    cert = run(task.robot(), task, tmp_path / "puma")
+    cert = run(load_robot(task.robot_path), task, tmp_path / "puma")
     b = cert["bounds"]
     assert b["beta"]["formula"] == pytest.approx(48.017, abs=1e-3)
     # The true maximum of ||dg/dq|| lies below the closed form and the asserted value.
@@ -123,7 +130,7 @@ def test_puma_certificate_without_branch_and_bound(tmp_path):
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false\n"
                      "branch_and_bound = false")
-    b = run(task.robot(), task, tmp_path / "puma")["bounds"]
+    b = run(load_robot(task.robot_path), task, tmp_path / "puma")["bounds"]
     for name in ("sigma1", "sigma2", "gamma", "beta"):
         assert "branch_and_bound" not in b[name]["details"]["proven_candidates"]
         assert "branch_and_bound" not in b[name]["details"]
@@ -136,13 +143,13 @@ def test_puma_certificate_without_branch_and_bound(tmp_path):
 def test_bad_certify_settings(tmp_path):
     task = task_file(tmp_path, "rr.toml", "startz = 3")
     with pytest.raises(TaskFileError, match=r"task\.toml: \[certify\]: field 'startz': unknown"):
-        run(task.robot(), task, tmp_path / "o")
+        run(load_robot(task.robot_path), task, tmp_path / "o")
     task = task_file(tmp_path, "rr.toml", "starts = 0")
     with pytest.raises(TaskFileError, match=r"field 'starts': must be >= 1"):
-        run(task.robot(), task, tmp_path / "o")
+        run(load_robot(task.robot_path), task, tmp_path / "o")
     task = task_file(tmp_path, "rr.toml", "sigma_margin = 0.7")
     with pytest.raises(TaskFileError, match=r"field 'sigma_margin': must be < 0.5"):
-        run(task.robot(), task, tmp_path / "o")
+        run(load_robot(task.robot_path), task, tmp_path / "o")
     for body, msg in (("branch_and_bound = 1", r"field 'branch_and_bound': expected true or "
                                                r"false"),
                       ("bnb_rel_gap = 0.0", r"field 'bnb_rel_gap': must be > 0"),
@@ -153,7 +160,7 @@ def test_bad_certify_settings(tmp_path):
                       ("bnb_processes = 0", r"field 'bnb_processes': must be >= 1")):
         task = task_file(tmp_path, "rr.toml", body)
         with pytest.raises(TaskFileError, match=r"\[certify\]: " + msg):
-            run(task.robot(), task, tmp_path / "o")
+            run(load_robot(task.robot_path), task, tmp_path / "o")
 
 
 def test_cli_certify(tmp_path, capsys):
@@ -167,3 +174,131 @@ def test_cli_certify(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "field 'seed': must be >= 0" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+# The RR certificate of examples/robots/rr.toml with default settings, as the code before
+# the certificate became a typed result wrote it (numbers from that version's file).
+RR_REFERENCE = {
+    "sigma1": {"value": 0.07981732716825841, "attained": 0.07985714570137281,
+               "lower": 0.07981732716825841, "gap": 0.0004986220427073485,
+               "witness": [-0.06074141910079778, 0.0]},
+    "sigma2": {"value": 7.255142877403222, "attained": 7.255142854298626,
+               "upper": 7.255142877403222, "gap": 3.1845818782986957e-09,
+               "witness": [-2.4955351324495134, 0.0]},
+    "gamma": {"value": 0.9700735091368526, "attained": 0.8633575277170785,
+              "formula": 0.9700735122479807, "upper": 0.9700735091368526,
+              "gap": 0.12360578091205901, "witness": [2.143583270462859, -1.570796326794379]},
+    "beta": {"value": 17.72775655420975, "attained": 17.727756494440936,
+             "formula": 17.85615382578747, "upper": 17.72775655420975,
+             "gap": 3.3714822117074027e-09, "witness": [-1.5707963267946714, 0.0]},
+}
+RR_KEYS = {
+    "sigma1": ({"attained", "details", "gap", "lower", "method", "proven", "scope", "status",
+                "value", "witness"},
+               {"branch_and_bound", "candidate_methods", "grid_margin", "grid_points",
+                "proven_candidates", "value_from"}),
+    "sigma2": ({"attained", "details", "gap", "method", "proven", "scope", "status", "upper",
+                "value", "witness"},
+               {"branch_and_bound", "candidate_methods", "grid_margin", "grid_points",
+                "proven_candidates", "value_from"}),
+    "gamma": ({"attained", "details", "formula", "gap", "method", "proven", "scope", "status",
+               "upper", "value", "witness"},
+              {"branch_and_bound", "candidate_methods", "christoffel_bounds_max",
+               "christoffel_maxima_status", "expansion_check_error",
+               "gamma_from_christoffel_maxima", "proven_candidates", "value_from",
+               "witness_qdot"}),
+    "beta": ({"attained", "details", "formula", "gap", "method", "proven", "scope", "status",
+              "upper", "value", "witness"},
+             {"b_bar", "branch_and_bound", "candidate_methods", "m_bar", "mu",
+              "proven_candidates", "value_from"}),
+}
+
+
+def test_rr_stage_matches_reference(tmp_path):
+    """The stage writes the keys and numbers of the reference file; gamma is also the
+    closed form sqrt(2 + sqrt(2)) m2 a1 lc2 of section 2.4 (m2 a1 lc2 = 0.525)."""
+    task = load_task(ROBOTS / "rr.toml")
+    run(load_robot(task.robot_path), task, tmp_path)
+    cert = json.loads((tmp_path / "certificate.json").read_text())
+    assert list(cert) == ["robot", "robot_file", "kind", "n", "joint_types", "classes",
+                          "bounds", "workspace", "control", "settings", "plots", "source"]
+    assert list(cert["bounds"]) == ["sigma1", "sigma2", "gamma", "beta"]
+    for name, want in RR_REFERENCE.items():
+        b = cert["bounds"][name]
+        keys, details = RR_KEYS[name]
+        assert set(b) == keys and set(b["details"]) == details
+        for key, value in want.items():
+            assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+    assert cert["bounds"]["gamma"]["value"] == pytest.approx(
+        np.sqrt(2 + np.sqrt(2)) * 0.525, rel=1e-8)
+    assert cert["control"]["pd_gravity_compensation"]["kp_min"] == \
+        cert["bounds"]["beta"]["value"]
+    assert cert["workspace"]["prismatic_limits"] == {}
+    assert cert["plots"] == {"gamma": "gamma.png", "beta": "beta.png", "sigma1": "sigma1.png",
+                             "sigma2": "sigma2.png"}
+    assert set(cert["source"]) == {"robot_file", "robot_sha256", "sections", "settings_sha256"}
+    assert cert["settings"] == {
+        "starts": 12, "seed": 0, "samples": 4000, "verify_samples": 20000,
+        "sigma_margin": 0.02, "grid_points": 100000, "christoffel_starts": 2,
+        "c_threshold": 1000.0, "branch_and_bound": True, "bnb_rel_gap": 0.01,
+        "bnb_max_boxes": 150000, "bnb_christoffel_boxes": 10000}
+    # the report sets the seed's printed numbers beside ours
+    report = (tmp_path / "report.md").read_text()
+    assert "## The seed's printed numbers" in report
+    assert "| 1.8478 m2 a1 lc2 | 0.970074 |" in report
+
+
+def test_serial_certificate_round_trip():
+    robot = load_robot(ROBOTS / "rr.toml")
+    cert = certify_serial(robot, BoundOptions(starts=3, samples=300, grid_points=2000,
+                                              christoffel_starts=1))
+    d = cert.to_dict()
+    assert SerialCertificate.from_dict(d).to_dict() == d
+    again = SerialCertificate.from_dict(json.loads(json.dumps(d)))
+    assert again.to_dict() == d
+    assert again.beta.value == cert.bounds["beta"].value == d["bounds"]["beta"]["value"]
+    assert again.gamma.details["witness_qdot"] == d["bounds"]["gamma"]["details"][
+        "witness_qdot"]
+    assert again.c4 is None and again.classes.bd and again.options.starts == 3
+    assert "plots" not in d and "source" not in d  # the library writes no file
+
+
+def test_serial_certificate_round_trip_outside_classes():
+    robot = load_robot(ROBOTS / "rp_fig3_2.toml")
+    cert = certify_serial(robot, BoundOptions(starts=2, samples=200, grid_points=2000,
+                                              christoffel_starts=1, bnb_max_boxes=500,
+                                              bnb_christoffel_boxes=100), c_threshold=500.0)
+    d = cert.to_dict()
+    assert list(d["bounds"]) == ["sigma1", "c1", "sigma2", "c2", "gamma", "c3", "beta", "c4"]
+    assert d["bounds"]["sigma1"] == {
+        "value": None, "attained": None, "witness": None, "proven": False, "scope": "none",
+        "method": "no uniform bound: outside class BD (Theorem 2.2; D and C grow with "
+                  "prismatic variables); see c1", "status": "not applicable"}
+    back = SerialCertificate.from_dict(json.loads(json.dumps(d)))
+    assert back.to_dict() == d
+    assert back.c4.limits == {"q2": [-1.5, 1.5]} and back.sigma1.value is None
+    assert back.classes.bd_witness == d["classes"]["BD_witness"]
+
+
+def test_serial_certificate_from_dict_errors():
+    robot = load_robot(ROBOTS / "pendulum.toml")
+    d = certify_serial(robot, BoundOptions(starts=2, samples=100, grid_points=500,
+                                           christoffel_starts=1)).to_dict()
+    bad = json.loads(json.dumps(d))
+    del bad["bounds"]["beta"]["method"]
+    with pytest.raises(CertificateError, match=r"bounds\.beta: missing field 'method'"):
+        SerialCertificate.from_dict(bad)
+    bad = json.loads(json.dumps(d))
+    bad["bounds"]["gamma"]["value"] = "big"
+    with pytest.raises(CertificateError, match=r"bounds\.gamma: field 'value' must be a number"):
+        SerialCertificate.from_dict(bad)
+    bad = json.loads(json.dumps(d))
+    bad["classes"]["BD"] = "yes"
+    with pytest.raises(CertificateError, match=r"classes: field 'BD' must be bool"):
+        SerialCertificate.from_dict(bad)
+    bad = json.loads(json.dumps(d))
+    del bad["settings"]["seed"]
+    with pytest.raises(CertificateError, match=r"settings: missing field 'seed'"):
+        SerialCertificate.from_dict(bad)
+    with pytest.raises(CertificateError, match=r"field 'kind' is 'domain', not 'serial'"):
+        SerialCertificate.from_dict({**d, "kind": "domain"})

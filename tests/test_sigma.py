@@ -7,18 +7,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from dynamics import load_robot, realtime
-from dynamics.backend import compiler_available
-from dynamics.closed import ClosedChainRobot
-from dynamics.rpdr import TABLE_4_1, rpdr_sigma_analytic
-from dynamics.sigma import (
+from robocert.dynamics import load_robot, realtime
+from robocert.dynamics.backend import compiler_available
+from robocert.dynamics.closed import ClosedChainRobot
+from robocert.dynamics.model import ConstrainedSystem
+from robocert.dynamics.rpdr import TABLE_4_1, rpdr_sigma_analytic
+from robocert.dynamics.sigma import (
+    SigmaResult,
     fixed_matrix_iteration,
     fixed_matrix_iteration_batch,
     newton,
     newton_batch,
+    newton_continuation,
     psi_jac_inverse,
+    psibar,
 )
+
 from robocert.errors import ModelError, SigmaError
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"
@@ -106,6 +110,68 @@ def test_singular_start_and_divergence(robot: ClosedChainRobot) -> None:
     start = robot.sigma(np.radians([-120.0, -130.0])).q_full
     with pytest.raises(SigmaError, match=r"fixed-matrix iteration \(eq. 5.3\) diverged"):
         fixed_matrix_iteration(robot, np.radians([-90.0, -170.0]), start, m=8)
+
+
+class _Circle:
+    """A ConstrainedSystem without CasADi: q' = (x, y) on the unit circle, x actuated.
+
+    phi(q') = x^2 + y^2 - 1, so sigma(q) = (q, sqrt(1 - q^2)) on the upper branch.
+    """
+
+    n, n_full = 1, 2
+
+    def phi(self, qf: np.ndarray) -> np.ndarray:
+        return np.array([qf[0] ** 2 + qf[1] ** 2 - 1.0])
+
+    def psi_jac(self, qf: np.ndarray) -> np.ndarray:
+        return np.array([[2.0 * qf[0], 2.0 * qf[1]], [1.0, 0.0]])
+
+    def fast(self, name: str) -> _CircleBatch:
+        return _CircleBatch(self, name)
+
+
+class _CircleBatch:
+    def __init__(self, model: _Circle, name: str) -> None:
+        self.f = getattr(model, name)
+
+    def batch(self, qf: np.ndarray) -> np.ndarray:
+        return np.stack([self.f(x) for x in qf])
+
+
+def test_solvers_take_any_constrained_system() -> None:
+    """The solvers need only the ConstrainedSystem protocol; a hand-written model with a
+    known sigma checks every one of them."""
+    model = _Circle()
+    assert isinstance(model, ConstrainedSystem)
+    q = np.array([0.6])
+    exact = np.array([0.6, 0.8])
+    assert psibar(model, exact, q) == pytest.approx([0.0, 0.0], abs=1e-15)
+    np.testing.assert_allclose(psi_jac_inverse(model, exact),
+                               np.linalg.inv(model.psi_jac(exact)), atol=1e-15)
+    nw = newton(model, q, np.array([0.5, 0.9]))
+    assert nw.converged and nw.iterations <= 6
+    np.testing.assert_allclose(nw.q_full, exact, atol=1e-12)
+    cont = newton_continuation(model, q, np.array([0.0, 1.0]))
+    np.testing.assert_allclose(cont.q_full, exact, atol=1e-12)
+    it = fixed_matrix_iteration(model, q, np.array([0.58, np.sqrt(1 - 0.58 ** 2)]), m=30)
+    assert it.converged
+    np.testing.assert_allclose(it.q_full, exact, atol=1e-10)
+    qs = np.array([[0.6], [-0.28]])
+    exacts = np.array([[0.6, 0.8], [-0.28, 0.96]])
+    nb = newton_batch(model, qs, exacts + 0.05)
+    assert nb.converged.all()
+    np.testing.assert_allclose(nb.q_full, exacts, atol=1e-12)
+    fb = fixed_matrix_iteration_batch(model, qs, exacts + [0.0, 0.01], m=30)
+    assert fb.converged.all()
+    np.testing.assert_allclose(fb.q_full, exacts, atol=1e-10)
+    with pytest.raises(SigmaError, match=r"psi_q' is singular"):
+        psi_jac_inverse(model, np.array([1.0, 0.0]))    # y = 0: the circle's turning point
+
+
+def test_closed_chain_robot_is_a_constrained_system(robot: ClosedChainRobot) -> None:
+    assert isinstance(robot, ConstrainedSystem)
+    res = robot.sigma(np.radians([-120.0, -130.0]))
+    assert isinstance(res, SigmaResult) and res.converged
 
 
 # -------------------------------------------------------------------- generated C

@@ -4,15 +4,14 @@ zero-order-hold convergence, encoder quantisation, and the closed-chain plant.""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-from certifier.controllers import ComputedFeedforward, PDComputedFeedforward, PDGravity
-from dynamics import load_robot
-from dynamics.simulate import (
+from robocert.certifier.controllers import ComputedFeedforward, PDComputedFeedforward, PDGravity
+from robocert.dynamics import load_robot
+from robocert.dynamics.simulate import (
     Measurement,
     SetPoint,
     SetPointSchedule,
@@ -21,7 +20,11 @@ from dynamics.simulate import (
     Sinusoid,
     simulate,
 )
-from robocert.errors import SimulationError
+from robocert.dynamics.simulation_result import ARRAY_FIELDS
+from scipy.integrate import solve_ivp
+
+from robocert.errors import CertificateError, SimulationError
+from robocert.report.simulation_figures import plot_simulation
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
 
@@ -131,7 +134,35 @@ def test_save_load_roundtrip(pendulum, tmp_path: Path) -> None:  # type: ignore[
     np.testing.assert_array_equal(back.q, res.q)
     np.testing.assert_array_equal(back.u, res.u)
     assert back.meta["note"] == "x" and back.meta["f_s"] == 100.0
-    assert res.plot(tmp_path / "s.png").stat().st_size > 1000
+    assert plot_simulation(res, tmp_path / "s.png").stat().st_size > 1000
+
+
+def test_result_dict_round_trip(rpdr, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # A closed chain in "hold" mode: the sigma errors are nan between initiations, which
+    # the dict writes as null and from_dict reads back as nan.
+    q0 = np.radians([-120.0, -130.0])
+    res = simulate(rpdr, PDGravity(rpdr, 11.0, 1.0), SetPoint(q0 + 0.01), 0.02, q0,
+                   f_s=1000.0, sigma=SigmaSchedule(0.002, 4, "hold"), integrator="rk",
+                   meta={"note": "x"})
+    data = res.to_dict()
+    assert data["sigma_error_before"][1] == [None, None]          # no initiation at k = 1
+    assert data["meta"]["T_i"] == 0.002 and data["meta"]["m"] == 4
+    back = SimulationResult.from_dict(json.loads(json.dumps(data)))
+    for name in ARRAY_FIELDS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name), err_msg=name)
+    assert back.sigma_initiated.dtype == bool and back.sigma_initiated[::2].all()
+    assert not back.sigma_initiated[1::2].any()
+    assert back.to_dict() == data and back.meta["note"] == "x"
+    # the .npz holds the same
+    assert SimulationResult.load(res.save(tmp_path / "s.npz")).to_dict() == data
+    broken = dict(data)
+    broken.pop("q_d")
+    with pytest.raises(CertificateError, match=r"^simulation result: missing field 'q_d'$"):
+        SimulationResult.from_dict(broken)
+    with pytest.raises(CertificateError, match=r"field 'diverged' must be true or false"):
+        SimulationResult.from_dict({**data, "diverged": "no"})
+    with pytest.raises(CertificateError, match=r"field 't' must be a 1-dimensional array"):
+        SimulationResult.from_dict({**data, "t": data["q"]})
 
 
 def test_schedule_reference() -> None:

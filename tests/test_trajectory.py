@@ -1,16 +1,16 @@
-"""Trajectory sampling, .npz / CSV round trips and plots."""
+"""Trajectory sampling, .npz / CSV round trips, joining legs and plots."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from robocert.dynamics import load_robot
+from robocert.planner.guarantee import plan_path
+from robocert.planner.ik import attach_full
+from robocert.planner.paths import via_points
+from robocert.planner.timing import limits_from_robot
+from robocert.planner.trajectory import Trajectory, concatenate, sample_plan
 
-from dynamics import load_robot
-from planner.guarantee import plan_path
-from planner.ik import attach_full
-from planner.paths import via_points
-from planner.timing import limits_from_robot
-from planner.trajectory import Trajectory, sample_plan
 from robocert.errors import InputError
 
 
@@ -52,8 +52,24 @@ def test_missing_file(tmp_path):
 
 
 def test_plots(traj, tmp_path):
+    from robocert.report.plan_figures import trajectory_figures
+
     _, tr = traj
-    files = tr.plot(tmp_path)
+    files = trajectory_figures(tr, tmp_path)
     assert [f.name for f in files] == ["trajectory_positions.png", "trajectory_velocities.png",
                                        "trajectory_qdot_norm.png", "trajectory_workspace.png"]
     assert all(f.stat().st_size > 5000 for f in files)
+
+
+def test_concatenate_joins_legs_in_time(traj):
+    """Two copies of a leg: the second starts where the first stops, its first sample
+    (the first leg's last one) dropped."""
+    _, tr = traj
+    both = concatenate([tr, tr])
+    n = len(tr.t)
+    assert len(both.t) == 2 * n - 1
+    assert both.duration == pytest.approx(2 * tr.duration, rel=1e-15)
+    np.testing.assert_array_equal(both.t[n:], tr.t[1:] + tr.duration)
+    np.testing.assert_array_equal(both.q[n:], tr.q[1:])
+    np.testing.assert_array_equal(both.ee[:n], tr.ee)
+    assert concatenate([tr]) is tr

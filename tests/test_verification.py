@@ -4,21 +4,26 @@ experiments reproduced (numbers compared in the comments)."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
+from robocert.certifier import verification
+from robocert.certifier.controllers import InverseDynamics
+from robocert.certifier.verification import Verification
+from robocert.dynamics import load_robot
+from robocert.dynamics.plants import DCMotor
+from robocert.dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
+from robocert.planner.plan_section import PLAN_SECTIONS
 
-from certifier import verification
-from certifier.controllers import InverseDynamics
-from dynamics import load_robot
-from dynamics.plants import DCMotor
-from dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
-from planner.run import PLAN_SECTIONS
 from robocert.cli import main
 from robocert.errors import CertificateError, ControllerGainError, TaskFileError
+from robocert.io import output_dir, read_stage_json, write_stage_json
+from robocert.pipeline import simulate as simulate_stage
 from robocert.provenance import source_block
+from robocert.report.simulation import simulation_section
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,16 +46,16 @@ def test_metrics_closed_form() -> None:
     # e = exp(-t): leaves the 2 % band at t = ln 50.
     t = np.linspace(0.0, 10.0, 100001)
     m = verification.metrics(_result(t, np.exp(-t)))
-    assert m["settling_time"] == pytest.approx(np.log(50.0), abs=2e-4)
-    assert m["max_tracking_error"] == pytest.approx(1.0)
-    assert m["steady_state_error"] == pytest.approx(np.exp(-9.0), rel=1e-6)
-    assert m["verdict"] == "pass"
+    assert m.settling_time == pytest.approx(np.log(50.0), abs=2e-4)
+    assert m.max_tracking_error == pytest.approx(1.0)
+    assert m.steady_state_error == pytest.approx(np.exp(-9.0), rel=1e-6)
+    assert m.verdict == "pass"
     spec = verification.Specification(settling_time_max=3.0)
-    assert verification.metrics(_result(t, np.exp(-t)), spec)["verdict"] == "fail"
+    assert verification.metrics(_result(t, np.exp(-t)), spec).verdict == "fail"
     # a constant error never settles
     never = verification.metrics(_result(t, np.ones_like(t)),
                                  verification.Specification(settle_tol=0.5))
-    assert never["settling_time"] is None and never["verdict"] == "fail"
+    assert never.settling_time is None and never.verdict == "fail"
 
 
 def test_cli_pendulum_seed_figures(tmp_path: Path) -> None:
@@ -80,15 +85,17 @@ def test_pendulum_sin_and_feedforward(tmp_path: Path) -> None:
                          < 0.1),
                         (["simulate.Kp=5"], lambda m: m["steady_state_error"] < 1e-6)):
         task = load_task(TASKS / "pendulum_pd_ff_sin.toml", sets)
-        robot = task.robot()
+        robot = load_robot(task.robot_path)
         setup = verification.setup_from_task(robot, task, tmp_path)
-        res, summary = verification.verify(setup)
+        result = verification.verify_setup(setup)
+        res, summary = result.simulation, result.to_dict()
         summary["tail"] = -res.error[res.t > 80.0, 0]
         assert check(summary), sets
     # open-loop feedforward, q_d = 0: the free pendulum keeps swinging with amplitude 1 rad
     task = load_task(TASKS / "pendulum_ff.toml")
-    res, summary = verification.verify(verification.setup_from_task(task.robot(), task,
-                                                                    tmp_path))
+    robot = load_robot(task.robot_path)
+    result = verification.verify_setup(verification.setup_from_task(robot, task, tmp_path))
+    res, summary = result.simulation, result.to_dict()
     assert np.max(np.abs(res.q[res.t > 15.0, 0])) == pytest.approx(1.0, abs=1e-4)
     assert summary["verdict"] == "fail" and summary["within_guarantee"] is None
 
@@ -99,18 +106,19 @@ def test_refusal_and_override(tmp_path: Path) -> None:
                          'controller = "pd_gravity"\nKp = 5.0\nKv = 1.0\nq_d = [30.0]\n'
                          'q0 = [0.0]\nt_end = 2.0\nf_s = 200.0\n')
     out = tmp_path / "out"
-    out.mkdir()
     task = load_task(task_file)
     cert = {"robot": "pendulum", "bounds": {"beta": {"value": 10.0, "proven": True,
                                                      "scope": "global"}}}
-    (out / "certificate.json").write_text(json.dumps(cert))
+    with output_dir(out, stage="certify") as stage:
+        write_stage_json(stage / "certificate.json", cert)
     with pytest.raises(CertificateError, match=r"certificate\.json: has no 'source' block"):
-        verification.run(task.robot(), task, out, out)
+        simulate_stage.run(load_robot(task.robot_path), task, out, out)
     cert["source"] = source_block(task)
-    (out / "certificate.json").write_text(json.dumps(cert))
+    with output_dir(out, stage="certify") as stage:
+        write_stage_json(stage / "certificate.json", cert)
     with pytest.raises(ControllerGainError, match=r"k_pi > beta.*lambda_min\(Kp\)=5.0, "
                                                   r"beta=10.0"):
-        verification.run(task.robot(), task, out, out)
+        simulate_stage.run(load_robot(task.robot_path), task, out, out)
     assert main(["simulate", str(task_file), "--out", str(out)]) == 2
     assert main(["simulate", str(task_file), "--out", str(out), "--set",
                  "simulate.override=true"]) == 0
@@ -119,22 +127,22 @@ def test_refusal_and_override(tmp_path: Path) -> None:
     assert "OUTSIDE the guarantee" in (out / "report.md").read_text()
     bad = load_task(task_file, ["simulate.Kq=3"])
     with pytest.raises(TaskFileError, match="field 'Kq': unknown key"):
-        verification.run(bad.robot(), bad, out, out)
+        simulate_stage.run(load_robot(bad.robot_path), bad, out, out)
     bad = load_task(task_file, ["simulate.q_d=\"cosine\""])
     with pytest.raises(TaskFileError, match="field 'q_d': expected a set point list"):
-        verification.run(bad.robot(), bad, out, out)
+        simulate_stage.run(load_robot(bad.robot_path), bad, out, out)
     bad = load_task(task_file, ["simulate.q_d=\"trajectory\""])
     with pytest.raises(TaskFileError, match="trajectory file .* not found"):
-        verification.run(bad.robot(), bad, out, out)
+        simulate_stage.run(load_robot(bad.robot_path), bad, out, out)
 
 
 def test_dc_motor_seed_section_5_6(tmp_path: Path) -> None:
     # Seed: q has converged to q_d by t = 100 and the parameter errors go to zero.
-    # through the CLI, so that the robot file is loaded by task.robot() -> load_robot
+    # through the CLI, so that the robot file is loaded by load_robot(task.robot_path) -> load_robot
     # (kind = "dc_motor")
     assert main(["simulate", str(TASKS / "dc_motor_adaptive.toml"), "--out",
                  str(tmp_path)]) == 0
-    motor = load_task(TASKS / "dc_motor_adaptive.toml").robot()
+    motor = load_robot(load_task(TASKS / "dc_motor_adaptive.toml").robot_path)
     assert isinstance(motor, DCMotor)
     summary = json.loads((tmp_path / "simulation.json").read_text())
     res = SimulationResult.load(tmp_path / "simulation.npz")
@@ -149,7 +157,7 @@ def test_rpdr_point_to_point(tmp_path: Path) -> None:
     # Section 4.3.2 of seed 000: settles in about 0.3 s. Here (no friction, 40000-count
     # encoders, filtered velocity) the 2 % band is entered at 0.29 s.
     task = load_task(TASKS / "rpdr_point_to_point.toml")
-    summary = verification.run(task.robot(), task, tmp_path, tmp_path)
+    summary = simulate_stage.run(load_robot(task.robot_path), task, tmp_path, tmp_path)
     assert 0.25 < summary["settling_time"] < 0.32
     np.testing.assert_allclose(summary["final"]["q"], np.radians([-90.0, -100.0]),
                                atol=np.radians(0.02))
@@ -165,7 +173,7 @@ def test_rpdr_point_to_point(tmp_path: Path) -> None:
     low = load_task(TASKS / "rpdr_point_to_point.toml",
                     [f"simulate.Kp={0.9 * g['values']['beta']}"])
     with pytest.raises(ControllerGainError, match=r"k_pi > beta"):
-        verification.setup_from_task(low.robot(), low, tmp_path / "none")
+        verification.setup_from_task(load_robot(low.robot_path), low, tmp_path / "none")
     assert (tmp_path / "simulation_sigma.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -176,8 +184,8 @@ def test_rpdr_pick_and_place(tmp_path: Path) -> None:
     # first move and opposes the second (the seed does not separate the two legs).
     task = load_task(TASKS / "rpdr_pick_place.toml", ["simulate.t_end=2.0",
                                                        "simulate.f_s=2000.0"])
-    res, _ = verification.verify(verification.setup_from_task(task.robot(), task,
-                                                               tmp_path))
+    res = verification.verify_setup(verification.setup_from_task(
+        load_robot(task.robot_path), task, tmp_path)).simulation
     err = np.max(np.abs(res.error), axis=1)
     legs = []
     for start, target in ((0.0, [-90.0, -100.0]), (1.0, [-150.0, -160.0])):
@@ -256,7 +264,7 @@ def test_bad_gains_name_the_field(tmp_path: Path, sets: list[str], match: str,
                                   capsys: pytest.CaptureFixture[str]) -> None:
     task = load_task(TASKS / "pendulum_pd_ff.toml", sets)
     with pytest.raises(TaskFileError, match=match):
-        verification.setup_from_task(task.robot(), task, tmp_path)
+        verification.setup_from_task(load_robot(task.robot_path), task, tmp_path)
     out = tmp_path / "out"
     assert main(["simulate", str(TASKS / "pendulum_pd_ff.toml"), "--out", str(out),
                  *[a for s in sets for a in ("--set", s)]]) == 2
@@ -272,7 +280,7 @@ def test_bad_gain_in_the_task_file_names_it(tmp_path: Path) -> None:
     task = load_task(task_file)
     with pytest.raises(TaskFileError, match=r"pd\.toml: \[simulate\]: field 'Kv': must be "
                                             r"positive definite \(lambda_min = -2\)"):
-        verification.setup_from_task(task.robot(), task, tmp_path)
+        verification.setup_from_task(load_robot(task.robot_path), task, tmp_path)
 
 
 # --------------------------------------------- Theorem 5.2 before and after the run
@@ -305,24 +313,26 @@ def test_post_run_speed_check(rpdr_certified: Path) -> None:
     assert cert["proven"] is True and cert["restart"]["valid"]
     limit = cert["restart"]["r"] / 1e-3      # r* / T_i: the loop restarts from its iterate
     task = load_task(rpdr_certified / "task.toml")
-    setup = verification.setup_from_task(task.robot(), task, rpdr_certified)
+    setup = verification.setup_from_task(load_robot(task.robot_path), task, rpdr_certified)
     assert setup.guarantee.holds is True and setup.qdot_limit == pytest.approx(limit)
     assert "reference sampled" in setup.guarantee.condition
-    res, summary = verification.verify(setup)
+    result = verification.verify_setup(setup)
+    res, summary = result.simulation, result.to_dict()
     check = summary["checks"][verification.POST_RUN_SPEED]
     assert check["value"] == pytest.approx(np.max(np.linalg.norm(res.dq, axis=1)))
     assert 0.2 < check["value"] < 0.35 and check["holds"] is True
     assert summary["within_guarantee"] is True
     far = load_task(rpdr_certified / "task.toml", ["simulate.q0=[20.0, 160.0]"])
-    setup = verification.setup_from_task(far.robot(), far, rpdr_certified)
+    setup = verification.setup_from_task(load_robot(far.robot_path), far, rpdr_certified)
     assert setup.guarantee.holds is True
-    res, summary = verification.verify(setup)
+    result = verification.verify_setup(setup)
+    res, summary = result.simulation, result.to_dict()
     check = summary["checks"][verification.POST_RUN_SPEED]
     assert check["value"] > limit and check["holds"] is False
     assert summary["within_guarantee"] is False and summary["verdict"] == "pass"
-    text = verification.report_section(summary, [])
+    text = simulation_section(result, [])
     assert "OUTSIDE the guarantee: the simulated ||qdot|| exceeded r / T_i" in text
-    assert "Post-run check (eq. 5.23 after the run)" in text and "FAILED" in text
+    assert "Guarantee check (eq. 5.23 after the run)" in text and "FAILED" in text
 
 
 def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Path,
@@ -331,16 +341,17 @@ def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Pa
     # checked before the run on the planner's proven qdot_norm_max, not on samples.
     robot = load_robot(ROBOTS / "rpdr.toml")
     dest = tmp_path / "out"
-    dest.mkdir()
-    (dest / "certificate.json").write_bytes((rpdr_certified / "certificate.json").read_bytes())
+    with output_dir(dest, stage="certify") as stage:
+        shutil.copyfile(rpdr_certified / "certificate.json", stage / "certificate.json")
     ref = _circle(robot, duration=2.5)
-    np.savez(dest / "trajectory.npz", t=ref.t, q=ref.q, dq=ref.dq, ddq=ref.ddq,
-             q_full=ref.q_full)
     sampled = float(np.max(np.linalg.norm(ref.dq, axis=1)))
     task = load_task(rpdr_certified / "task.toml", ["simulate.q_d=\"trajectory\""])
     plan = {"source": source_block(task, PLAN_SECTIONS), "robot": robot.name,
-            "qdot_norm_max": 1.01 * sampled}
-    (dest / "plan.json").write_text(json.dumps(plan))
+            "qdot_norm_max": 1.01 * sampled, "verified": True}
+    with output_dir(dest, stage="plan") as stage:
+        np.savez(stage / "trajectory.npz", t=ref.t, q=ref.q, dq=ref.dq, ddq=ref.ddq,
+                 q_full=ref.q_full)
+        write_stage_json(stage / "plan.json", plan, files=("trajectory.npz",))
     task.sections["simulate"].pop("q0")      # start on the trajectory
     setup = verification.setup_from_task(robot, task, dest)
     g = setup.guarantee
@@ -349,10 +360,89 @@ def test_plan_speed_preferred_and_foreign_certificate_refused(rpdr_certified: Pa
     assert g.holds is True
     # a certificate of other [domain] settings is refused, naming the file
     other = load_task(rpdr_certified / "task.toml", ["domain.zeta1=0.4"])
-    with pytest.raises(CertificateError, match=r"(certificate|plan)\.json: was computed with "
-                                               r"other \[certify\], \[domain\]"):
+    with pytest.raises(CertificateError, match=r"certificate\.json: was computed with "
+                                               r"other \[certify\], \[domain\] settings .*"
+                                               r"certify again"):
+        verification.setup_from_task(robot, other, dest)
+    # ... and a plan of other settings says to plan again
+    other = load_task(rpdr_certified / "task.toml", ["domain.zeta1=0.4",
+                                                     "simulate.q_d=\"trajectory\""])
+    with pytest.raises(CertificateError, match=r"plan\.json: was planned with other "
+                                               r"\[certify\], \[domain\], \[plan\] settings "
+                                               r".*run robocert plan into this folder again"):
         verification.setup_from_task(robot, other, dest)
     # a trajectory without the plan.json that says what it was planned for is refused
     (dest / "plan.json").unlink()
     with pytest.raises(CertificateError, match=r"trajectory\.npz: no plan\.json beside it"):
         verification.setup_from_task(robot, task, dest)
+
+
+# --------------------------------------------------- the result object and the library entry
+def test_verification_round_trip(tmp_path: Path) -> None:
+    # simulation.json read back into a Verification gives the same dict, and the object
+    # rebuilt keeps the numbers (DC motor of section 5.6 of seed 001).
+    assert main(["simulate", str(TASKS / "dc_motor_adaptive.toml"), "--out",
+                 str(tmp_path)]) == 0
+    data = dict(read_stage_json(tmp_path / "simulation.json"))   # digest and manifest checked
+    assert list(data.pop("digest")["files"]) == ["simulation.npz"]
+    back = Verification.from_dict(data)
+    assert back.to_dict() == data
+    assert json.loads(json.dumps(Verification.from_dict(back.to_dict()).to_dict())) == data
+    assert back.verdict == "pass" and back.within_guarantee is True
+    assert back.plots == ["simulation.png", "simulation_parameters.png"]
+    assert back.guarantee.values["lambda_max"] == pytest.approx(20.0)   # (1 + 1 * 1) / 0.1
+    assert back.metrics.settle_band == 0.02
+    res = SimulationResult.load(tmp_path / "simulation.npz")
+    assert back.metrics.final_q[0] == res.q[-1, 0]
+    assert back.metrics.max_tracking_error == pytest.approx(np.max(np.abs(res.error)))
+    # the report section of the rebuilt object is the one in report.md
+    assert simulation_section(back, back.plots, degrees=False) in (
+        tmp_path / "report.md").read_text()
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda d: d.pop("verdict"), r"^simulation: missing field 'verdict'$"),
+    (lambda d: d["final"].pop("dq"), r"^simulation: final: missing field 'dq'$"),
+    (lambda d: d.update(settling_time="soon"), r"field 'settling_time' must be a number"),
+    (lambda d: d.update(override="yes"), r"field 'override' must be true or false"),
+    (lambda d: d["guarantee"].pop("holds"), r"^simulation: guarantee: missing field 'holds'"),
+    (lambda d: d["checks"]["settles"].update(holds=1),
+     r"checks\.settles: field 'holds' must be true or false"),
+    (lambda d: d["spec"].pop("torque_max"), r"spec: missing field 'torque_max'"),
+])
+def test_verification_from_dict_names_the_field(tmp_path: Path, edit, match) -> None:  # type: ignore[no-untyped-def]
+    task = load_task(TASKS / "pendulum_pd_ff.toml", ["simulate.t_end=1.0"])
+    data = verification.verify_setup(verification.setup_from_task(
+        load_robot(task.robot_path), task, tmp_path)).to_dict()
+    edit(data)
+    with pytest.raises(CertificateError, match=match):
+        Verification.from_dict(data)
+
+
+def test_library_verify_without_task_files() -> None:
+    # PD + gravity on the pendulum (g(q) = 10 sin q, so beta = max |dg/dq| = 10): a
+    # certificate dict with beta = 10 refuses Kp = 5 and certifies Kp = 20; the same run
+    # through a task file gives the same numbers.
+    from robocert.certifier.controllers import PDGravity
+    from robocert.dynamics.simulate import SetPoint
+
+    robot = load_robot(ROBOTS / "pendulum.toml")
+    cert = {"robot": "pendulum", "bounds": {"beta": {"value": 10.0, "proven": True,
+                                                     "scope": "global"}}}
+    ref = SetPoint([np.pi / 6])
+    with pytest.raises(ControllerGainError, match=r"k_pi > beta"):
+        verification.verify(robot, PDGravity(robot, 5.0, 1.0), ref, t_end=2.0, q0=[0.0],
+                            certificate=cert, f_s=200.0)
+    v = verification.verify(robot, PDGravity(robot, 20.0, 4.0), ref, t_end=6.0, q0=[0.0],
+                            certificate=cert, f_s=200.0, title="library")
+    assert v.guarantee.holds is True and v.within_guarantee is True
+    assert v.certificate == "certificate.json" and v.verdict == "pass"
+    # the equilibrium of Kp (q_d - q) + 10 sin q_d - 10 sin q = 0 is q = q_d
+    assert v.metrics.final_q[0] == pytest.approx(np.pi / 6, abs=1e-6)
+    assert v.simulation is not None and v.simulation.meta["title"] == "library"
+    # without a certificate nothing is certified, and the run is the same
+    free = verification.verify(robot, PDGravity(robot, 20.0, 4.0), ref, t_end=6.0,
+                               q0=[0.0], f_s=200.0)
+    assert free.guarantee.holds is None and free.within_guarantee is None
+    np.testing.assert_array_equal(free.simulation.q, v.simulation.q)
+    assert Verification.from_dict(v.to_dict()).to_dict() == v.to_dict()

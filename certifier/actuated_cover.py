@@ -1,0 +1,597 @@
+"""The constraint manifold of a closed chain covered by boxes of the actuated coordinates.
+
+On an assembly branch the manifold phi(q') = 0 is the graph q' = sigma(q) = (q, p(q)) of
+the passive coordinates over the actuated ones (eq. 4.7 of the Gunawardana thesis), so it
+is n-dimensional whatever n' is.  This module samples and bounds it through q only:
+
+* :func:`sample_branch`: a grid over the box of q, sigma at every grid point by Newton's
+  method continued outward from the branch's reference (each ring of the grid starts from
+  the solutions of the ring inside it);
+* :func:`cover_branch`: the box of q split into cells, and on every cell X a proven
+  enclosure P of p over X with uniqueness on a box around it
+  (:class:`robocert.certifier.krawczyk.PassiveEnclosure`); cells where the proof fails are
+  bisected;
+* :func:`prove_c1_actuated`: best-first branch and bound over the cells for
+  c1 = max ||psi_q'^{-1}||_2 on the branch (Definition 5.1; psi_q' of eq. 4.6), bounding
+  the inverse on X x P (:func:`inverse_norm_upper`), bisecting the cells whose bound is
+  above the best sampled value and enclosing p on the halves by contraction.
+
+The result covers the branch of the reference over the box of q (optionally only its part
+inside a box of the passive coordinates), not other assembly branches.  Its cost grows
+with n, not n': a 9-coordinate Delta robot needs 3-D grids only.  The b_ij of eq. 5.18 and
+c2 over the same cells are :mod:`robocert.certifier.actuated_b`.
+
+Units: radians for revolute coordinates, metres for prismatic ones.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from robocert.certifier.interval import IntervalFunction, inv_norm2_upper, norm2_upper
+from robocert.certifier.interval.rounding import _dn, _up
+from robocert.certifier.interval.scalar import _add, _mul, _sub
+from robocert.certifier.krawczyk import (
+    PassiveEnclosure,
+    _identity_minus_product,
+    _interval_matvec,
+    _inverse_or_nan,
+    _point_times_interval_matrix,
+)
+from robocert.certifier.manifold import inverse_norms
+from robocert.dynamics.sigma import newton_batch, newton_continuation
+
+__all__ = ["BranchSample", "BranchCover", "C1Bound", "sample_branch", "cover_branch",
+           "prove_c1_actuated", "inverse_norm_upper", "PsiEnclosure"]
+
+
+# ------------------------------------------------------------------------------ samples
+@dataclass(frozen=True)
+class BranchSample:
+    """sigma(q) on a grid of the actuated box, on the branch of the reference.
+
+    Attributes:
+        q_full: (N, n') configurations q' = sigma(q) (rows where Newton failed dropped).
+        inv_norm: ``||psi_q'^{-1}||_2`` at each, (N,).
+        n_grid: grid points per actuated coordinate.
+        n_failed: grid points where Newton did not converge.
+    """
+
+    q_full: np.ndarray
+    inv_norm: np.ndarray
+    n_grid: int
+    n_failed: int
+
+
+def _branch_start(robot: Any, q: np.ndarray, reference: np.ndarray | None) -> np.ndarray:
+    ref = robot.reference if reference is None else np.asarray(reference, dtype=float)
+    return newton_continuation(robot, q, ref).q_full
+
+
+def sample_branch(robot: Any, lower: Any, upper: Any, n_grid: int = 21,
+                  reference: Any = None, tol: float = 1e-12) -> BranchSample:
+    """sigma on an ``n_grid^n`` grid of the box ``lower <= q <= upper`` (ends included).
+
+    The centre point is solved by Newton continuation from ``reference`` (default: the
+    robot's), then ring k of the grid (Chebyshev index distance k from the centre) by
+    vectorised Newton from the neighbouring point of ring k - 1.
+
+    Args:
+        robot: a closed-chain robot.
+        lower, upper: the actuated box (n,), rad / m.
+        n_grid: grid points per coordinate (odd numbers put a point at the centre).
+        reference: a configuration q' (n') on the branch.
+        tol: residual of psibar below which Newton counts as converged.
+    """
+    n = robot.n
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    axes = [np.linspace(lower[k], upper[k], n_grid) for k in range(n)]
+    idx = np.array(list(itertools.product(range(n_grid), repeat=n)), dtype=int)
+    q = np.array([[axes[k][i[k]] for k in range(n)] for i in idx]).reshape(-1, n)
+    mid = n_grid // 2
+    ring = np.max(np.abs(idx - mid), axis=1)
+    qf = np.full((len(q), robot.n_full), np.nan)
+    ok = np.zeros(len(q), dtype=bool)
+    c = int(np.flatnonzero(ring == 0)[0])
+    qf[c] = _branch_start(robot, q[c], reference)
+    ok[c] = True
+    for d in range(1, int(ring.max()) + 1):
+        rows = np.flatnonzero(ring == d)
+        parent = np.clip(idx[rows] - mid, -(d - 1), d - 1) + mid
+        prow = np.ravel_multi_index(parent.T, (n_grid,) * n)  # product order = C order
+        good = ok[prow]
+        rows, prow = rows[good], prow[good]
+        start = qf[prow].copy()
+        start[:, :n] = q[rows]
+        res = newton_batch(robot, q[rows], start, tol=tol, max_iter=30)
+        qf[rows] = res.q_full
+        ok[rows] = res.converged
+    pts = qf[ok]
+    return BranchSample(q_full=pts, inv_norm=inverse_norms(robot, pts), n_grid=n_grid,
+                        n_failed=int((~ok).sum()))
+
+
+# ------------------------------------------------------------------- psi enclosures
+class PsiEnclosure:
+    """Interval functions of psi_q' (eq. 4.6) and of its derivatives d psi_q' / dq'."""
+
+    def __init__(self, robot: Any) -> None:
+        nf = robot.n_full
+        self.n_full = nf
+        qf = ca.SX.sym("qf", nf)
+        a = ca.densify(robot.sym.psi_jac(qf))
+        da = ca.densify(ca.jacobian(ca.vec(a), qf))  # rows i + j n', columns k
+        self.psi = IntervalFunction(ca.Function("psi_jac_interval", [qf], [a], {"cse": True}))
+        self.dpsi_f = ca.Function("dpsi_jac", [qf], [da], {"cse": True})
+        self.dpsi = IntervalFunction(self.dpsi_f)
+
+    def derivative(self, lo: np.ndarray, hi: np.ndarray, centered: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Enclosure of d[psi_q']_ij / dq'_k on boxes of q', shape (n_boxes, k, i, j)."""
+        nf = self.n_full
+        dl, dh = self.dpsi.enclose_dense(lo, hi, centered=centered)
+        nb = dl.shape[0]
+        # row r = i + j n' -> [b, j, i, k] in C order
+        return (dl.reshape(nb, nf, nf, nf).transpose(0, 3, 2, 1),
+                dh.reshape(nb, nf, nf, nf).transpose(0, 3, 2, 1))
+
+    def derivative_points(self, points: np.ndarray) -> np.ndarray:
+        """d[psi_q']_ij / dq'_k at points (N, n'), shape (N, k, i, j) (floats)."""
+        nf = self.n_full
+        pts = np.atleast_2d(points)
+        vals = np.asarray(self.dpsi_f.map(len(pts))(pts.T)).T  # (N * k, n'^2) blocks
+        vals = vals.reshape(len(pts), nf, nf * nf)          # [b, k, r]
+        return vals.reshape(len(pts), nf, nf, nf).transpose(0, 1, 3, 2)
+
+
+def _rho_enclosure(encloser: PassiveEnclosure, lo: np.ndarray, hi: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of rho_p = dp/dq = -phi_p^{-1} phi_a (eq. 4.9) on boxes of q', (nb, m, n).
+
+    With Y the float inverse of mid(phi_p), z = -Y phi_a and C = I - Y phi_p (intervals),
+    rho_p = z + C rho_p, so ``||rho_p e_l||_inf <= ||z e_l||_inf / (1 - ||C||_inf) = R_l``
+    when ``||C||_inf < 1``, and ``rho_p e_l`` lies in ``z e_l + C [-R_l, R_l]``.
+    NaN where ``||C||_inf >= 1``.
+    """
+    jl, jh = encloser.phi_p.enclose_dense(lo, hi)
+    al, ah = encloser.phi_q.enclose_dense(lo, hi)
+    y = _inverse_or_nan(0.5 * jl + 0.5 * jh)
+    with np.errstate(invalid="ignore", over="ignore"):
+        zl, zh = _point_times_interval_matrix(y, al, ah)
+        zl, zh = -zh, -zl
+        cl, ch = _identity_minus_product(y, jl, jh)
+        cmag = np.maximum(np.abs(cl), np.abs(ch))
+        c_inf = np.max(_up(np.sum(cmag, axis=2) * (1.0 + 2.0 * 2.0**-52 * cmag.shape[2])),
+                       axis=1)
+        zmag = np.max(np.maximum(np.abs(zl), np.abs(zh)), axis=1)       # (nb, n)
+        r = _up(zmag / _dn(1.0 - c_inf)[:, None])
+        rl, rh = np.empty_like(zl), np.empty_like(zh)
+        for col in range(zl.shape[2]):
+            tl, th = _interval_matvec(cl, ch, -r[:, col][:, None].repeat(zl.shape[1], 1),
+                                      r[:, col][:, None].repeat(zl.shape[1], 1))
+            rl[:, :, col], rh[:, :, col] = _add(zl[:, :, col], zh[:, :, col], tl, th)
+    bad = ~(c_inf < 1.0) | ~np.isfinite(rl).all(axis=(1, 2)) | ~np.isfinite(rh).all(axis=(1, 2))
+    rl[bad] = np.nan
+    rh[bad] = np.nan
+    return rl, rh
+
+
+def inverse_norm_upper(psi: PsiEnclosure, encloser: PassiveEnclosure,
+                       cover: BranchCover) -> np.ndarray:
+    """Proven upper bounds of ``max ||psi_q'(sigma(q))^{-1}||_2`` over the branch points
+    of each cell of ``cover`` (q in X, p(q) in P ∩ box).
+
+    The smaller of two sound bounds (+inf where neither holds):
+
+    * :func:`robocert.certifier.interval.inv_norm2_upper` of the centred enclosure of
+      psi_q' on X x (P ∩ box);
+    * the mean-value form along the branch (over all of X, so with the uncut P):
+      A(q) = psi_q'(q, p(q)) is smooth on X with
+      ``dA/dq_l = dA/dq'_l + sum_j dA/dp_j (rho_p)_jl`` enclosed by T_l (enclosures of the
+      derivatives of psi_q' on X x P and of rho_p by :func:`_rho_enclosure`).  With c the
+      centre of X, p(c) enclosed by Krawczyk contraction on the point c, A_c the enclosure
+      of A(c) and M the float inverse of its midpoint,
+      ``E = I - M A(q)`` lies in ``(I - M A_c) - sum_l (M T_l) (q_l - c_l)`` (mean value
+      theorem per entry, products rounded outward).  For ||E|| < 1,
+      ``A^{-1} = (I - E)^{-1} M = M + (I - E)^{-1} E M`` gives
+      ``||A(q)^{-1}|| <= ||M|| + ||E M|| / (1 - ||E||)`` and ``<= ||M|| / (1 - ||E||)``.
+
+    Args:
+        psi, encloser: the interval functions of the robot.
+        cover: the cells.
+    """
+    if not len(cover):
+        return np.zeros(0)
+    x_lo, x_hi, p_lo, p_hi = cover.x_lower, cover.x_upper, cover.p_lower, cover.p_upper
+    n = x_lo.shape[1]
+    lo = np.hstack([x_lo, p_lo])
+    hi = np.hstack([x_hi, p_hi])
+    al, ah = psi.psi.enclose_dense(cover.lower, cover.upper, centered=True)
+    first = inv_norm2_upper(al, ah)
+    c = np.clip(0.5 * x_lo + 0.5 * x_hi, x_lo, x_hi)
+    pcl, pch, empty, _ = encloser.contract(c, c, p_lo, p_hi)
+    pcl[empty] = p_lo[empty]
+    pch[empty] = p_hi[empty]
+    acl, ach = psi.psi.enclose_dense(np.hstack([c, pcl]), np.hstack([c, pch]))
+    m = _inverse_or_nan(0.5 * acl + 0.5 * ach)
+    gl, gh = psi.derivative(lo, hi, centered=False)              # (nb, k, i, j)
+    rl, rh = _rho_enclosure(encloser, lo, hi)                    # (nb, m, n)
+    nb, nf = lo.shape
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        el, eh = _identity_minus_product(m, acl, ach)
+        for col in range(n):
+            tl, th = gl[:, col], gh[:, col]
+            for j in range(nf - n):
+                sl = np.broadcast_to(rl[:, j, col][:, None, None], tl.shape)
+                sh = np.broadcast_to(rh[:, j, col][:, None, None], th.shape)
+                ul, uh = _mul(gl[:, n + j], gh[:, n + j], sl, sh)
+                tl, th = _add(tl, th, ul, uh)
+            mtl, mth = _point_times_interval_matrix(m, tl, th)
+            dl = np.broadcast_to(_dn(x_lo[:, col] - c[:, col])[:, None, None], mtl.shape)
+            dh = np.broadcast_to(_up(x_hi[:, col] - c[:, col])[:, None, None], mtl.shape)
+            vl, vh = _mul(mtl, mth, dl, dh)
+            el, eh = _sub(el, eh, vl, vh)
+        r = norm2_upper(el, eh)
+        mt = np.swapaxes(m, -1, -2)
+        eml, emh = _point_times_interval_matrix(mt, np.swapaxes(el, -1, -2),
+                                                np.swapaxes(eh, -1, -2))
+        em = norm2_upper(eml, emh)
+        m_norm = norm2_upper(m, m)
+        den = _dn(1.0 - r)
+        second = np.fmin(_up(m_norm / den), _up(m_norm + _up(em / den)))
+    second = np.where((r < 1.0) & np.isfinite(second) & (second > 0) & ~empty, second, np.inf)
+    return np.fmin(first, second)
+
+
+# -------------------------------------------------------------------------------- cover
+@dataclass
+class BranchCover:
+    """Cells X of the actuated box with proven passive enclosures P (rows of arrays).
+
+    For every q of ``[x_lower[k], x_upper[k]]`` the branch's passive coordinates p(q) are the
+    unique solution of phi(q, p) = 0 in ``[unique_lower[k], unique_upper[k]]`` and lie in
+    ``[p_lower[k], p_upper[k]]``.  With a passive box (``box_lower``, ``box_upper``) only
+    the branch points inside it count: cells whose P misses it are dropped, and
+    :attr:`lower`, :attr:`upper` give the cells X x (P ∩ box).
+
+    Attributes:
+        x_lower, x_upper: (K, n); p_lower, p_upper, unique_lower, unique_upper: (K, n' - n).
+        box_lower, box_upper: the passive box (n' - n,), or None.
+        n_failed: cells left where Krawczyk's test failed at the smallest width (their
+            part of the branch is not covered: any bound over the cover is then not proven).
+        n_outside: cells dropped because their enclosure misses the passive box.
+    """
+
+    x_lower: np.ndarray
+    x_upper: np.ndarray
+    p_lower: np.ndarray
+    p_upper: np.ndarray
+    unique_lower: np.ndarray
+    unique_upper: np.ndarray
+    box_lower: np.ndarray | None = None
+    box_upper: np.ndarray | None = None
+    n_failed: int = 0
+    n_outside: int = 0
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower ends of the cells X x (P ∩ box) in q' (K, n')."""
+        p = self.p_lower if self.box_lower is None else np.maximum(self.p_lower,
+                                                                    self.box_lower)
+        return np.hstack([self.x_lower, p])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper ends of the cells X x (P ∩ box) in q' (K, n')."""
+        p = self.p_upper if self.box_upper is None else np.minimum(self.p_upper,
+                                                                    self.box_upper)
+        return np.hstack([self.x_upper, p])
+
+    def rows(self, index: Any) -> BranchCover:
+        """The cells ``index`` (integer or boolean array) as a cover."""
+        return BranchCover(*(getattr(self, f)[index] for f in _ROW_FIELDS),
+                           box_lower=self.box_lower, box_upper=self.box_upper,
+                           n_failed=self.n_failed, n_outside=self.n_outside)
+
+    def joined(self, other: BranchCover) -> BranchCover:
+        """This cover's cells followed by those of ``other`` (same passive box)."""
+        return BranchCover(*(np.vstack([getattr(self, f), getattr(other, f)])
+                             for f in _ROW_FIELDS),
+                           box_lower=self.box_lower, box_upper=self.box_upper,
+                           n_failed=self.n_failed, n_outside=self.n_outside)
+
+    def __len__(self) -> int:
+        return len(self.x_lower)
+
+
+_ROW_FIELDS = ("x_lower", "x_upper", "p_lower", "p_upper", "unique_lower", "unique_upper")
+
+
+def _cells(lower: np.ndarray, upper: np.ndarray, width: float
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A regular partition of the box into cells of side at most ``width``."""
+    counts = np.maximum(1, np.ceil((upper - lower) / width - 1e-9).astype(int))
+    edges = [np.linspace(lower[k], upper[k], counts[k] + 1) for k in range(len(lower))]
+    idx = np.array(list(itertools.product(*[range(c) for c in counts])), dtype=int)
+    lo = np.array([[edges[k][i[k]] for k in range(len(lower))] for i in idx])
+    hi = np.array([[edges[k][i[k] + 1] for k in range(len(lower))] for i in idx])
+    return lo, hi, counts
+
+
+def _solve_points(robot: Any, q: np.ndarray, start_p: np.ndarray) -> tuple[np.ndarray, ...]:
+    start = np.hstack([q, start_p])
+    res = newton_batch(robot, q, start, tol=1e-12, max_iter=30)
+    return res.q_full, res.converged
+
+
+def _guess(robot: Any, lo: np.ndarray, hi: np.ndarray, start_p: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Hull of sigma at the corners and centre of each cell (Newton from start_p)."""
+    n = lo.shape[1]
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=n)) + [[0.5] * n])
+    q = (lo[:, None, :] + corners[None] * (hi - lo)[:, None, :]).reshape(-1, n)
+    qf, ok = _solve_points(robot, q, np.repeat(start_p, len(corners), axis=0))
+    p = qf[:, n:].reshape(len(lo), len(corners), -1)
+    ok = ok.reshape(len(lo), len(corners)).all(axis=1)
+    return p.min(axis=1), p.max(axis=1), ok, qf.reshape(len(lo), len(corners), -1)[:, -1]
+
+
+def cover_branch(robot: Any, lower: Any, upper: Any, cell_width: float,
+                 reference: Any = None, passive_lower: Any = None, passive_upper: Any = None,
+                 min_width: float | None = None, encloser: PassiveEnclosure | None = None
+                 ) -> tuple[BranchCover, BranchSample]:
+    """Cover the branch of ``reference`` over the actuated box by proven cells.
+
+    The box is split into cells of side at most ``cell_width``; on each, sigma is solved at
+    the corners and the centre (starting from the grid of :func:`sample_branch`) and
+    :meth:`PassiveEnclosure.prove` runs from their hull.  Cells where it fails are
+    bisected along their widest coordinate down to ``min_width`` (default cell_width / 16).
+
+    Args:
+        robot: a closed-chain robot.
+        lower, upper: the actuated box (n,), rad / m.
+        cell_width: initial side of the cells (rad / m).
+        reference: q' on the branch (default the robot's reference).
+        passive_lower, passive_upper: optional box of the passive coordinates: cells whose
+            enclosure misses it are dropped, the others' enclosures are cut to it.
+        min_width: smallest side of a cell before a failure is given up.
+        encloser: a :class:`PassiveEnclosure` of the robot (built when not given).
+
+    Returns:
+        (cover, sample): the cells and the grid samples of the cell corners.
+    """
+    n = robot.n
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    encloser = encloser or PassiveEnclosure(robot)
+    min_width = cell_width / 16.0 if min_width is None else min_width
+    lo, hi, counts = _cells(lower, upper, cell_width)
+    sample = sample_branch(robot, lower, upper, n_grid=max(3, int(counts.max()) + 1),
+                           reference=reference)
+    # start of each cell: the sampled point nearest to its centre
+    centre = 0.5 * (lo + hi)
+    near = np.argmin(np.linalg.norm(centre[:, None, :] - sample.q_full[None, :, :n], axis=2),
+                     axis=1)
+    start = sample.q_full[near, n:]
+    done: list[tuple[np.ndarray, ...]] = []
+    failed = 0
+    while len(lo):
+        g_lo, g_hi, ok, _ = _guess(robot, lo, hi, start)
+        res = encloser.prove(lo[ok], hi[ok], g_lo[ok], g_hi[ok])
+        good = res.proven
+        idx = np.flatnonzero(ok)
+        done.append((lo[idx[good]], hi[idx[good]], res.lower[good], res.upper[good],
+                     res.unique_lower[good], res.unique_upper[good]))
+        bad = np.concatenate([np.flatnonzero(~ok), idx[~good]])
+        small = np.max(hi[bad] - lo[bad], axis=1) <= min_width
+        failed += int(small.sum())
+        bad = bad[~small]
+        axis = np.argmax(hi[bad] - lo[bad], axis=1)
+        mid = 0.5 * (lo[bad, axis] + hi[bad, axis])
+        rows = np.arange(len(bad))
+        lo1, hi1 = lo[bad].copy(), hi[bad].copy()
+        hi1[rows, axis] = mid
+        lo2, hi2 = lo[bad].copy(), hi[bad].copy()
+        lo2[rows, axis] = mid
+        start = np.vstack([start[bad], start[bad]])
+        lo, hi = np.vstack([lo1, lo2]), np.vstack([hi1, hi2])
+    parts = [np.vstack([d[k] for d in done]) for k in range(6)]
+    cover = BranchCover(*parts, n_failed=failed)
+    return _cut(cover, passive_lower, passive_upper), sample
+
+
+def _cut(cover: BranchCover, p_lower: Any, p_upper: Any) -> BranchCover:
+    """The cover restricted to a box of the passive coordinates (cells missing it dropped)."""
+    if p_lower is None or p_upper is None:
+        return cover
+    bl = np.asarray(p_lower, dtype=float)
+    bh = np.asarray(p_upper, dtype=float)
+    keep = (np.maximum(cover.p_lower, bl) <= np.minimum(cover.p_upper, bh)).all(axis=1)
+    out = cover.rows(keep)
+    out.box_lower, out.box_upper = bl, bh
+    out.n_outside = cover.n_outside + int((~keep).sum())
+    return out
+
+
+def _inside(points: np.ndarray, lower: Any, upper: Any) -> np.ndarray:
+    if lower is None or upper is None:
+        return np.ones(len(points), dtype=bool)
+    return np.all((points >= np.asarray(lower)) & (points <= np.asarray(upper)), axis=1)
+
+
+# ----------------------------------------------------------------------------------- c1
+@dataclass(frozen=True)
+class C1Bound:
+    """c1 over the branch: proven ``upper`` and ``attained`` at a sampled ``witness``.
+
+    Attributes:
+        attained: largest ``||psi_q'^{-1}||_2`` at a point of the branch found (grid
+            samples and cell centres), dimensionless for revolute coordinates.
+        upper: proven bound over every cell left (+inf when a cell has no finite bound or
+            the cover has failed cells; ``proven`` is then False).
+        witness: the q' of ``attained``.
+        gap: (upper - attained) / attained.
+        proven: the bound covers the whole branch over the box and is finite.
+        cells: cells of the final cover; boxes_processed: cells bounded in all.
+        time_s: wall time (s); status: ``"converged"`` (gap reached) or ``"budget"``.
+        cover: the final cells (with their P), to reuse for the b_ij.
+    """
+
+    attained: float
+    upper: float
+    witness: np.ndarray
+    gap: float
+    proven: bool
+    cells: int
+    boxes_processed: int
+    time_s: float
+    status: str
+    cover: BranchCover
+
+    method = ("branch and bound over cells of the actuated coordinates; Krawczyk enclosure "
+              "of the passive coordinates per cell; inverse_norm_upper of psi_q' on X x P")
+
+
+def _split(lo: np.ndarray, hi: np.ndarray, scale: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Halves of each box along its widest (scaled) coordinate: (lo, hi, parent row)."""
+    axis = np.argmax((hi - lo) / scale, axis=1)
+    rows = np.arange(len(lo))
+    mid = 0.5 * (lo[rows, axis] + hi[rows, axis])
+    lo1, hi1, lo2, hi2 = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    hi1[rows, axis] = mid
+    lo2[rows, axis] = mid
+    return np.vstack([lo1, lo2]), np.vstack([hi1, hi2]), np.concatenate([rows, rows])
+
+
+def refine(robot: Any, cover: BranchCover, rows: np.ndarray, encloser: PassiveEnclosure
+           ) -> tuple[BranchCover, np.ndarray]:
+    """Bisect the cells ``rows`` of ``cover``; the halves' P by Krawczyk contraction.
+
+    A half inherits the parent's uniqueness box U (p(q) is the only zero in U for q in the
+    parent, hence in the half), and ``P <- K(X, P) ∩ P`` from the parent's P keeps it.
+
+    Returns:
+        (halves, centres): a :class:`BranchCover` of the 2 len(rows) halves and sigma at
+        their centres (NaN rows where Newton failed or left U).
+    """
+    n = robot.n
+    scale = np.maximum(cover.x_upper - cover.x_lower, 1e-300).max(axis=0)
+    xl, xh, parent = _split(cover.x_lower[rows], cover.x_upper[rows], scale)
+    src = rows[parent]
+    pl, ph, empty, _ = encloser.contract(xl, xh, cover.p_lower[src], cover.p_upper[src])
+    keep = ~empty
+    half = BranchCover(xl[keep], xh[keep], pl[keep], ph[keep], cover.unique_lower[src[keep]],
+                       cover.unique_upper[src[keep]], n_failed=cover.n_failed,
+                       n_outside=cover.n_outside)
+    half = _cut(half, cover.box_lower, cover.box_upper)
+    qc = 0.5 * (half.x_lower + half.x_upper)
+    qf, ok = _solve_points(robot, qc, 0.5 * (half.p_lower + half.p_upper))
+    ok &= np.all((qf[:, n:] >= half.unique_lower) & (qf[:, n:] <= half.unique_upper), axis=1)
+    qf[~ok] = np.nan
+    return half, qf
+
+
+def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
+                      cell_width: float | None = None, reference: Any = None,
+                      passive_lower: Any = None, passive_upper: Any = None,
+                      max_boxes: int = 200_000, max_time_s: float | None = None,
+                      batch: int = 256) -> C1Bound:
+    """Proven c1 >= max ||psi_q'(sigma(q))^{-1}||_2 over the actuated box (Definition 5.1).
+
+    Best-first branch and bound over the cells of :func:`cover_branch`: the cells with the
+    largest bound are bisected (:func:`refine`) until the largest bound is within
+    ``rel_gap`` of the best value attained; a cell whose bound is at most the incumbent is
+    dropped (it cannot hold a larger value).  The proven bound is the larger of the
+    incumbent and the largest bound of the cells left.
+
+    Args:
+        robot: a closed-chain robot.
+        lower, upper: the actuated box (n,), rad / m.
+        rel_gap: relative gap at which the search stops.
+        cell_width: initial side of the cells (default: the box's largest side / 8).
+        reference: q' on the branch (default the robot's reference).
+        passive_lower, passive_upper: optional passive box (only the branch inside it).
+        max_boxes, max_time_s: budget (cells bounded, wall time in s).
+        batch: cells bisected per step.
+
+    Returns:
+        :class:`C1Bound`.
+    """
+    t0 = time.perf_counter()
+    n = robot.n
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    width = float(np.max(upper - lower)) / 8.0 if cell_width is None else cell_width
+    encloser = PassiveEnclosure(robot)
+    psi = PsiEnclosure(robot)
+    cover, sample = cover_branch(robot, lower, upper, width, reference, passive_lower,
+                                 passive_upper, encloser=encloser)
+    keep = _inside(sample.q_full[:, n:], passive_lower, passive_upper)
+    inv = np.where(keep, sample.inv_norm, -np.inf)
+    best = int(np.argmax(inv))
+    incumbent, witness = float(inv[best]), sample.q_full[best]
+    ub = inverse_norm_upper(psi, encloser, cover)
+    processed = len(cover)
+    store: list[BranchCover] = []
+    heap: list[tuple[float, int, int]] = []   # (-bound, block, row): the live cells
+    retired: list[tuple[BranchCover, int]] = []  # leaves no longer searched
+
+    def add(c: BranchCover, b: np.ndarray) -> None:
+        store.append(c)
+        for i, v in enumerate(b):
+            heapq.heappush(heap, (-float(v), len(store) - 1, i))
+
+    add(cover, ub)
+    status = "converged"
+    while heap:
+        if -heap[0][0] <= incumbent * (1.0 + rel_gap):
+            break
+        if processed >= max_boxes or (max_time_s is not None
+                                      and time.perf_counter() - t0 > max_time_s):
+            status = "budget"
+            break
+        picked = [heapq.heappop(heap) for _ in range(min(batch, len(heap)))]
+        retired += [(store[k], i) for v, k, i in picked if -v <= incumbent]
+        picked = [(v, k, i) for v, k, i in picked if -v > incumbent]
+        if not picked:
+            continue
+        group = _gather([(store[k], i) for _, k, i in picked], cover)
+        half, centres = refine(robot, group, np.arange(len(group)), encloser)
+        processed += len(half)
+        good = np.isfinite(centres).all(axis=1)
+        if good.any():
+            vals = inverse_norms(robot, centres[good])
+            j = int(np.argmax(vals))
+            if vals[j] > incumbent:
+                incumbent, witness = float(vals[j]), centres[good][j]
+        b = inverse_norm_upper(psi, encloser, half)
+        add(half, b)
+    top = -heap[0][0] if heap else -np.inf
+    upper_c1 = max(top, incumbent)
+    proven = bool(np.isfinite(upper_c1) and cover.n_failed == 0)
+    if not proven:
+        upper_c1 = np.inf
+    leaves = _gather(retired + [(store[k], i) for _, k, i in heap], cover)
+    gap = (upper_c1 - incumbent) / incumbent if incumbent > 0 else np.inf
+    if gap > rel_gap and status == "converged":
+        status = "budget"
+    return C1Bound(attained=incumbent, upper=float(upper_c1), witness=witness, gap=float(gap),
+                   proven=proven, cells=len(leaves), boxes_processed=processed,
+                   time_s=time.perf_counter() - t0, status=status, cover=leaves)
+
+
+def _gather(items: list[tuple[BranchCover, int]], like: BranchCover) -> BranchCover:
+    """The cells ``(cover, row)`` as one cover with the passive box of ``like``."""
+    if not items:
+        return like.rows(np.zeros(0, dtype=int))
+    fields = [np.array([getattr(c, f)[i] for c, i in items]) for f in _ROW_FIELDS]
+    return BranchCover(*fields, box_lower=like.box_lower, box_upper=like.box_upper,
+                       n_failed=like.n_failed, n_outside=like.n_outside)

@@ -1,0 +1,154 @@
+"""gamma of eq. 1.3 by Theorem 2.1 (eq. 2.25-2.28), with the Christoffel bounds c_bar.
+
+Outside class BD the same computation gives the local c3 of eq. 1.4.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from robocert.certifier.bounds.base import (
+    CANDIDATE_METHODS,
+    Bound,
+    BoundContext,
+    BoundResult,
+    bnb_details,
+    bnb_processes,
+    candidate_details,
+    pick_tightest,
+    relative_gap,
+)
+from robocert.certifier.bounds.expansion import TrigExpansion
+from robocert.certifier.bounds.rounding import REL
+from robocert.certifier.multistart import MultiStartNLP, sample_box
+from robocert.certifier.proven import prove_gamma
+from robocert.dynamics.serial import SerialRobot
+
+__all__ = ["GammaBound", "christoffel_sound_bounds", "p_bar", "c_matrix_norm"]
+
+
+def christoffel_sound_bounds(exp: TrigExpansion, n: int) -> np.ndarray:
+    """c_bar[i, j, k] >= sup |c_{ijk}(q)| over the box (eq. 2.25), 0-based indices."""
+    return exp.sup_bound().reshape(-1)[:n ** 3].reshape((n, n, n), order="F")
+
+
+def p_bar(cbar: np.ndarray) -> np.ndarray:
+    """P_bar of eq. 2.26: P_bar[a, b] = sqrt(sum_i c_bar_{i,b,a}^2) (C[a,b] = sum_i c_iba qd_i)."""
+    return np.sqrt(np.einsum("iba->ab", cbar ** 2))
+
+
+def c_matrix_norm(robot: SerialRobot, q: np.ndarray, qdot: np.ndarray) -> float:
+    """||C(q, qdot)||_2 / ||qdot|| (the left side of eq. 1.3 divided by ||qdot||)."""
+    return float(np.linalg.norm(robot.C(q, qdot), 2) / np.linalg.norm(qdot))
+
+
+class GammaBound(Bound):
+    """gamma of eq. 1.3 by Theorem 2.1 (local c3 of eq. 1.4 outside class BD)."""
+
+    name = "gamma"
+
+    def compute(self, ctx: BoundContext) -> BoundResult:
+        robot, ws = ctx.robot, ctx.ws_bd
+        n = robot.n
+        exp = ctx.expansion("christoffel", 2, ws)
+        cbar = christoffel_sound_bounds(exp, n)
+        formula = float(np.linalg.norm(p_bar(cbar), 2)) * (1 + REL)
+        maxima = self._christoffel_maxima(ctx, exp, cbar)
+        att = self._attained(ctx)
+        cands = {"expansion_christoffel": formula}
+        details: dict[str, Any] = {"witness_qdot": att["qdot"]}
+        opt = ctx.options
+        if opt.branch_and_bound:
+            res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
+                              max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
+                              processes=bnb_processes(opt))
+            ctx.progress("gamma branch and bound")
+            cands["branch_and_bound"] = float(res.upper)
+            bnb = bnb_details(res, res.upper)
+            bnb["attained_is"] = ("||P_bar|| of the attained Christoffel maxima (the least "
+                                  "Theorem 2.1 can give), not a value of ||C||")
+            bnb["christoffel_symbols"] = {st: sum(v == st for v in
+                                                  res.maxima.symbol_status.values())
+                                          for st in sorted(set(res.maxima.symbol_status
+                                                               .values()))}
+            details["branch_and_bound"] = bnb
+            maxima = np.maximum(maxima, res.maxima.attained)
+        best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
+        details.update(candidate_details(cands, best_name))
+        details.update({"gamma_from_christoffel_maxima": float(np.linalg.norm(p_bar(maxima),
+                                                                              2)),
+                        "christoffel_maxima_status": ctx.cache.get("chris_status", ""),
+                        "christoffel_bounds_max": float(cbar.max(initial=0.0)),
+                        "expansion_check_error": exp.check_error})
+        return BoundResult(
+            "gamma", best, att["attained"], att["witness"],
+            f"Theorem 2.1 (gamma = ||P_bar||, eq. 2.26-2.28) with proven c_bar: the smallest "
+            f"of the proven candidates (here {best_name.replace('_', ' ')}: "
+            f"{CANDIDATE_METHODS[best_name]}); attained = max ||C(q, qdot)|| over unit qdot "
+            "by multi-start IPOPT", True,
+            formula=formula, upper=best, gap=relative_gap(best, att["attained"]),
+            status=att["status"], details=details)
+
+    def _christoffel_maxima(self, ctx: BoundContext, exp: TrigExpansion,
+                            cbar: np.ndarray) -> np.ndarray:
+        """max |c_ijk(q)| per symbol by multi-start IPOPT from the best grid nodes."""
+        robot, ws, opt = ctx.robot, ctx.ws_bd, ctx.options
+        n = robot.n
+        vals = exp.values[:, :n ** 3].reshape(-1, n, n, n, order="F")
+        maxima = np.abs(vals).max(axis=0)
+        q_s = ca.SX.sym("q", n)
+        w = ca.SX.sym("w", n ** 3)
+        nlp = MultiStartNLP("christoffel_max", q_s, -ca.dot(w, robot.sym.christoffel(q_s)),
+                            p=w)
+        lo, hi = ws.opt_box()
+        tol = 1e-12 * max(1.0, float(cbar.max(initial=0.0)))
+        solved = converged = 0
+        for i, j, k in itertools.product(range(n), repeat=3):
+            if i > j or cbar[i, j, k] <= tol:
+                continue
+            col = np.abs(vals[:, i, j, k])
+            top = np.argsort(-col)[:opt.christoffel_starts]
+            sign = 1.0 if vals[top[0], i, j, k] >= 0 else -1.0
+            weights = np.zeros(n ** 3)
+            weights[i + n * j + n * n * k] = sign
+            res = nlp.solve([exp.grid[t] for t in top], lo, hi, p=weights)
+            solved += 1
+            converged += int(res.converged)
+            if res.converged:
+                maxima[i, j, k] = max(maxima[i, j, k], -res.f)
+            maxima[j, i, k] = maxima[i, j, k]
+        ctx.progress("christoffel maxima")
+        ctx.cache["chris_status"] = f"{converged}/{solved} symbols converged"
+        return maxima
+
+    def _attained(self, ctx: BoundContext) -> dict[str, Any]:
+        robot, ws, opt = ctx.robot, ctx.ws_bd, ctx.options
+        n = robot.n
+        rng = ctx.rng("gamma")
+        pts = sample_box(rng, ws.lower, ws.upper, opt.samples)
+        qd = rng.standard_normal((opt.samples, n))
+        qd /= np.linalg.norm(qd, axis=1, keepdims=True)
+        cm = np.asarray(robot.fast("C").batch(pts, qd)).reshape(-1, n, n)
+        _, sv, vt = np.linalg.svd(cm)
+        order = np.argsort(-sv[:, 0])[:opt.starts]
+        q_s, qd_s, v_s = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("v", n)
+        cv = robot.sym.C(q_s, qd_s) @ v_s
+        nlp = MultiStartNLP("gamma_attained", ca.vertcat(q_s, qd_s, v_s), -ca.dot(cv, cv),
+                            ca.vertcat(ca.dot(qd_s, qd_s) - 1, ca.dot(v_s, v_s) - 1))
+        lo, hi = ws.opt_box()
+        ones = 2 * np.ones(2 * n)
+        starts = [np.concatenate([pts[r], qd[r], vt[r, 0]]) for r in order]
+        res = nlp.solve(starts, np.concatenate([lo, -ones]), np.concatenate([hi, ones]),
+                        on_start=lambda: ctx.progress("gamma"))
+        cands = [(pts[order[0]], qd[order[0]])]
+        if res.x is not None:
+            cands.append((ws.wrap(res.x[:n]), res.x[n:2 * n]))
+        evals = [c_matrix_norm(robot, c[0], c[1]) for c in cands]
+        pick = int(np.argmax(evals))
+        return {"attained": float(evals[pick]), "witness": ws.wrap(cands[pick][0]).tolist(),
+                "qdot": (cands[pick][1] / np.linalg.norm(cands[pick][1])).tolist(),
+                "status": res.status_summary(), "converged": res.converged}
+

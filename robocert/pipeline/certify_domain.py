@@ -1,0 +1,67 @@
+"""The ``certify`` stage for a closed-chain robot: the domain certificate of chapter 5.
+
+Reads the task's ``[domain]`` section, computes the certificate
+(:func:`robocert.certifier.domain.certify_domain`) and, when ``[domain] cells`` asks for
+one, the certified speed map (:func:`robocert.certifier.speed_map.certify_speed_map`,
+written under the ``speed_map`` key), and writes certificate.json (with the task and its
+``source`` block), report.md (:mod:`robocert.report.domain`) and domain_manifold.png
+(:mod:`robocert.report.domain_figures`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any
+
+from robocert.certifier.domain import DomainCertificate, DomainSpec, certify_domain
+from robocert.certifier.manifold import sample_manifold
+from robocert.certifier.speed_map import certify_speed_map
+from robocert.io import read_json, write_stage_json
+from robocert.provenance import source_block
+from robocert.report.domain import report
+from robocert.report.domain_figures import plot_manifold
+
+__all__ = ["run", "write_outputs", "PLOT_GRID"]
+
+#: Grid points per actuated coordinate of the covering drawn in domain_manifold.png (at
+#: least; the spec's grid when finer).
+PLOT_GRID = 61
+
+
+def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSpec,
+                  out: Path) -> dict[str, Any]:
+    """Write certificate.json, report.md and domain_manifold.png for ``cert`` into ``out``;
+    returns the JSON dict."""
+    out = Path(out)
+    sample = sample_manifold(robot, spec.lower, spec.upper, n_grid=max(spec.n_grid, PLOT_GRID))
+    png = plot_manifold(robot, cert, sample, out / "domain_manifold.png")
+    data = {"task": task.source, **cert.to_dict(), "source": source_block(task)}
+    path = write_stage_json(out / "certificate.json", data)
+    (out / "report.md").write_text(report(cert, task.source, png.name))
+    return read_json(path)  # the document as written, digest included
+
+
+def run(robot: Any, task: Any, out: Path) -> dict[str, Any]:
+    """``robocert certify`` for a closed-chain robot: certificate.json, report.md and
+    domain_manifold.png in ``out``; returns the certificate as a dict (the JSON content).
+
+    With ``[domain] cells`` the certificate also carries the speed map (key
+    ``speed_map``). When c1 or c2 is not proven the certificate is still written (with
+    ``proven = false``) and one warning line goes to stderr.
+
+    Raises:
+        TaskFileError: the ``[domain]`` section is missing or invalid.
+        DomainRefusedError: D' misses the manifold or holds a singular configuration.
+    """
+    spec = DomainSpec.from_task(task, robot)
+    cert = certify_domain(robot, spec)
+    if spec.cells is not None:
+        cert = dataclasses.replace(cert, speed_map=certify_speed_map(robot, spec, cert=cert))
+    data = write_outputs(robot, task, cert, spec, out)
+    if not cert.proven:
+        which = " and ".join(k for k, b in (("c1", cert.c1), ("c2", cert.c2)) if not b.proven)
+        print(f"robocert: warning: {task.source}: {which} not proven; certificate.json has "
+              "proven = false (r, Ti_max and m rest on attained values)", file=sys.stderr)
+    return data
