@@ -8,7 +8,9 @@ and, for
 max ||dg/dq|| and min / max eigenvalue of D, the time a tensor grid over the joints that
 matter (q2..q5 for dg, q2..q6 for D) needs to reach the attained value of the certificate
 (to 1e-4 relative), with the best value each grid found. A grid search reaches no proven
-value: the comparison is about the attained extremes only.
+value: the comparison is about the attained extremes only. Last, the Frobenius bound of
+gamma (:func:`robocert.certifier.bounds.gamma.frobenius_gamma`) beside the certificate's
+Theorem 2.1 value, with its wall time.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.bounds import BoundOptions
+from robocert.certifier.bounds.gamma import frobenius_gamma
 from robocert.certifier.serial_certificate import certify_serial
 from robocert.dynamics import load_robot
 
@@ -61,6 +65,10 @@ def main() -> None:
             print(f"  {name:<7} value {bound.value:.6g}  attained {bound.attained:.6g}  "
                   f"gap {100 * bound.gap:.3g} %  from {bound.details['value_from']}")
     assert cert is not None
+    t0 = time.perf_counter()
+    frob, _ = frobenius_gamma(robot)
+    print(f"gamma: certificate {cert.gamma.value:.6g}, Frobenius bound {frob:.6g} "
+          f"({time.perf_counter() - t0:.2f} s), attained {cert.gamma.attained:.6g}")
     cases = [
         ("beta = max ||dg/dq||", "dg", [1, 2, 3, 4], cert.beta.attained,
          lambda lam: np.abs(lam).max(), +1),

@@ -29,6 +29,7 @@ if __name__ == "__main__":  # run as a script: import the packages of the reposi
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 import numpy as np  # noqa: E402
+
 from robocert.certifier.domain import Box, c1_attained  # noqa: E402
 from robocert.certifier.manifold import sample_manifold  # noqa: E402
 from robocert.dynamics import load_robot  # noqa: E402

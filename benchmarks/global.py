@@ -26,6 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.proven import (
     prove_b,
     prove_c1,

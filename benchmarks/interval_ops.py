@@ -12,6 +12,7 @@ import time
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.globalopt import global_max
 from robocert.certifier.interval import IntervalFunction
 

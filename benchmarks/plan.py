@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import toppra.algorithm as ta
 import toppra.constraint as tc
+
 from robocert.certifier.domain import DomainSpec, certify_domain
 from robocert.dynamics import load_robot
 from robocert.planner.guarantee import ManifoldBounds, plan_path
 from robocert.planner.ik import ClosedChainIK
 from robocert.planner.paths import circle
 from robocert.planner.timing import limits_from_robot, path_grid
-
 from robocert.tasks import load_task
 
 

@@ -120,6 +120,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "tests"))
     from pinocchio_ref import pinocchio_model
+
     from robocert.dynamics import load_robot
 
     cases: tuple[tuple[str, Callable[[], Any], Callable[[Any], pin.Model]], ...] = (

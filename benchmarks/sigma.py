@@ -31,6 +31,7 @@ if __package__ in (None, ""):
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 import numpy as np
+
 from robocert.dynamics import load_robot, realtime
 from robocert.dynamics.backend import compiler_available
 from robocert.dynamics.delta import MODES, delta_params_from_robot, delta_sigma_analytic

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.controllers import InverseDynamics
 from robocert.dynamics import load_robot
 from robocert.dynamics.simulate import SampledReference, SigmaSchedule, simulate

@@ -32,7 +32,7 @@ from pathlib import Path
 if __name__ == "__main__":  # run as a script: import the packages of the repository root
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from robocert.pipeline.sweep import VARIANTS, run_sweep, run_variant  # noqa: E402
+from robocert.pipeline.sweep import VARIANTS, run_sweep, run_variant, sweep_client  # noqa: E402
 from robocert.pipeline.sweep_spec import plan_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,9 +66,6 @@ def _overhead(client, n: int = 100) -> tuple[float, float]:
 
 
 def main(n: int = 32, cheap: bool = False) -> None:
-    import dask
-    from distributed import Client, LocalCluster
-
     workers = os.cpu_count() or 1
     vary = [f"domain.zeta1=0.3:0.7:{n}"]
     overrides = CHEAP if cheap else []
@@ -89,10 +86,7 @@ def main(n: int = 32, cheap: bool = False) -> None:
         t_one = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                              "distributed.worker.daemon": False}), \
-                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                             dashboard_address=None) as cluster, Client(cluster) as client:
+        with sweep_client(None, workers) as client:  # the cluster run_sweep makes
             client.wait_for_workers(workers)
             t_start = time.perf_counter() - t0
             t0 = time.perf_counter()

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from robocert.certifier.actuated_cover import BranchCover, PsiEnclosure, refine
+
+from robocert.certifier.actuated_cover import BranchCover, refine
+from robocert.certifier.branch_inverse import PsiEnclosure
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.krawczyk import PassiveEnclosure
 

@@ -13,7 +13,8 @@ is n-dimensional whatever n' is.  This module samples and bounds it through q on
   bisected;
 * :func:`prove_c1_actuated`: best-first branch and bound over the cells for
   c1 = max ||psi_q'^{-1}||_2 on the branch (Definition 5.1; psi_q' of eq. 4.6), bounding
-  the inverse on X x P (:func:`inverse_norm_upper`), bisecting the cells whose bound is
+  the inverse on X x P (:func:`robocert.certifier.branch_inverse.inverse_norm_upper`),
+  bisecting the cells whose bound is
   above the best sampled value and enclosing p on the halves by contraction.
 
 The result covers the branch of the reference over the box of q (optionally only its part
@@ -32,23 +33,15 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
-from robocert.certifier.interval import IntervalFunction, inv_norm2_upper, norm2_upper
-from robocert.certifier.interval.rounding import _dn, _up
-from robocert.certifier.interval.scalar import _add, _mul, _sub
-from robocert.certifier.krawczyk import (
-    PassiveEnclosure,
-    _identity_minus_product,
-    _interval_matvec,
-    _inverse_or_nan,
-    _point_times_interval_matrix,
-)
+
+from robocert.certifier.branch_inverse import PsiEnclosure, inverse_norm_upper
+from robocert.certifier.krawczyk import PassiveEnclosure
 from robocert.certifier.manifold import inverse_norms
 from robocert.dynamics.sigma import newton_batch, newton_continuation
 
 __all__ = ["BranchSample", "BranchCover", "C1Bound", "sample_branch", "cover_branch",
-           "prove_c1_actuated", "inverse_norm_upper", "PsiEnclosure"]
+           "refine", "prove_c1_actuated", "inverse_norm_upper", "PsiEnclosure"]
 
 
 # ------------------------------------------------------------------------------ samples
@@ -116,138 +109,6 @@ def sample_branch(robot: Any, lower: Any, upper: Any, n_grid: int = 21,
     pts = qf[ok]
     return BranchSample(q_full=pts, inv_norm=inverse_norms(robot, pts), n_grid=n_grid,
                         n_failed=int((~ok).sum()))
-
-
-# ------------------------------------------------------------------- psi enclosures
-class PsiEnclosure:
-    """Interval functions of psi_q' (eq. 4.6) and of its derivatives d psi_q' / dq'."""
-
-    def __init__(self, robot: Any) -> None:
-        nf = robot.n_full
-        self.n_full = nf
-        qf = ca.SX.sym("qf", nf)
-        a = ca.densify(robot.sym.psi_jac(qf))
-        da = ca.densify(ca.jacobian(ca.vec(a), qf))  # rows i + j n', columns k
-        self.psi = IntervalFunction(ca.Function("psi_jac_interval", [qf], [a], {"cse": True}))
-        self.dpsi_f = ca.Function("dpsi_jac", [qf], [da], {"cse": True})
-        self.dpsi = IntervalFunction(self.dpsi_f)
-
-    def derivative(self, lo: np.ndarray, hi: np.ndarray, centered: bool = True
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """Enclosure of d[psi_q']_ij / dq'_k on boxes of q', shape (n_boxes, k, i, j)."""
-        nf = self.n_full
-        dl, dh = self.dpsi.enclose_dense(lo, hi, centered=centered)
-        nb = dl.shape[0]
-        # row r = i + j n' -> [b, j, i, k] in C order
-        return (dl.reshape(nb, nf, nf, nf).transpose(0, 3, 2, 1),
-                dh.reshape(nb, nf, nf, nf).transpose(0, 3, 2, 1))
-
-    def derivative_points(self, points: np.ndarray) -> np.ndarray:
-        """d[psi_q']_ij / dq'_k at points (N, n'), shape (N, k, i, j) (floats)."""
-        nf = self.n_full
-        pts = np.atleast_2d(points)
-        vals = np.asarray(self.dpsi_f.map(len(pts))(pts.T)).T  # (N * k, n'^2) blocks
-        vals = vals.reshape(len(pts), nf, nf * nf)          # [b, k, r]
-        return vals.reshape(len(pts), nf, nf, nf).transpose(0, 1, 3, 2)
-
-
-def _rho_enclosure(encloser: PassiveEnclosure, lo: np.ndarray, hi: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Enclosure of rho_p = dp/dq = -phi_p^{-1} phi_a (eq. 4.9) on boxes of q', (nb, m, n).
-
-    With Y the float inverse of mid(phi_p), z = -Y phi_a and C = I - Y phi_p (intervals),
-    rho_p = z + C rho_p, so ``||rho_p e_l||_inf <= ||z e_l||_inf / (1 - ||C||_inf) = R_l``
-    when ``||C||_inf < 1``, and ``rho_p e_l`` lies in ``z e_l + C [-R_l, R_l]``.
-    NaN where ``||C||_inf >= 1``.
-    """
-    jl, jh = encloser.phi_p.enclose_dense(lo, hi)
-    al, ah = encloser.phi_q.enclose_dense(lo, hi)
-    y = _inverse_or_nan(0.5 * jl + 0.5 * jh)
-    with np.errstate(invalid="ignore", over="ignore"):
-        zl, zh = _point_times_interval_matrix(y, al, ah)
-        zl, zh = -zh, -zl
-        cl, ch = _identity_minus_product(y, jl, jh)
-        cmag = np.maximum(np.abs(cl), np.abs(ch))
-        c_inf = np.max(_up(np.sum(cmag, axis=2) * (1.0 + 2.0 * 2.0**-52 * cmag.shape[2])),
-                       axis=1)
-        zmag = np.max(np.maximum(np.abs(zl), np.abs(zh)), axis=1)       # (nb, n)
-        r = _up(zmag / _dn(1.0 - c_inf)[:, None])
-        rl, rh = np.empty_like(zl), np.empty_like(zh)
-        for col in range(zl.shape[2]):
-            tl, th = _interval_matvec(cl, ch, -r[:, col][:, None].repeat(zl.shape[1], 1),
-                                      r[:, col][:, None].repeat(zl.shape[1], 1))
-            rl[:, :, col], rh[:, :, col] = _add(zl[:, :, col], zh[:, :, col], tl, th)
-    bad = ~(c_inf < 1.0) | ~np.isfinite(rl).all(axis=(1, 2)) | ~np.isfinite(rh).all(axis=(1, 2))
-    rl[bad] = np.nan
-    rh[bad] = np.nan
-    return rl, rh
-
-
-def inverse_norm_upper(psi: PsiEnclosure, encloser: PassiveEnclosure,
-                       cover: BranchCover) -> np.ndarray:
-    """Proven upper bounds of ``max ||psi_q'(sigma(q))^{-1}||_2`` over the branch points
-    of each cell of ``cover`` (q in X, p(q) in P ∩ box).
-
-    The smaller of two sound bounds (+inf where neither holds):
-
-    * :func:`robocert.certifier.interval.inv_norm2_upper` of the centred enclosure of
-      psi_q' on X x (P ∩ box);
-    * the mean-value form along the branch (over all of X, so with the uncut P):
-      A(q) = psi_q'(q, p(q)) is smooth on X with
-      ``dA/dq_l = dA/dq'_l + sum_j dA/dp_j (rho_p)_jl`` enclosed by T_l (enclosures of the
-      derivatives of psi_q' on X x P and of rho_p by :func:`_rho_enclosure`).  With c the
-      centre of X, p(c) enclosed by Krawczyk contraction on the point c, A_c the enclosure
-      of A(c) and M the float inverse of its midpoint,
-      ``E = I - M A(q)`` lies in ``(I - M A_c) - sum_l (M T_l) (q_l - c_l)`` (mean value
-      theorem per entry, products rounded outward).  For ||E|| < 1,
-      ``A^{-1} = (I - E)^{-1} M = M + (I - E)^{-1} E M`` gives
-      ``||A(q)^{-1}|| <= ||M|| + ||E M|| / (1 - ||E||)`` and ``<= ||M|| / (1 - ||E||)``.
-
-    Args:
-        psi, encloser: the interval functions of the robot.
-        cover: the cells.
-    """
-    if not len(cover):
-        return np.zeros(0)
-    x_lo, x_hi, p_lo, p_hi = cover.x_lower, cover.x_upper, cover.p_lower, cover.p_upper
-    n = x_lo.shape[1]
-    lo = np.hstack([x_lo, p_lo])
-    hi = np.hstack([x_hi, p_hi])
-    al, ah = psi.psi.enclose_dense(cover.lower, cover.upper, centered=True)
-    first = inv_norm2_upper(al, ah)
-    c = np.clip(0.5 * x_lo + 0.5 * x_hi, x_lo, x_hi)
-    pcl, pch, empty, _ = encloser.contract(c, c, p_lo, p_hi)
-    pcl[empty] = p_lo[empty]
-    pch[empty] = p_hi[empty]
-    acl, ach = psi.psi.enclose_dense(np.hstack([c, pcl]), np.hstack([c, pch]))
-    m = _inverse_or_nan(0.5 * acl + 0.5 * ach)
-    gl, gh = psi.derivative(lo, hi, centered=False)              # (nb, k, i, j)
-    rl, rh = _rho_enclosure(encloser, lo, hi)                    # (nb, m, n)
-    nb, nf = lo.shape
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        el, eh = _identity_minus_product(m, acl, ach)
-        for col in range(n):
-            tl, th = gl[:, col], gh[:, col]
-            for j in range(nf - n):
-                sl = np.broadcast_to(rl[:, j, col][:, None, None], tl.shape)
-                sh = np.broadcast_to(rh[:, j, col][:, None, None], th.shape)
-                ul, uh = _mul(gl[:, n + j], gh[:, n + j], sl, sh)
-                tl, th = _add(tl, th, ul, uh)
-            mtl, mth = _point_times_interval_matrix(m, tl, th)
-            dl = np.broadcast_to(_dn(x_lo[:, col] - c[:, col])[:, None, None], mtl.shape)
-            dh = np.broadcast_to(_up(x_hi[:, col] - c[:, col])[:, None, None], mtl.shape)
-            vl, vh = _mul(mtl, mth, dl, dh)
-            el, eh = _sub(el, eh, vl, vh)
-        r = norm2_upper(el, eh)
-        mt = np.swapaxes(m, -1, -2)
-        eml, emh = _point_times_interval_matrix(mt, np.swapaxes(el, -1, -2),
-                                                np.swapaxes(eh, -1, -2))
-        em = norm2_upper(eml, emh)
-        m_norm = norm2_upper(m, m)
-        den = _dn(1.0 - r)
-        second = np.fmin(_up(m_norm / den), _up(m_norm + _up(em / den)))
-    second = np.where((r < 1.0) & np.isfinite(second) & (second > 0) & ~empty, second, np.inf)
-    return np.fmin(first, second)
 
 
 # -------------------------------------------------------------------------------- cover
@@ -486,7 +347,8 @@ def refine(robot: Any, cover: BranchCover, rows: np.ndarray, encloser: PassiveEn
     scale = np.maximum(cover.x_upper - cover.x_lower, 1e-300).max(axis=0)
     xl, xh, parent = _split(cover.x_lower[rows], cover.x_upper[rows], scale)
     src = rows[parent]
-    pl, ph, empty, _ = encloser.contract(xl, xh, cover.p_lower[src], cover.p_upper[src])
+    pl, ph, empty, _ = encloser.contract(xl, xh, cover.p_lower[src], cover.p_upper[src],
+                                         max_iter=4)
     keep = ~empty
     half = BranchCover(xl[keep], xh[keep], pl[keep], ph[keep], cover.unique_lower[src[keep]],
                        cover.unique_upper[src[keep]], n_failed=cover.n_failed,
@@ -567,6 +429,7 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
         half, centres = refine(robot, group, np.arange(len(group)), encloser)
         processed += len(half)
         good = np.isfinite(centres).all(axis=1)
+        good[good] = _inside(centres[good, n:], passive_lower, passive_upper)
         if good.any():
             vals = inverse_norms(robot, centres[good])
             j = int(np.argmax(vals))

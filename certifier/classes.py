@@ -40,8 +40,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from robocert.dynamics.serial import SerialRobot
 
+from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
 __all__ = [

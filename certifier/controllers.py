@@ -44,6 +44,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.domain import certificate_proven, realtime_constants
 from robocert.certifier.gains import (
     PD_CONDITION,
@@ -52,7 +53,6 @@ from robocert.certifier.gains import (
     gain_matrix,
 )
 from robocert.dynamics.signals import Signals
-
 from robocert.errors import CertificateError, ControllerGainError, ModelError
 
 __all__ = [

@@ -89,6 +89,19 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from robocert.budget import (
+    DOMAIN_MAX_SOLVES,
+    budget_scale,
+    byte_text,
+    count_text,
+    number_text,
+)
+from robocert.certifier.actuated_domain import (
+    actuated_b_matrix,
+    actuated_c1,
+    branch_manifold_sample,
+)
 from robocert.certifier.domain_certificate import DomainBound, DomainCertificate
 from robocert.certifier.domain_spec import DOMAIN_KEYS, Box, DomainSpec, file_units
 from robocert.certifier.interval import norm2_upper_nonneg
@@ -109,14 +122,6 @@ from robocert.certifier.realtime_radii import (
     radii,
     realtime_constants,
     restart_radii,
-)
-
-from robocert.budget import (
-    DOMAIN_MAX_SOLVES,
-    budget_scale,
-    byte_text,
-    count_text,
-    number_text,
 )
 from robocert.errors import DomainRefusedError, TaskFileError
 
@@ -340,6 +345,21 @@ def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str) -> 
                        "||B|| of the b_ij reached by multi-start IPOPT; not proven")
 
 
+#: Why bounds from the cover of the actuated coordinates are not called proven.
+BRANCH_ONLY = ("upper bounds on the branch of sigma followed from the reference (Krawczyk: "
+               "a unique solution in each cell's box); not proven over D', because that "
+               "D' holds no other branch and that neighbouring cells continue one branch "
+               "are checked numerically only")
+
+
+def _on_the_branch(bound: DomainBound) -> DomainBound:
+    """c1 from the actuated cover: its upper bound kept as the value, ``proven`` False."""
+    value = bound.upper if bound.upper is not None else bound.value
+    return DomainBound(float(value), bound.attained, bound.witness, False, None,
+                       f"{bound.status}; {BRANCH_ONLY}", _rel_gap(float(value), bound.attained),
+                       bound.method)
+
+
 # ------------------------------------------------------------------------ certificate
 def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     """Certify the box ``spec.lower <= q' <= spec.upper`` (Theorems 5.1-5.2, section 5.5).
@@ -364,8 +384,12 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
         raise TaskFileError(spec.source, "DomainSpec", "lower",
                             f"expected {nf} entries (n' of {robot.name}), got {spec.lower.size}")
     box = spec.box
-    _check_covering(robot, spec)
-    sample = sample_manifold(robot, box.lower, box.upper, n_grid=spec.n_grid)
+    actuated = spec.cover == "actuated"
+    if actuated:   # cover of the actuated coordinates: no grid over all of q'
+        sample = branch_manifold_sample(robot, box.lower, box.upper, n_grid=spec.n_grid)
+    else:
+        _check_covering(robot, spec)
+        sample = sample_manifold(robot, box.lower, box.upper, n_grid=spec.n_grid)
     if not len(sample.points):
         q, res = closest_point(robot, box.lower, box.upper, seed=spec.seed)
         if res > FEASIBLE_TOL:
@@ -387,19 +411,36 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     timings["covering"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    c1 = _certify_c1(robot, spec, sample)
+    if actuated:
+        c1_bound, c1_res = actuated_c1(robot, box.lower, box.upper, spec.rel_gap,
+                                       prove=spec.prove)
+        c1 = _on_the_branch(c1_bound)
+    else:
+        c1 = _certify_c1(robot, spec, sample)
     timings["c1"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
     funcs = _entry_functions(robot)
-    b_dom, b_dom_att, dom_proven, dom_status = _b_matrix(robot, funcs, box, spec)
+    if actuated:
+        b_dom, b_dom_att, _, dom_status = actuated_b_matrix(
+            robot, c1_res, box.lower, box.upper, grow=0.0, rel_gap=max(spec.rel_gap, 0.01))
+        dom_proven = False   # see _on_the_branch
+    else:
+        b_dom, b_dom_att, dom_proven, dom_status = _b_matrix(robot, funcs, box, spec)
     c2_dom = _norm_bound(b_dom, b_dom_att, dom_proven, dom_status)
     # r'_0 >= the final r': c2 over the grown box is >= the attained c2 over D'. The box
     # is grown by r'_0 + e so that the balls of restarted initiations (centres up to e
     # off the manifold, restart_radii) fit as well.
     r0 = spec.zeta1 / (c1.value * c2_dom.attained) if c2_dom.attained > 0.0 else 0.0
     grown = box.grown(r0 + spec.e)
-    b_up, b_att, proven, status = _b_matrix(robot, funcs, grown, spec)
+    if actuated:
+        b_up, b_att, _, status = actuated_b_matrix(
+            robot, c1_res, box.lower, box.upper, grow=r0 + spec.e,
+            rel_gap=max(spec.rel_gap, 0.01))
+        proven = False
+        status += f"; {BRANCH_ONLY}"
+    else:
+        b_up, b_att, proven, status = _b_matrix(robot, funcs, grown, spec)
     b_up, b_att = np.maximum(b_up, b_dom), np.maximum(b_att, b_dom_att)
     c2 = _norm_bound(b_up, b_att, proven and dom_proven,
                      f"{status}; over D' grown by r'_0 + e = {r0 + spec.e:.4g} rad")

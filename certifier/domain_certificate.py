@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier.domain_spec import Box
 from robocert.certifier.speed_map_result import SpeedMap
-
 from robocert.errors import CertificateError
 from robocert.io import to_jsonable
 

@@ -19,6 +19,11 @@ Keys of ``[domain]`` (:data:`DOMAIN_KEYS`)::
     cells          a certified speed map over cells of D' (optional):
                    [n_1, ..., n_n] cells per actuated coordinate, or "adaptive"
                    (:mod:`robocert.certifier.speed_map`); absent: no map
+    cover          "full" (default: a grid over q', proofs over boxes of q') or
+                   "actuated" (a grid over the actuated coordinates with Krawczyk
+                   enclosures of the passive ones, for robots such as the Delta whose
+                   q' has too many coordinates for a grid; bounds on the followed
+                   branch, reported unproven)
 """
 
 from __future__ import annotations
@@ -29,16 +34,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier.manifold import revolute_mask
 from robocert.dynamics import load_robot
-
 from robocert.errors import InputError, TaskFileError
 
 __all__ = ["Box", "DomainSpec", "DOMAIN_KEYS", "file_units"]
 
 #: Keys of the [domain] section of a task file.
 DOMAIN_KEYS = ("lower", "upper", "zeta1", "e", "qdot_max", "Ti", "prove", "starts", "seed",
-               "grid", "gap", "cells")
+               "grid", "gap", "cells", "cover")
 #: Most cells of a speed map grid (each cell runs its own branch and bound).
 MAX_CELLS = 400
 
@@ -111,6 +116,12 @@ class DomainSpec:
         rel_gap: relative gap at which the branch and bound stops.
         cells: the speed map asked for: a tuple of cells per actuated coordinate, or
             ``"adaptive"``; None (default) for no map.
+        cover: ``"full"`` (default: the manifold covered by a grid over q', c1 and c2
+            proven by branch and bound over boxes of q') or ``"actuated"`` (covered by a
+            grid over the actuated coordinates only, with Krawczyk enclosures of the
+            passive ones: the high-dimensional case such as the Delta robot; its bounds
+            hold on the branch followed from the reference and are reported unproven,
+            :data:`robocert.certifier.domain.BRANCH_ONLY`).
         source: where the spec came from (messages).
 
     Raises:
@@ -130,6 +141,7 @@ class DomainSpec:
     rel_gap: float = 0.002
     source: str = "<DomainSpec>"
     cells: tuple[int, ...] | str | None = None
+    cover: str = "full"
 
     def __post_init__(self) -> None:
         lower = np.asarray(self.lower, dtype=float).ravel()
@@ -182,6 +194,7 @@ class DomainSpec:
                    seed=reader.integer("seed", 0, minimum=0),
                    n_grid=reader.integer("grid", 41, minimum=2),
                    rel_gap=_read_gap(reader), source=source,
+                   cover=reader.string("cover", "full", choices=("full", "actuated")),
                    cells=_read_cells(reader, robot.n))
 
     @classmethod

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import casadi
 import numpy as np
-from robocert.certifier.interval import IntervalFunction
 
+from robocert.certifier.interval import IntervalFunction
 from robocert.errors import IntervalError
 
 __all__ = ["GlobalMaxResult", "global_max", "global_min"]

@@ -42,6 +42,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.interval.rounding import _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul, _sub
@@ -93,11 +94,22 @@ class KrawczykResult:
 
 
 # --------------------------------------------------------------- interval linear algebra
+def _point_mul(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of ``y x`` for floats y and x in [lo, hi] (broadcast), rounded outward;
+    ``0 * inf`` is 0 (an interval end at infinity times an exact zero)."""
+    with np.errstate(invalid="ignore"):
+        a = y * lo
+        b = y * hi
+    zero = y == 0
+    a = np.where(zero, 0.0, a)
+    b = np.where(zero, 0.0, b)
+    return _dn(np.minimum(a, b)), _up(np.maximum(a, b))
+
+
 def _point_times_interval(y: np.ndarray, lo: np.ndarray, hi: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray]:
     """Enclosure of ``Y v`` for float Y (nb, m, k) and v in [lo, hi] (nb, k)."""
-    pl, ph = _mul(y, y, np.broadcast_to(lo[:, None, :], y.shape),
-                  np.broadcast_to(hi[:, None, :], y.shape))
+    pl, ph = _point_mul(y, lo[:, None, :], hi[:, None, :])
     sl, sh = pl[:, :, 0], ph[:, :, 0]
     for j in range(1, y.shape[-1]):
         sl, sh = _add(sl, sh, pl[:, :, j], ph[:, :, j])
@@ -118,13 +130,13 @@ def _interval_matvec(al: np.ndarray, ah: np.ndarray, vl: np.ndarray, vh: np.ndar
 def _point_times_interval_matrix(y: np.ndarray, jl: np.ndarray, jh: np.ndarray
                                  ) -> tuple[np.ndarray, np.ndarray]:
     """Enclosure of ``Y J`` for float Y (nb, m, k) and J in [jl, jh] (nb, k, c)."""
-    shape = y.shape[:2] + jl.shape[-1:] + y.shape[-1:]  # (nb, m, c, k): [b, i, j, l]
-    yy = np.broadcast_to(y[:, :, None, :], shape)
-    pl, ph = _mul(yy, yy, np.broadcast_to(np.swapaxes(jl, -1, -2)[:, None, :, :], shape),
-                  np.broadcast_to(np.swapaxes(jh, -1, -2)[:, None, :, :], shape))
-    sl, sh = pl[..., 0], ph[..., 0]
-    for k in range(1, shape[-1]):
-        sl, sh = _add(sl, sh, pl[..., k], ph[..., k])
+    sl = sh = None
+    for k in range(y.shape[-1]):
+        pl, ph = _point_mul(y[:, :, k, None], jl[:, None, k, :], jh[:, None, k, :])
+        if sl is None:
+            sl, sh = pl, ph
+        else:
+            sl, sh = _add(sl, sh, pl, ph)
     return sl, sh
 
 
@@ -137,8 +149,15 @@ def _identity_minus_product(y: np.ndarray, jl: np.ndarray, jh: np.ndarray
 
 
 def _inverse_or_nan(a: np.ndarray) -> np.ndarray:
+    """Float inverse per matrix (any real matrix serves as a preconditioner); NaN for a
+    singular or non-finite one."""
     out = np.full_like(a, np.nan)
     ok = np.isfinite(a).all(axis=(-2, -1))
+    try:
+        out[ok] = np.linalg.inv(a[ok])
+        return out
+    except np.linalg.LinAlgError:
+        pass
     for i in np.flatnonzero(ok):
         try:
             out[i] = np.linalg.inv(a[i])
@@ -191,8 +210,7 @@ class PassiveEnclosure:
         nb = x_lo.shape[0]
         pc = np.clip(0.5 * p_lo + 0.5 * p_hi, p_lo, p_hi)
         qc = np.clip(0.5 * x_lo + 0.5 * x_hi, x_lo, x_hi)
-        jl, jh = self.phi_p.enclose_dense(np.hstack([x_lo, p_lo]), np.hstack([x_hi, p_hi]),
-                                          centered=True)
+        jl, jh = self.phi_p.enclose_dense(np.hstack([x_lo, p_lo]), np.hstack([x_hi, p_hi]))
         y = _inverse_or_nan(0.5 * jl + 0.5 * jh)
         # Y phi(X, p_c) in the preconditioned centred form
         # Y phi(q_c, p_c) + (Y phi_q(X, p_c)) (X - q_c), intersected with Y phi(X, p_c)

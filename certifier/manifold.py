@@ -26,6 +26,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.multistart import MultiStartNLP
 from robocert.dynamics.sigma import newton_batch
 

@@ -34,7 +34,6 @@ from robocert.certifier.bounds import (
 from robocert.certifier.bounds.base import typed
 from robocert.certifier.classes import Classification, classify
 from robocert.dynamics.serial import SerialRobot
-
 from robocert.errors import CertificateError
 
 __all__ = ["SerialCertificate", "AbsentBound", "certify_serial", "control_summary",

@@ -135,6 +135,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.domain import B_REL_GAP, FEASIBLE_TOL, certify_domain
 from robocert.certifier.domain_certificate import DomainCertificate
 from robocert.certifier.domain_spec import Box, DomainSpec
@@ -142,7 +143,6 @@ from robocert.certifier.manifold import revolute_mask
 from robocert.certifier.proven import prove_b, prove_c1
 from robocert.certifier.realtime_radii import iterations, radii, restart_radii
 from robocert.certifier.speed_map_result import SpeedCell, SpeedMap
-
 from robocert.errors import TaskFileError
 
 __all__ = ["certify_speed_map", "certify_cell", "grid_cells", "entry_gradient_norms",

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from robocert.certifier.domain_spec import Box, file_units
 
+from robocert.certifier.domain_spec import Box, file_units
 from robocert.errors import CertificateError
 from robocert.io import to_jsonable
 

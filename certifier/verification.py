@@ -7,7 +7,8 @@ dict. It checks the controller's certified condition against the certificate
 with unproven bounds is reported as not certified), simulates the closed loop
 (:func:`robocert.dynamics.simulate.simulate`), measures the run
 (:func:`metrics`), checks eq. 5.23 again on the simulated speed for Theorem
-5.2 and judges the run against the stated specification. It returns a
+5.2 (against L(q) / T_i at the flown state when the certificate has a speed map,
+Theorem 5.2K) and judges the run against the stated specification. It returns a
 :class:`Verification` whose ``to_dict()`` is simulation.json.
 
 For a task file, :func:`setup_from_task` reads ``[simulate]`` and the
@@ -20,6 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier import controllers as ctl
 from robocert.certifier.verification_result import (
     POST_RUN_SPEED,
@@ -32,6 +34,7 @@ from robocert.certifier.verification_setup import (
     PLANNED_SPEED_SOURCE,
     REFERENCE_IN_DOMAIN,
     REFERENCE_SPEED,
+    SPEED_MAP_ITERATIONS,
     ConditionInputs,
     Setup,
     check_condition,
@@ -45,11 +48,10 @@ from robocert.dynamics.references import Reference, SampledReference
 from robocert.dynamics.sigma_schedule import DEFAULT_ITERATIONS, SigmaSchedule
 from robocert.dynamics.simulate import simulate
 from robocert.dynamics.simulation_result import SimulationResult
-
 from robocert.errors import SimulationError
 
 __all__ = ["SIMULATE_KEYS", "POST_RUN_SPEED", "PLANNED_SPEED_SOURCE", "REFERENCE_IN_DOMAIN",
-           "REFERENCE_SPEED", "recheck_domain_certificate", "Specification",
+           "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS", "recheck_domain_certificate", "Specification",
            "Check", "RunMetrics", "Verification", "Setup", "ConditionInputs",
            "setup_from_task", "sampled_beta", "condition_inputs", "check_condition",
            "metrics", "verify", "verify_setup"]
@@ -57,6 +59,11 @@ __all__ = ["SIMULATE_KEYS", "POST_RUN_SPEED", "PLANNED_SPEED_SOURCE", "REFERENCE
 _POST_RUN_CONDITION = ("max ||qdot|| of the simulated run over its recorded samples (every "
                        "record_dt) <= r* / T_i: a sampled check of eq. 5.23 on the actual "
                        "motion, which can refute the guarantee but not prove it")
+_POST_RUN_MAP_CONDITION = ("||qdot|| of the simulated run at its recorded samples (every "
+                           "record_dt) <= L(q) / T_i of the certificate's speed map at the "
+                           "flown state (Theorem 5.2K): a sampled check of eq. 5.23 on the "
+                           "actual motion, which can refute the guarantee but not prove it; "
+                           "value and limit at the sample of the largest ratio")
 
 
 def _nanmax(a: np.ndarray) -> float | None:
@@ -114,6 +121,29 @@ def metrics(res: SimulationResult, spec: Specification | None = None) -> RunMetr
     return out
 
 
+def _sigma_ti(setup: Setup) -> float | None:
+    """T_i of the setup's real-time sigma schedule (s), None without one."""
+    sigma = setup.sim_options.get("sigma")
+    return None if sigma is None else float(sigma.T_i)
+
+
+def _post_run_map(res: SimulationResult, setup: Setup) -> Check:
+    """eq. 5.23 after the run against a speed map: ||qdot|| <= L(q) / T_i at every
+    recorded sample, L at the flown state (Theorem 5.2K); value and limit at the sample
+    of the largest ratio."""
+    assert setup.speed_map is not None
+    ti = _sigma_ti(setup)
+    assert ti is not None
+    speeds = np.linalg.norm(res.dq, axis=1)
+    limits = setup.speed_map.local_bounds(res.q, setup.speed_map_restarts) / ti
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(speeds > 0.0, speeds / limits, 0.0)
+    k = int(np.argmax(ratio))
+    ok = bool(ratio[k] <= 1.0 + 1e-12)
+    return Check(float(speeds[k]), ok, limit=float(limits[k]), kind="guarantee",
+                 condition=_POST_RUN_MAP_CONDITION + f"; at t = {float(res.t[k]):.6g} s")
+
+
 def verify_setup(setup: Setup) -> Verification:
     """Simulate a :class:`Setup`, measure and judge it.
 
@@ -125,6 +155,7 @@ def verify_setup(setup: Setup) -> Verification:
     guarantee, not prove it) is added to the checks with ``kind = "guarantee"``: it does
     not change the verdict on the specification, but when it fails the run is outside
     the guarantee (``within_guarantee`` False), whatever the check before the run said.
+    With ``setup.speed_map`` the bound is L(q) / T_i at the flown state instead.
     """
     info = {"title": setup.title, "gains": setup.controller.gains(),
             "guarantee": setup.guarantee.to_dict(), "override": setup.override}
@@ -136,7 +167,12 @@ def verify_setup(setup: Setup) -> Verification:
         measured.checks[name] = check
         if not check.holds:
             holds = False
-    if setup.qdot_limit is not None:
+    if setup.qdot_limit is not None and setup.speed_map is not None and _sigma_ti(setup):
+        check = _post_run_map(res, setup)
+        measured.checks[POST_RUN_SPEED] = check
+        if not check.holds:
+            holds = False
+    elif setup.qdot_limit is not None:
         peak = float(np.max(np.linalg.norm(res.dq, axis=1)))
         ok = bool(peak <= setup.qdot_limit * (1 + 1e-12))
         measured.checks[POST_RUN_SPEED] = Check(peak, ok, limit=setup.qdot_limit,
@@ -211,9 +247,11 @@ def verify(robot: Any, controller: ctl.Controller, reference: Reference, *,
                               certificate_path=source or "certificate.json")
     guarantee = check_condition(controller, inputs, override)
     checks = {} if inputs.qdot_limit is None or sigma is None or f_s is None else \
-        reference_checks(robot, reference, float(t_end), f_s, certificate or {}, sigma.T_i)
+        reference_checks(robot, reference, float(t_end), f_s, certificate or {}, sigma.T_i,
+                         m=sigma.m)
     options = {"f_s": f_s, "sigma": sigma, "integrator": integrator, **sim_options}
     setup = Setup(robot, controller, reference, float(t_end), q0, dq0, options,
                   spec or Specification(), guarantee, override, title, seed_note,
-                  certificate=source, qdot_limit=inputs.qdot_limit, reference_checks=checks)
+                  certificate=source, qdot_limit=inputs.qdot_limit, reference_checks=checks,
+                  speed_map=inputs.speed_map, speed_map_restarts=inputs.speed_map_restarts)
     return verify_setup(setup)

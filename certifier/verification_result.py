@@ -18,9 +18,9 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier.controllers import Guarantee
 from robocert.dynamics.simulation_result import SimulationResult
-
 from robocert.errors import CertificateError
 from robocert.io import to_jsonable
 

@@ -13,7 +13,10 @@ recomputed: :func:`recheck_domain_certificate` recomputes r', r, m, Ti_max and t
 ``restart`` block of a domain certificate from c1, c2, zeta1 and e (eqs. 5.16, 5.19,
 5.23, 5.24, :mod:`robocert.certifier.realtime_radii`) and refuses a file stating other
 values; :func:`reference_checks` checks the reference a closed chain actually flies
-(in D', slow enough) against the certificate (Theorems 5.1-5.2).
+(in D', slow enough) against the certificate (Theorems 5.1-5.2). A certificate with a
+``speed_map`` block has every cell's radii recomputed from its c1(K), c2(K) as well, and
+the reference is checked against the local bound L(q) / T_i of Theorem 5.2K
+(:mod:`robocert.certifier.speed_map_checks`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier import controllers as ctl
 from robocert.certifier.domain import realtime_constants
 from robocert.certifier.gains import certified_value
@@ -35,27 +39,35 @@ from robocert.certifier.realtime_radii import (
     radii,
     restart_radii,
 )
+from robocert.certifier.speed_map_checks import (
+    RECHECK_RTOL,
+    REFERENCE_IN_DOMAIN,
+    REFERENCE_SPEED,
+    SPEED_MAP_ITERATIONS,
+    certificate_speed_map,
+    map_equivalent_peak,
+    map_reference_checks,
+    recheck_speed_map,
+)
+from robocert.certifier.speed_map_checks import same_number as _same
+from robocert.certifier.speed_map_result import SpeedMap
 from robocert.certifier.verification_result import Check, Specification
 from robocert.dynamics.references import Reference, SampledReference, SetPointSchedule
 from robocert.dynamics.sigma import newton
 from robocert.dynamics.sigma_schedule import SigmaSchedule
-
 from robocert.errors import CertificateError, StageFileError
 from robocert.io import to_jsonable
 from robocert.provenance import StageDoc
 
 __all__ = ["Setup", "ConditionInputs", "sampled_beta", "condition_inputs", "check_condition",
-           "recheck_domain_certificate", "reference_checks", "REFERENCE_IN_DOMAIN",
-           "REFERENCE_SPEED", "PLANNED_SPEED_SOURCE", "NO_CERTIFICATE"]
+           "recheck_domain_certificate", "reference_checks", "certificate_speed_map",
+           "REFERENCE_IN_DOMAIN", "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS",
+           "PLANNED_SPEED_SOURCE", "NO_CERTIFICATE"]
 
 #: how the planner's proven speed bound is named in the condition of eq. 5.23
 PLANNED_SPEED_SOURCE = "the planner's proven bound qdot_norm_max (plan.json)"
 #: the note of a bound when no certificate is given
 NO_CERTIFICATE = "no certificate given (run robocert certify)"
-#: name of the check that the flown reference's q' stays in D' (kind ``guarantee``)
-REFERENCE_IN_DOMAIN = "reference in D' (Theorem 5.1)"
-#: name of the check of eq. 5.23 on the flown reference's speed (kind ``guarantee``)
-REFERENCE_SPEED = "reference speed (eq. 5.23)"
 
 
 @dataclass
@@ -67,6 +79,9 @@ class Setup:
     ``reference_checks``: checks of the reference against the certificate made before
     the run (:func:`reference_checks`, kind ``guarantee``); one that fails puts the run
     outside the guarantee.
+    ``speed_map``: the certificate's speed map, when it has one; the simulated ||qdot|| is
+    then checked against L(q) / T_i at the flown state instead (``speed_map_restarts``:
+    with the radii of restarts from the previous iterate).
     """
 
     robot: Any
@@ -86,17 +101,23 @@ class Setup:
     qdot_limit: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     reference_checks: dict[str, Check] = field(default_factory=dict)
+    speed_map: SpeedMap | None = None
+    speed_map_restarts: bool = False
 
 
 @dataclass
 class ConditionInputs:
     """The numbers a controller's condition compares (keyword arguments of
     :meth:`robocert.certifier.controllers.Controller.guarantee`), a note on where they
-    come from, and r / T_i for the check after the run (None when not applicable)."""
+    come from, and r / T_i for the check after the run (None when not applicable); with
+    a speed map, the map and whether its restart radii apply (the check after the run
+    then uses L(q) / T_i)."""
 
     bounds: dict[str, Any]
     note: str = ""
     qdot_limit: float | None = None
+    speed_map: SpeedMap | None = None
+    speed_map_restarts: bool = False
 
 
 def _bound(cert: dict[str, Any] | None, name: str, missing: str = NO_CERTIFICATE,
@@ -169,7 +190,8 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
                      sigma: SigmaSchedule | None = None, *,
                      planned_qdot_peak: float | None = None,
                      certificate_path: str | Path = "certificate.json",
-                     no_certificate: str = NO_CERTIFICATE) -> ConditionInputs:
+                     no_certificate: str = NO_CERTIFICATE,
+                     planned_speed_map: dict[str, Any] | None = None) -> ConditionInputs:
     """The inputs of ``controller``'s certified condition for a run of ``reference``.
 
     * PD with gravity compensation, PD plus computed feedforward, Tomei: beta (and
@@ -179,11 +201,17 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
     * Inverse dynamics on a closed chain: T_i and m of ``sigma``, the domain certificate
       (``certificate`` when its ``kind`` is ``parallel``), the reference's peak speed
       (``planned_qdot_peak``, the planner's proven bound, when given; else the reference
-      sampled at 2001 instants), and r / T_i for the check after the run.
+      sampled at 2001 instants), and r / T_i for the check after the run. With a speed
+      map in the certificate, the speed compared is r max ||qdot_d|| / L(q_d)
+      (:func:`map_equivalent_peak`: within r / T_i exactly when ||qdot_d|| <= L(q_d) /
+      T_i, Theorem 5.2K), from the plan's per-stretch bounds (``planned_speed_map``)
+      or the sampled reference.
 
     Args:
         certificate_path: where ``certificate`` was read from (messages).
         no_certificate: the note of a bound when ``certificate`` is None.
+        planned_speed_map: the ``speed_map`` block of plan.json, when the reference is
+            the trajectory planned with the certificate's map.
 
     Raises:
         CertificateError: the domain certificate's r, m or Ti_max are unusable.
@@ -209,10 +237,17 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
             for b in ("sigma1", "sigma2", "gamma"):
                 bounds[b] = _bound(cert, b, no_certificate, certificate_path)[0]
     qdot_limit = None
+    smap, restarts = None, False
     if name == "inverse_dynamics" and closed:
         dom = cert if cert is not None and cert.get("kind") == "parallel" else None
+        smap = certificate_speed_map(dom, certificate_path)
         peak = planned_qdot_peak
-        if peak is not None:
+        if smap is not None:
+            _, _, r, restarts = realtime_constants(dom, certificate_path)
+            peak, source = map_equivalent_peak(
+                smap, restarts, r, reference, t_end,
+                planned_speed_map if planned_qdot_peak is not None else None)
+        elif peak is not None:
             source = PLANNED_SPEED_SOURCE
         else:
             dqd = reference.at(np.linspace(0.0, t_end, 2001))[1]
@@ -222,7 +257,7 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
                       domain=dom, qdot_peak=peak, qdot_source=source)
         if dom is not None and sigma is not None:
             qdot_limit = realtime_constants(dom, certificate_path)[2] / sigma.T_i
-    return ConditionInputs(bounds, note, qdot_limit)
+    return ConditionInputs(bounds, note, qdot_limit, smap, restarts)
 
 
 def check_condition(controller: ctl.Controller, inputs: ConditionInputs,
@@ -239,24 +274,6 @@ def check_condition(controller: ctl.Controller, inputs: ConditionInputs,
 
 
 # ------------------------------------------------------------ numbers read back from a file
-#: Relative tolerance of a stated number against its recomputation (JSON keeps floats
-#: exactly, so a certificate as written matches to the last bit).
-RECHECK_RTOL = 1e-9
-
-
-def _same(stated: Any, want: float | int | bool) -> bool:
-    """Whether a number read from JSON (None: inf) is the recomputed ``want``."""
-    if isinstance(want, bool) or isinstance(stated, bool):
-        return stated is want
-    if stated is None:
-        return isinstance(want, float) and math.isinf(want)
-    if not isinstance(stated, int | float) or isinstance(stated, bool):
-        return False
-    if isinstance(want, float) and not math.isfinite(want):
-        return False
-    return math.isclose(float(stated), float(want), rel_tol=RECHECK_RTOL, abs_tol=0.0)
-
-
 def _doc(cert: Mapping[str, Any], path: str | Path) -> StageDoc:
     return cert if isinstance(cert, StageDoc) else StageDoc(dict(cert), path)
 
@@ -289,7 +306,11 @@ def recheck_domain_certificate(cert: Mapping[str, Any], path: str | Path = "cert
     computed again; a file that states other values is refused. Also refused: c1 or c2
     below its attained value, a proven bound whose ``upper`` is not its value, a
     top-level ``proven`` that is not ``c1.proven and c2.proven``, and (with ``spec``, the
-    task's [domain] section) a box, zeta1, e, qdot_max or Ti other than the task's.
+    task's [domain] section) a box, zeta1, e, qdot_max or Ti other than the task's. A
+    ``speed_map`` block is rechecked cell by cell the same way
+    (:func:`~robocert.certifier.speed_map_checks.recheck_speed_map`: r'(K), r(K), m(K)
+    and the restart block from c1(K), c2(K); c1(K) capped by the global c1; the map's
+    copy of the global numbers equal to the certificate's).
 
     What cannot be recomputed without certifying again are c1 and c2 themselves (and
     their ``attained`` values and ``proven`` flags): the digest of the file guards them.
@@ -354,6 +375,12 @@ def recheck_domain_certificate(cert: Mapping[str, Any], path: str | Path = "cert
             raise stated.fail(key, f"states {got!r}, but restarts from the previous iterate "
                                    f"(c1, c2, zeta1, e) give {want!r}; the file was edited; "
                                    "certify again")
+    if doc.get("speed_map") is not None:
+        glob = {"r": r, "m": m, "restart": restart, "c1": c1, "c2": c2,
+                "proven": c1_proven and c2_proven, "Ti": ti_max}
+        recheck_speed_map(doc, glob, zeta1, e, lower, upper,
+                           doc.vector("c2.box.lower", lower.size),
+                           doc.vector("c2.box.upper", lower.size))
     out = dict(doc)
     out.update(to_jsonable({k: v for k, (v, _) in derived.items()}))
     out["Ti"] = out["Ti_max"]
@@ -379,7 +406,8 @@ def _match_spec(doc: StageDoc, spec: Any, lower: np.ndarray, upper: np.ndarray, 
 
 # ------------------------------------------------------------------ the reference flown
 def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
-                     cert: Mapping[str, Any], T_i: float) -> dict[str, Check]:
+                     cert: Mapping[str, Any], T_i: float,
+                     m: int | None = None) -> dict[str, Check]:
     """Theorem 5.1-5.2 on the reference a closed chain flies, at the simulator's samples.
 
     The simulator reads the reference at t_k = k / f_s (k < ceil(t_end f_s)), q'_d(t_k)
@@ -408,10 +436,20 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
       here: the balls of radius r'* around the iterates lie in the box of c2 (D' grown
       by r'_0 + e), which the certificate was computed over.
 
+    With a speed map in the certificate (Theorem 5.2K of
+    :mod:`robocert.certifier.speed_map`) the bound is local: ||qdot_d(t_k)|| <=
+    L(q'_d(t_k)) / T_i (:meth:`SpeedMap.local_bound`, the restart radii exactly when r*
+    would be used above; a chord against the smaller L of its two ends), each sample's
+    own d_k (the reference's largest move in the next period) is compared with
+    L(q'_d(t_k)) and its own margin c1 d_k / (1 - zeta1) + e with its distance to the
+    boundary (c1(K) <= c1 and R(K) >= d_k keep Lemma 5.1 valid), and with ``m`` given,
+    :data:`SPEED_MAP_ITERATIONS` checks m >= the map's m_max.
+
     Args:
         cert: the domain certificate (its numbers rechecked,
             :func:`recheck_domain_certificate`).
         T_i: the initiation period of the loop (s).
+        m: the loop's iterations per initiation (used with a speed map).
 
     Returns:
         The two checks by name, kind ``guarantee``; a failed one names its worst sample in
@@ -424,7 +462,11 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
     nsteps = max(1, int(math.ceil(t_end / ts - 1e-9)))
     tk = ts * np.arange(nsteps)
     qd, dqd, _ = reference.at(tk)
-    _, _, r, _ = realtime_constants(dict(cert), "certificate.json")
+    _, _, r, restarts = realtime_constants(dict(cert), "certificate.json")
+    smap = certificate_speed_map(cert)
+    if smap is not None:
+        return map_reference_checks(robot, reference, tk, ts, t_end, cert, smap, restarts,
+                                     float(T_i), m)
     limit = r / float(T_i)
     speeds = np.linalg.norm(dqd, axis=1)
     peak = float(np.max(speeds))
@@ -467,3 +509,4 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
     checks[REFERENCE_IN_DOMAIN] = Check(float(margin), ok_box, limit=float(worst[k]),
                                         kind="guarantee", condition=text)
     return checks
+

@@ -20,7 +20,10 @@ Whatever file the reference comes from, a closed chain's guarantee under
 Theorem 5.2 also needs the reference itself in D' and slow enough at the
 simulator's samples (:func:`~robocert.certifier.verification_setup.reference_checks`);
 a trajectory named by ``trajectory = "..."`` has no plan.json to vouch for it
-and rests on that check alone.
+and rests on that check alone. With a speed map in the certificate these checks
+use the local bound L(q) / T_i (Theorem 5.2K), the loop's m is checked against
+the map's m_max, and the condition reads the plan's per-stretch bounds
+(plan.json ``speed_map.pieces``).
 
 ``[simulate]`` keys (angles in ``angle_unit``, degrees by default; gains SI):
 
@@ -62,6 +65,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from robocert.budget import check_simulation
 from robocert.certifier import controllers as ctl
 from robocert.certifier.domain_spec import DomainSpec
 from robocert.certifier.verification_result import Specification
@@ -81,8 +86,6 @@ from robocert.dynamics.references import (
 )
 from robocert.dynamics.sigma_schedule import SigmaSchedule
 from robocert.dynamics.signals import Measurement
-
-from robocert.budget import check_simulation
 from robocert.errors import CertificateError, SimulationError, StageFileError
 from robocert.io import read_stage_json
 from robocert.provenance import StageDoc, check_source
@@ -284,6 +287,29 @@ def _plan_speed(plan: StageDoc | None, ref: Reference) -> float | None:
     return bound
 
 
+def _plan_speed_map(plan: StageDoc | None, planned: float | None) -> dict[str, Any] | None:
+    """What the condition reads of plan.json's ``speed_map`` block (f_i, speed_margin and
+    every piece's cell, v_bound and qdot_norm_max; types checked, fields named), when
+    the plan's proven bound is used (:func:`_plan_speed`) and it was planned with a map."""
+    if plan is None or planned is None or plan.get("speed_map") is None:
+        return None
+    block = plan.section("speed_map")
+    pieces = block.lookup("pieces")
+    if not isinstance(pieces, list) or not pieces:
+        raise block.fail("pieces", "expected a non-empty list; run robocert plan again")
+    out = []
+    for i, raw in enumerate(pieces):
+        if not isinstance(raw, dict):
+            raise block.fail(f"pieces[{i}]", "expected an object; run robocert plan again")
+        piece = StageDoc(raw, plan.path, f"speed_map.pieces[{i}]")
+        bound = piece.optional_number("v_bound", nonnegative=True)     # null: no bound
+        out.append({"cell": piece.integer("cell", minimum=-1),
+                    "v_bound": math.inf if bound is None else bound,
+                    "qdot_norm_max": piece.number("qdot_norm_max", nonnegative=True)})
+    return {"f_i": block.number("f_i", positive=True),
+            "speed_margin": block.number("speed_margin", nonnegative=True), "pieces": out}
+
+
 def _gain(r: Any, key: str, n: int, default: Any = None, *, pd: bool = False,
           law: str = "", positive: bool = False, nonnegative: bool = False) -> Any:
     """A gain of [simulate]: a number or a list of 1 or n numbers (diagonal), checked
@@ -413,11 +439,12 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     inputs = condition_inputs(robot, controller, ref, q0, t_end, cert, sigma,
                               planned_qdot_peak=planned,
                               certificate_path=dest / "certificate.json",
-                              no_certificate=NO_CERTIFICATE_IN_FOLDER)
+                              no_certificate=NO_CERTIFICATE_IN_FOLDER,
+                              planned_speed_map=_plan_speed_map(plan, planned))
     override = r.boolean("override", False)
     guarantee = check_condition(controller, inputs, override)
     checks = {} if inputs.qdot_limit is None or sigma is None or f_s is None else \
-        reference_checks(robot, ref, t_end, f_s, cert or {}, sigma.T_i)
+        reference_checks(robot, ref, t_end, f_s, cert or {}, sigma.T_i, m=sigma.m)
     meas = Measurement(r.integer("encoder_cpr", minimum=1) if r.has("encoder_cpr") else None,
                        r.string("velocity", "exact", choices=("exact", "filtered")),
                        r.number("cutoff", 200.0, positive=True))
@@ -449,7 +476,8 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     return Setup(robot, controller, ref, t_end, q0, dq0, opts, spec, guarantee, override,
                  r.string("title", task.name), r.string("seed_note", ""), unit == "deg",
                  None if cert is None else str(dest / "certificate.json"),
-                 qdot_limit=inputs.qdot_limit, reference_checks=checks)
+                 qdot_limit=inputs.qdot_limit, reference_checks=checks,
+                 speed_map=inputs.speed_map, speed_map_restarts=inputs.speed_map_restarts)
 
 
 def _scaled(r: Any, key: str, scale: float) -> float | None:

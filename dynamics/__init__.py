@@ -24,7 +24,6 @@ from robocert.dynamics.plants import DCMotor, parse_dc_motor
 from robocert.dynamics.serial import SerialRobot
 from robocert.dynamics.urdf import load_urdf
 from robocert.dynamics.urdf_overlay import parse_urdf_overlay
-
 from robocert.errors import RobotFileError
 from robocert.fields import is_urdf_overlay, load_toml, robot_files
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.plant_ode import (
     PlantModel,
     SolverMessages,
@@ -29,7 +30,6 @@ from robocert.dynamics.plant_ode import (
 from robocert.dynamics.references import Reference
 from robocert.dynamics.signals import ControlLaw, clip_input, controller_signals
 from robocert.dynamics.simulation_result import SimulationResult
-
 from robocert.errors import SimulationError
 
 __all__ = ["simulate_analog"]

@@ -37,6 +37,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.backend import FastEvaluators
 from robocert.dynamics.closed_description import (
     ClosedChainDescription,
@@ -49,7 +50,6 @@ from robocert.dynamics.rpdr import RPDRSigma
 from robocert.dynamics.serial import SerialRobot, chain_kinematics
 from robocert.dynamics.sigma import fixed_matrix_iteration, newton, newton_continuation
 from robocert.dynamics.sigma_result import SigmaResult
-
 from robocert.errors import RobotFileError, SigmaError
 
 __all__ = [

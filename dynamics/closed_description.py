@@ -59,6 +59,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.description import (
     MAX_LENGTH,
     SerialDescription,
@@ -67,7 +68,6 @@ from robocert.dynamics.description import (
     parse_serial,
 )
 from robocert.dynamics.serial import chain_kinematics
-
 from robocert.errors import RobotFileError
 from robocert.fields import FieldReader, range_text
 

@@ -46,9 +46,9 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+
 from robocert.dynamics.rpdr import ClosedChainModel
 from robocert.dynamics.sigma_result import SigmaResult
-
 from robocert.errors import SigmaError
 
 __all__ = [

@@ -103,8 +103,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from robocert.dynamics.joints import Body, Placement, lump_bodies, mdh_placement, rpy_matrix
 
+from robocert.dynamics.joints import Body, Placement, lump_bodies, mdh_placement, rpy_matrix
 from robocert.errors import RobotFileError
 from robocert.fields import FieldReader, load_toml
 

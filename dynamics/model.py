@@ -23,6 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.backend import FastFunction
 
 __all__ = ["ConstrainedSystem", "FunctionNamespace", "Robot"]

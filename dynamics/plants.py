@@ -27,9 +27,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.backend import FastEvaluators
 from robocert.dynamics.model import FunctionNamespace as _Namespace
-
 from robocert.fields import FieldReader, load_toml
 
 __all__ = ["DCMotor", "parse_dc_motor", "load_dc_motor"]

@@ -36,6 +36,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.backend import (
     ArtefactUnavailable,
     FastFunction,
@@ -45,7 +46,6 @@ from robocert.dynamics.backend import (
     warn_once,
 )
 from robocert.dynamics.closed import ClosedChainRobot
-
 from robocert.errors import ModelError
 
 __all__ = [

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+
 from robocert.dynamics.closed_description import ClosedChainDescription
 from robocert.dynamics.sigma_result import SigmaResult
-
 from robocert.errors import SigmaError
 
 __all__ = [

@@ -28,6 +28,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.plant_ode import (
     PlantModel,
     SolverMessages,

@@ -38,6 +38,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.dynamics.backend import FastEvaluators
 from robocert.dynamics.description import Link, SerialDescription
 from robocert.dynamics.joints import Placement, rot_x_snapped, rpy_from_matrix

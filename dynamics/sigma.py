@@ -22,9 +22,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from robocert.dynamics.model import ConstrainedSystem
 from robocert.dynamics.sigma_result import BatchSigmaResult, SigmaResult
-
 from robocert.errors import SigmaError
 
 __all__ = [

@@ -30,6 +30,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from robocert.budget import number_text, simulation_estimate, simulation_limit
 from robocert.dynamics.analog_loop import simulate_analog
 from robocert.dynamics.plant_ode import PlantModel, plant_model
 from robocert.dynamics.references import (
@@ -43,8 +45,6 @@ from robocert.dynamics.sampled_loop import simulate_sampled
 from robocert.dynamics.sigma_schedule import DEFAULT_ITERATIONS, SigmaSchedule, check_schedule
 from robocert.dynamics.signals import ControlLaw, Measurement, Signals
 from robocert.dynamics.simulation_result import SimulationResult
-
-from robocert.budget import number_text, simulation_estimate, simulation_limit
 from robocert.errors import SimulationError
 
 __all__ = [

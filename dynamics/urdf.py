@@ -65,6 +65,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from robocert.dynamics.description import (
     MAX_INERTIA,
     MAX_JOINT_ANGLE_DEG,
@@ -78,7 +79,6 @@ from robocert.dynamics.description import (
     unit_axis,
 )
 from robocert.dynamics.joints import Body, Placement, lump_bodies, rpy_matrix
-
 from robocert.errors import RobotFileError
 from robocert.fields import FieldReader
 

@@ -43,7 +43,6 @@ from robocert.dynamics.description import (
     parse_gravity,
 )
 from robocert.dynamics.urdf import chain_description, choose_tip, parse_urdf, read_urdf
-
 from robocert.errors import RobotFileError
 from robocert.fields import FieldReader, overlay_urdf_path
 

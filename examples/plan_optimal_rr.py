@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from robocert.dynamics import load_robot
 from robocert.planner.guarantee import plan_path
 from robocert.planner.optimal import optimal_trajectory

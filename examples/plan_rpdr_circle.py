@@ -19,14 +19,14 @@ import math
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.domain import DomainSpec, certify_domain
 from robocert.dynamics import load_robot
+from robocert.errors import PlanningError
 from robocert.planner.guarantee import ManifoldBounds, plan_path
 from robocert.planner.ik import ClosedChainIK
 from robocert.planner.paths import circle
 from robocert.planner.timing import limits_from_robot
-
-from robocert.errors import PlanningError
 from robocert.tasks import load_task
 
 

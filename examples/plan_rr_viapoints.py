@@ -17,7 +17,6 @@ from robocert.dynamics import load_robot
 from robocert.planner import plan
 from robocert.planner.paths import via_points
 from robocert.planner.timing import limits_from_robot
-
 from robocert.report.plan_figures import trajectory_figures
 
 

@@ -20,7 +20,6 @@ if __name__ == "__main__":  # run as a script: import the packages of the reposi
 
 from robocert.certifier.domain import DomainSpec, certify_domain  # noqa: E402
 from robocert.dynamics import load_robot  # noqa: E402
-
 from robocert.io import output_dir  # noqa: E402
 from robocert.pipeline.certify_domain import write_outputs  # noqa: E402
 from robocert.report.domain import report_section  # noqa: E402

@@ -25,7 +25,6 @@ if __package__ in (None, ""):
 
 from robocert.dynamics import ClosedChainRobot, load_robot  # noqa: E402
 from robocert.dynamics.rpdr import rpdr_params_from_robot  # noqa: E402
-
 from robocert.report.rpdr_figures import plot_singularity_map  # noqa: E402
 
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from robocert.certifier.serial_certificate import certify_serial
 from robocert.dynamics import load_robot
-
 from robocert.report.serial import seed_value
 
 ROBOTS = Path(__file__).resolve().parent / "robots"

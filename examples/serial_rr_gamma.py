@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from robocert.dynamics import load_robot
 
+from robocert.dynamics import load_robot
 from robocert.pipeline.certify_serial import certify
 from robocert.report.serial import seed_value
 from robocert.tasks import load_task

@@ -14,10 +14,10 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.controllers import PDAdaptiveFeedforward, enforce
 from robocert.dynamics.plants import load_dc_motor
 from robocert.dynamics.simulate import Sinusoid, simulate
-
 from robocert.report.simulation_figures import plot_figures
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,10 +15,10 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.controllers import ComputedFeedforward, PDComputedFeedforward
 from robocert.dynamics import load_robot
 from robocert.dynamics.simulate import SetPoint, Sinusoid, simulate
-
 from robocert.report.simulation_figures import plot_simulation
 
 ROOT = Path(__file__).resolve().parents[1]

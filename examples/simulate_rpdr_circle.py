@@ -21,12 +21,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from robocert.certifier.controllers import InverseDynamics
 from robocert.dynamics import load_robot
 from robocert.dynamics.simulate import SampledReference, SigmaSchedule, simulate
 from robocert.planner.paths import circle
 from robocert.planner.trajectory import timed_path
-
 from robocert.report.simulation_figures import plot_figures
 
 HERE = Path(__file__).resolve().parent

@@ -18,11 +18,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from robocert.dynamics.path import PathState, path_dynamics, path_state
+from robocert.errors import BranchSwitchError
 from robocert.planner.paths import JointPath
 from robocert.planner.timing import Timing
-
-from robocert.errors import BranchSwitchError
 
 __all__ = ["Dense", "sigma_along", "closed_chain_state", "dense_samples"]
 

@@ -43,9 +43,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from robocert.planner.dense import Dense
 
 from robocert.errors import DomainExitError
+from robocert.planner.dense import Dense
 
 __all__ = ["ManifoldBounds", "q_full_boxes", "passive_boxes", "domain_margin"]
 

@@ -52,6 +52,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from robocert.errors import BranchSwitchError, LimitViolationError, PlanningError
 from robocert.planner.dense import Dense, closed_chain_state, dense_samples, sigma_along
 from robocert.planner.domain_margin import ManifoldBounds, domain_margin
 from robocert.planner.paths import JointPath
@@ -70,8 +72,6 @@ from robocert.planner.torque_bound import (
     torque_upper_estimated,
     torque_upper_proven,
 )
-
-from robocert.errors import BranchSwitchError, LimitViolationError, PlanningError
 
 __all__ = ["Dense", "ManifoldBounds", "Verification", "Failure", "Plan", "sigma_along",
            "closed_chain_state", "dense_samples", "verify", "plan_path"]

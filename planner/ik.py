@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from robocert.dynamics.backend import FastFunction
-from robocert.planner.paths import CartesianPath, JointPath
 
+from robocert.dynamics.backend import FastFunction
 from robocert.errors import BranchSwitchError, ModelError, UnreachablePathError
+from robocert.planner.paths import CartesianPath, JointPath
 
 __all__ = ["ClosedChainIK", "IKSamples"]
 

@@ -55,6 +55,13 @@ alone would let a chord cut a corner), and what is left between the samples
 is the curve's deviation from its chords, which the verification measures. A
 model without a position Function gets a note and no keep-out constraint.
 
+A fixed path (``path``, a :class:`~robocert.planner.paths.JointPath` from start
+to goal) adds a path position s_k per knot with q_k = path(s_k) (a cubic B-spline
+through samples of the path, :func:`robocert.planner.optimal_result.path_function`)
+and s nondecreasing: only the timing is left free, as for toppra, and the cubic
+between knots leaves the path by O(h^4). (Imposed at the midpoints too, the
+constraints would leave an interval's cubic no freedom.)
+
 With ``verify=True`` the result is checked on dense samples and with the proven
 bounds of :func:`robocert.planner.guarantee.verify`
 (:func:`robocert.planner.optimal_verify.verify_optimal`); a violated limit is
@@ -73,6 +80,15 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from robocert.budget import (
+    Limit,
+    dense_bytes_per_sample,
+    number_text,
+    responsible_field,
+    trajectory_bytes_per_sample,
+)
+from robocert.errors import LimitViolationError, PlanningError
 from robocert.planner.domain_margin import ManifoldBounds
 from robocert.planner.optimal_result import (
     OptimalPlanResult,
@@ -80,6 +96,7 @@ from robocert.planner.optimal_result import (
     OptimalResult,
     knot_path,
     optimal_plan_result,
+    path_function,
     position_function,
     sample_knot_path,
 )
@@ -94,19 +111,11 @@ from robocert.planner.optimal_warm import (
     check_holding,
     initial_guess,
     interval_fractions,
+    path_warm_start,
     phase_intervals,
     segment_ends,
 )
 from robocert.planner.timing import Limits
-
-from robocert.budget import (
-    Limit,
-    dense_bytes_per_sample,
-    number_text,
-    responsible_field,
-    trajectory_bytes_per_sample,
-)
-from robocert.errors import LimitViolationError, PlanningError
 
 __all__ = ["optimal_trajectory", "plan_optimal", "OptimalRequest", "OptimalResult",
            "KeepOutBox", "verify_optimal", "OptimalVerification", "IPOPT_OPTIONS"]
@@ -154,7 +163,8 @@ class _Problem:
                  bounds: tuple[np.ndarray, np.ndarray],
                  domain: tuple[np.ndarray, np.ndarray] | None, boxes: list[KeepOutBox],
                  point: ca.Function | None, duration: float | None,
-                 options: dict[str, Any]) -> None:
+                 options: dict[str, Any],
+                 fixed: tuple[ca.Function, float, float] | None = None) -> None:
         self.robot = robot
         n = self.n = robot.n
         nf = self.nf = getattr(robot, "n_full", n)
@@ -239,6 +249,16 @@ class _Problem:
                                   *[pts[i, :] - box.upper[i] - infl[b] for i in range(d)])
                 opti.subject_to(ca.sum1(lam * dist[:, ends_a]) >= 0)
                 opti.subject_to(ca.sum1(lam * dist[:, ends_b]) >= 0)
+        # a fixed path: q = path(s) at the inner knots, s nondecreasing in t (at the
+        # midpoints too it would leave no freedom: a cubic per interval has no more)
+        if fixed is not None:
+            fun, s_lo, s_hi = fixed
+            S = opti.variable(1, N + 1)
+            self.vars["S"] = S
+            opti.subject_to(Q[:, 1:N] == fun.map(N - 1)(S[:, 1:N]))
+            opti.subject_to(S[:, 1:] >= S[:, :-1])
+            opti.subject_to(S[0] == s_lo)
+            opti.subject_to(S[N] == s_hi)
         # ends at rest, via points at the legs' joints, durations
         opti.subject_to(Q[:, 0] == start)
         opti.subject_to(Q[:, N] == goal)
@@ -332,7 +352,8 @@ def optimal_trajectory(robot: Any, start: Any, goal: Any, *, limits: Limits,
                        max_resolves: int = 3, joint_limits: tuple[Any, Any] | None = None,
                        domain: tuple[Any, Any] | None = None, domain_margin: float = 0.0,
                        tool: Any = None, samples_per_interval: int = 8, tol: float = 1e-6,
-                       proven: bool = True, manifold: Any = None) -> OptimalResult:
+                       proven: bool = True, manifold: Any = None,
+                       path: Any = None) -> OptimalResult:
     """A minimum-time (or, with ``duration``, minimum-effort) trajectory, rest to rest.
 
     Args:
@@ -360,6 +381,12 @@ def optimal_trajectory(robot: Any, start: Any, goal: Any, *, limits: Limits,
         domain_margin: distance kept from the faces of D' (rad / m).
         tool: for serial robots, the end-effector point in the last link frame (m).
         samples_per_interval, tol, proven, manifold: passed to :func:`verify_optimal`.
+        path: a fixed :class:`~robocert.planner.paths.JointPath` from ``start`` to
+            ``goal`` (no via points): q = path(s) at every knot with s nondecreasing
+            in t (between knots the cubic leaves the path by O(h^4)), so only the
+            timing is optimised; the guess follows it
+            (:func:`robocert.planner.optimal_warm.path_warm_start`, over the duration
+            of ``warm_start`` when given).
 
     Returns:
         The trajectory, the solver's report and (with ``verify``) its verification.
@@ -406,14 +433,29 @@ def optimal_trajectory(robot: Any, start: Any, goal: Any, *, limits: Limits,
                                  or np.isfinite(lim.torque).any()):
         raise PlanningError("no finite velocity, acceleration or torque limit: the minimum "
                             "time is zero", constraint="limits")
-    phase_w = [interval_fractions(m, clustering) for m in phase_intervals(points, n_intervals)]
+    fixed, s_of_t = None, None
+    if path is not None:
+        ends = path(path.path_interval)
+        if len(vias) or np.max(np.abs(ends - np.vstack([start, goal]))) > 1e-9:
+            raise PlanningError("a fixed path runs from start to goal, without via points",
+                                constraint="path")
+        fixed = (path_function(path), *(float(x) for x in path.path_interval))
+        warm_start, s_of_t = path_warm_start(robot, path, lim, None if warm_start is None
+                                             else warm_start.duration)
+        phase_w = [interval_fractions(max(4, n_intervals), clustering)]
+    else:
+        phase_w = [interval_fractions(m, clustering)
+                   for m in phase_intervals(points, n_intervals)]
     guess = initial_guess(robot, points, phase_w, lim, warm_start, boxes, point, dom, labels)
+    if s_of_t is not None:
+        kt = np.concatenate([[0.0], np.cumsum(guess["Tp"][0] * phase_w[0])])
+        guess["S"] = s_of_t(kt)[None, :]
     keep = 1.0 - _SOLVER_MARGIN
     targets = _Targets(vm * keep, lim.velocity * keep, lim.acceleration * keep,
                        lim.torque * keep, np.zeros(n), np.full(nf, float(domain_margin)),
                        np.zeros(len(boxes)))
     prob = _Problem(robot, start, goal, vias, phase_w, targets, bounds, dom, boxes, point,
-                    duration, dict(options or {}))
+                    duration, dict(options or {}), fixed)
     prob.set_guess(guess)
     iterations, wall, resolves = 0, 0.0, 0
     while True:

@@ -24,13 +24,13 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from scipy.interpolate import CubicSpline
+
+from robocert.errors import CertificateError
 from robocert.planner.dense import closed_chain_state
 from robocert.planner.paths import JointPath
 from robocert.planner.plan_result import PlanResult
 from robocert.planner.trajectory import Trajectory
-from scipy.interpolate import CubicSpline
-
-from robocert.errors import CertificateError
 
 __all__ = ["OptimalResult", "OptimalRequest", "OptimalPlanResult", "OPTIMAL_PLAN_KEYS",
            "optimal_plan_result", "knot_path", "sample_knot_path", "position_function",

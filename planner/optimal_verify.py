@@ -36,11 +36,11 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+
+from robocert.errors import DomainExitError, PlanningError
 from robocert.planner.guarantee import verify
 from robocert.planner.optimal_result import position_function, sample_knot_path
 from robocert.planner.timing import Limits, uniform_timing
-
-from robocert.errors import DomainExitError, PlanningError
 
 __all__ = ["KeepOutBox", "OptimalCheck", "OptimalVerification", "verify_optimal",
            "keep_out_boxes", "box_distance", "joint_bounds", "spline_range",

@@ -22,11 +22,11 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from robocert.errors import PlanningError, SigmaError
 from robocert.planner.optimal_verify import KeepOutBox, box_distance
 from robocert.planner.timing import Limits
 from robocert.planner.trajectory import Trajectory
-
-from robocert.errors import PlanningError, SigmaError
 
 __all__ = ["initial_guess", "leg_duration", "interval_fractions", "segment_ends",
            "phase_intervals", "check_holding", "path_warm_start"]

@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from robocert.errors import CertificateError
 from robocert.planner.guarantee import Plan
 from robocert.planner.speed_limit import SpeedLimit
 from robocert.planner.trajectory import Trajectory
-
-from robocert.errors import CertificateError
 
 __all__ = ["PlanResult", "PLAN_NOTES", "PLAN_UNITS", "SPEED_MAP_RULE", "speed_map_summary"]
 

@@ -65,9 +65,6 @@ import math
 from typing import Any
 
 import numpy as np
-from robocert.planner.optimal_result import OptimalRequest
-from robocert.planner.paths import JointPath, circle, segment, via_points
-from robocert.planner.timing import Limits, actuated_links, limits_from_robot
 
 from robocert.budget import (
     PLAN_MAX_DENSE_SAMPLES,
@@ -77,6 +74,9 @@ from robocert.budget import (
     responsible_field,
 )
 from robocert.errors import BranchSwitchError
+from robocert.planner.optimal_result import OptimalRequest
+from robocert.planner.paths import JointPath, circle, segment, via_points
+from robocert.planner.timing import Limits, actuated_links, limits_from_robot
 
 __all__ = ["PLAN_KEYS", "OPTIMAL_KEYS", "PLAN_SECTIONS", "build_paths", "optimal_request",
            "read_limits", "plan_options", "ik_sample_count"]

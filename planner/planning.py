@@ -41,14 +41,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from robocert.certifier.domain import certificate_proven, certified_rate
-from robocert.planner.guarantee import ManifoldBounds, Plan, plan_path
-from robocert.planner.optimal import OptimalRequest, plan_optimal
-from robocert.planner.paths import JointPath
-from robocert.planner.plan_result import PlanResult, speed_map_summary
-from robocert.planner.speed_limit import V_MAX_FROM_SPEED_MAP, SpeedLimit
-from robocert.planner.timing import Limits, limits_from_robot
-from robocert.planner.trajectory import concatenate, sample_plan
 
 from robocert.budget import (
     PLAN_MAX_DENSE_SAMPLES,
@@ -60,7 +52,15 @@ from robocert.budget import (
     responsible_field,
     trajectory_bytes_per_sample,
 )
+from robocert.certifier.domain import certificate_proven, certified_rate
 from robocert.errors import CertificateError, InputError, PlanningError
+from robocert.planner.guarantee import ManifoldBounds, Plan, plan_path
+from robocert.planner.optimal import OptimalRequest, plan_optimal
+from robocert.planner.paths import JointPath
+from robocert.planner.plan_result import PlanResult, speed_map_summary
+from robocert.planner.speed_limit import V_MAX_FROM_SPEED_MAP, SpeedLimit
+from robocert.planner.timing import Limits, limits_from_robot
+from robocert.planner.trajectory import concatenate, sample_plan
 from robocert.progress import Progress
 
 __all__ = ["plan", "SpeedBound", "speed_bound", "joint_limit_box", "certificate_dict",

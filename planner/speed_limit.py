@@ -46,8 +46,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from robocert.certifier.speed_map_result import TOUCH_RTOL, SpeedMap
 
+from robocert.certifier.speed_map_result import TOUCH_RTOL, SpeedMap
 from robocert.errors import CertificateError
 
 __all__ = ["SpeedLimit", "interval_boxes", "V_MAX_FROM_SPEED_MAP", "TOUCH_ATOL"]

@@ -44,13 +44,13 @@ from typing import Any
 
 import numpy as np
 import toppra.algorithm as ta
-from robocert.dynamics.path import path_dynamics
-from robocert.planner.paths import JointPath
-from robocert.planner.speed_limit import SpeedLimit, interval_boxes
 from toppra.constraint import DiscretizationType, LinearConstraint
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
+from robocert.dynamics.path import path_dynamics
 from robocert.errors import InfeasibleDurationError, PlanningError
+from robocert.planner.paths import JointPath
+from robocert.planner.speed_limit import SpeedLimit, interval_boxes
 
 __all__ = ["Limits", "PathData", "Timing", "limits_from_robot", "path_grid", "path_data",
            "parameterize", "actuated_links", "check_duration", "uniform_timing",

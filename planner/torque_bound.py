@@ -21,6 +21,7 @@ import weakref
 from typing import Any
 
 import numpy as np
+
 from robocert.planner.dense import Dense
 
 __all__ = ["end_torques", "torque_upper_proven", "torque_upper_estimated"]

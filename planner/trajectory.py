@@ -15,12 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from robocert.errors import InputError
 from robocert.planner.dense import closed_chain_state
 from robocert.planner.guarantee import Plan, plan_path
 from robocert.planner.ik import ClosedChainIK
 from robocert.planner.timing import Limits, limits_from_robot
-
-from robocert.errors import InputError
 
 __all__ = ["Trajectory", "concatenate", "sample_plan", "timed_path"]
 
@@ -168,7 +168,8 @@ class Trajectory:
 
 
 def concatenate(parts: list[Trajectory]) -> Trajectory:
-    """Legs one after the other in time (each starts where the previous one stops)."""
+    """Legs one after the other in time (each starts where the previous one stops); v_max
+    is the smallest of the legs' (they share it unless planned with a speed map)."""
     if len(parts) == 1:
         return parts[0]
     offset, chunks = 0.0, []
@@ -183,7 +184,7 @@ def concatenate(parts: list[Trajectory]) -> Trajectory:
 
     return Trajectory(np.concatenate([c[0] for c in chunks]), cat("q"), cat("dq"), cat("ddq"),
                       cat("q_full"), cat("dq_full"), cat("ee") if first.ee.size else first.ee,
-                      first.v_max, first.lower, first.upper, first.names)
+                      min(tr.v_max for tr in parts), first.lower, first.upper, first.names)
 
 
 def sample_plan(robot: Any, plan: Plan, dt: float = 1e-3,
@@ -192,7 +193,9 @@ def sample_plan(robot: Any, plan: Plan, dt: float = 1e-3,
 
     q' is solved by Newton from the plan's q' spline (same branch) and qdot' = rho qdot
     (:func:`robocert.planner.dense.closed_chain_state`). ``domain`` is D' (lower, upper)
-    to record with the samples.
+    to record with the samples. The trajectory's v_max is the plan's bound on ||qdot||;
+    for a plan made with a certified speed map (a path-dependent bound), the smallest of
+    the bounds its pieces were checked against.
     """
     timing, path = plan.timing, plan.path
     t = np.arange(0.0, timing.duration, dt)
@@ -212,8 +215,12 @@ def sample_plan(robot: Any, plan: Plan, dt: float = 1e-3,
         ee = np.asarray(robot.fast("end_effector").batch(qf)).reshape(len(t), -1)
         names = tuple(robot.full_names)
     lower, upper = (np.zeros(0), np.zeros(0)) if domain is None else domain
+    v_max = plan.limits.v_norm
+    bounds = plan.verification.speed_bound
+    if plan.limits.speed_limit is not None and bounds is not None and bounds.size:
+        v_max = float(np.min(bounds))       # a speed map: the smallest bound checked
     return Trajectory(t, q, dq, ddq, qf, dqf, ee,
-                      plan.limits.v_norm, np.asarray(lower), np.asarray(upper), names)
+                      v_max, np.asarray(lower), np.asarray(upper), names)
 
 
 def timed_path(robot: Any, cartesian: Any, duration: float, dt: float = 1e-3,

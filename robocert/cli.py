@@ -7,6 +7,8 @@
     robocert certify FILE --out DIR [--set k=v]     certificate.json + report.md
     robocert plan TASK --out DIR [--set k=v]        trajectory.npz/.csv + plan.json
     robocert simulate TASK --out DIR [--set k=v]    simulation.npz/.json + plots
+    robocert sweep TASK --vary KEY=SPEC ... --out DIR   variants on Dask: sweep.parquet
+                                                    + sweep.html
 
 FILE is a robot file or a task file. Any :class:`robocert.errors.RobocertError`
 is printed as one line on stderr and exits with code 2, without a traceback.
@@ -62,6 +64,30 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument("--out", required=True, help="output folder")
         cmd.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="SECTION.KEY=VALUE", help="override a task setting")
+    sweep = sub.add_parser("sweep", help="many variants of a task on a Dask cluster: "
+                                         "sweep.parquet and sweep.html")
+    sweep.add_argument("file", type=Path, help="task file (TOML)")
+    sweep.add_argument("--vary", action="append", required=True, metavar="KEY=SPEC",
+                       help="a task field (domain.zeta1) or robot-file field "
+                            "(robot.link.2.mass, robot.chain.left.link.link3.a) and its "
+                            "values: 0.3,0.5,0.7 | START:STOP:N | uniform(LOW,HIGH)*N; "
+                            "several make a grid")
+    sweep.add_argument("--zip", action="store_true",
+                       help="zip the --vary items (same length) instead of a grid")
+    sweep.add_argument("--seed", type=int, default=0,
+                       help="seed of the random samples (default 0)")
+    sweep.add_argument("--out", required=True, help="output folder")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="SECTION.KEY=VALUE", help="override a task setting of "
+                                                         "every variant")
+    sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="an existing Dask scheduler (default: a local cluster)")
+    sweep.add_argument("--workers", type=int, default=None,
+                       help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--retries", type=int, default=1,
+                       help="resubmissions of a variant whose worker died (default 1)")
+    sweep.add_argument("--best", default=None, metavar="min:COLUMN|max:COLUMN",
+                       help="what the best variant is (default: by the task's stages)")
     return parser
 
 
@@ -107,6 +133,18 @@ def _run(args: argparse.Namespace) -> None:
         from robocert.pipeline.run import write_report
 
         print(f"report: {write_report(args.dir)}")
+        return
+    if args.command == "sweep":
+        from robocert.pipeline.sweep import run_sweep
+
+        check_output_dir(args.out)
+        result = run_sweep(args.file, args.vary, Path(args.out), zip_=args.zip,
+                           scheduler=args.scheduler, n_workers=args.workers,
+                           retries=args.retries, seed=args.seed, overrides=args.overrides,
+                           objective=args.best,
+                           on_result=lambda row: print(f"{row['id']}: {row['status']}",
+                                                       file=sys.stderr, flush=True))
+        print("\n".join(result.summary))
         return
     from robocert.tasks import load_task
 

@@ -10,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from robocert.certifier.controllers import InverseDynamics
-from robocert.certifier.realtime_radii import radii
-from robocert.dynamics.sigma_schedule import SigmaSchedule
-from robocert.planner.ik import ClosedChainIK
-from robocert.planner.paths import circle
 
 import robocert
 from robocert import stages
+from robocert.certifier.controllers import InverseDynamics
+from robocert.certifier.realtime_radii import radii
+from robocert.dynamics.sigma_schedule import SigmaSchedule
 from robocert.errors import CertificateError
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.paths import circle
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]

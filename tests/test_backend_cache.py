@@ -22,6 +22,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import pytest
+
 from robocert.dynamics import realtime
 from robocert.dynamics.backend import (
     ArtefactUnavailable,

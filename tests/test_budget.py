@@ -8,14 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from robocert.certifier.controllers import PDComputedFeedforward
-from robocert.dynamics import load_robot
-from robocert.dynamics.simulate import SetPoint, simulate
-from robocert.planner import plan
-from robocert.planner.paths import via_points
-from robocert.planner.plan_section import build_paths, plan_options, read_limits
-from robocert.planner.planning import dense_sample_count, trajectory_sample_count
-from robocert.planner.timing import limits_from_robot
 
 from robocert.budget import (
     ENV_SCALE,
@@ -32,8 +24,16 @@ from robocert.budget import (
     simulation_steps,
     trajectory_bytes_per_sample,
 )
+from robocert.certifier.controllers import PDComputedFeedforward
+from robocert.dynamics import load_robot
+from robocert.dynamics.simulate import SetPoint, simulate
 from robocert.errors import InputError, RobotFileError, SimulationError, TaskFileError
 from robocert.fields import FieldReader
+from robocert.planner import plan
+from robocert.planner.paths import via_points
+from robocert.planner.plan_section import build_paths, plan_options, read_limits
+from robocert.planner.planning import dense_sample_count, trajectory_sample_count
+from robocert.planner.timing import limits_from_robot
 from robocert.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,11 +5,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+
 from robocert.certifier.classes import Classification, classify, decide_zero_vector
 from robocert.dynamics import load_robot
 from robocert.dynamics.description import Link, SerialDescription
 from robocert.dynamics.serial import SerialRobot
-
 from robocert.errors import CertificateError
 
 # (file, BD, BGJ): Fig. 1.2 / 3.2 break both, Fig. 2.2 / 3.3 have parallel axes (3.2a),

@@ -8,6 +8,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
 from robocert.dynamics import load_robot
 from robocert.dynamics.closed import ClosedChainRobot, parse_closed_chain
 from robocert.dynamics.rpdr import (
@@ -16,8 +18,6 @@ from robocert.dynamics.rpdr import (
     rpdr_psi_jac,
     rpdr_sigma_analytic,
 )
-from scipy.integrate import solve_ivp
-
 from robocert.errors import RobotFileError, SigmaError
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"

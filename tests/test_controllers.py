@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
 from robocert.certifier.controllers import (
     CONTROLLERS,
     InverseDynamics,
@@ -21,8 +23,6 @@ from robocert.certifier.domain import DomainSpec, certify_domain
 from robocert.dynamics import load_robot
 from robocert.dynamics.plants import DCMotor, load_dc_motor
 from robocert.dynamics.simulate import SetPoint, Sinusoid, simulate
-from scipy.integrate import solve_ivp
-
 from robocert.errors import ControllerGainError, ModelError, RobotFileError
 from robocert.tasks import load_task
 

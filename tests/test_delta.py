@@ -15,6 +15,8 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
 from robocert.dynamics import load_robot, realtime
 from robocert.dynamics.closed import ClosedChainRobot
 from robocert.dynamics.delta import (
@@ -25,8 +27,6 @@ from robocert.dynamics.delta import (
 )
 from robocert.dynamics.description import parse_serial
 from robocert.dynamics.serial import chain_kinematics
-from scipy.integrate import solve_ivp
-
 from robocert.errors import RobotFileError, SigmaError
 
 DELTA = Path(__file__).resolve().parents[1] / "examples" / "robots" / "delta.toml"

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from robocert.certifier.domain import (
     DomainBound,
     DomainCertificate,
@@ -26,6 +27,7 @@ from robocert.certifier.domain import (
     radii,
     restart_radii,
 )
+from robocert.cli import main
 from robocert.dynamics import load_robot
 from robocert.dynamics.rpdr import (
     TABLE_4_1,
@@ -35,8 +37,6 @@ from robocert.dynamics.rpdr import (
     rpdr_type2_points,
 )
 from robocert.dynamics.sigma import fixed_matrix_iteration, psi_jac_inverse, psibar
-
-from robocert.cli import main
 from robocert.errors import CertificateError, DomainRefusedError, TaskFileError
 from robocert.io import output_dir
 from robocert.pipeline.certify_domain import run as certify_run

@@ -11,11 +11,11 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from robocert.dynamics import load_robot
 from robocert.dynamics.description import Link, SerialDescription
 from robocert.dynamics.model import FunctionNamespace, Robot
 from robocert.dynamics.serial import SerialRobot
-
 from tests.pinocchio_ref import pinocchio_model
 
 RNG = np.random.default_rng(20261213)

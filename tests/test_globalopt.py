@@ -5,10 +5,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from robocert.certifier.globalopt import global_max, global_min
-from robocert.certifier.interval import IntervalFunction, inv_norm2_upper
 from scipy.optimize import minimize
 
+from robocert.certifier.globalopt import global_max, global_min
+from robocert.certifier.interval import IntervalFunction, inv_norm2_upper
 from robocert.errors import IntervalError
 
 x2 = ca.SX.sym("x", 2)

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from robocert.certifier import verification
 from robocert.certifier.realtime_radii import radii, restart_radii
 from robocert.certifier.verification_setup import (
@@ -31,10 +32,9 @@ from robocert.certifier.verification_setup import (
     recheck_domain_certificate,
     reference_checks,
 )
+from robocert.cli import main
 from robocert.dynamics import load_robot
 from robocert.dynamics.references import SampledReference
-
-from robocert.cli import main
 from robocert.errors import StageFileError
 from robocert.io import MANIFEST, read_stage_json, write_stage_json
 from robocert.provenance import file_sha256

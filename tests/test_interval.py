@@ -16,11 +16,12 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 import robocert.certifier.interval.matrix as itv_matrix
 import robocert.certifier.interval.opcodes as itv_opcodes
 import robocert.certifier.interval.scalar as itv_scalar
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from robocert.certifier.interval import (
     IntervalFunction,
     enclose_matrix,
@@ -28,7 +29,6 @@ from robocert.certifier.interval import (
     norm2_upper,
     sym_eig_bounds,
 )
-
 from robocert.errors import IntervalError, UnsupportedOperationError
 
 OPS = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}

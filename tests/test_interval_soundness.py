@@ -35,12 +35,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import pytest
+from flint import arb, ctx
+
 import robocert.certifier.interval.environment as env
 import robocert.certifier.interval.logic as itv_logic
 import robocert.certifier.interval.opcodes as itv_opcodes
 import robocert.certifier.interval.rounding as itv_rounding
 import robocert.certifier.interval.scalar as itv_scalar
-from flint import arb, ctx
 from robocert.certifier.interval import IntervalFunction
 
 PREC = 200

@@ -8,14 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from robocert.budget import DOMAIN_MAX_SOLVES, ENV_SCALE
 from robocert.certifier.controllers import PDComputedFeedforward
 from robocert.certifier.domain import box_fields, certify_domain, covering_solves
 from robocert.certifier.domain_spec import DomainSpec
 from robocert.dynamics import load_robot
 from robocert.dynamics.plant_ode import SolverMessages
 from robocert.dynamics.simulate import SetPoint, simulate
-
-from robocert.budget import DOMAIN_MAX_SOLVES, ENV_SCALE
 from robocert.errors import DomainRefusedError, TaskFileError
 from robocert.tasks import STAGE_READS, load_task
 

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from robocert.dynamics import load_robot
+from robocert.errors import LimitViolationError, PlanningError
 from robocert.planner.guarantee import plan_path
 from robocert.planner.ik import attach_full
 from robocert.planner.optimal import optimal_trajectory, verify_optimal
@@ -15,8 +17,6 @@ from robocert.planner.optimal_result import OptimalResult
 from robocert.planner.paths import via_points
 from robocert.planner.timing import limits_from_robot, parameterize, path_data, path_grid
 from robocert.planner.trajectory import sample_plan
-
-from robocert.errors import LimitViolationError, PlanningError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
 START, GOAL = np.array([0.0, 0.0]), np.array([1.2, -0.5])    # rad

@@ -8,17 +8,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import robocert
+from robocert.cli import main
 from robocert.dynamics import load_robot
+from robocert.errors import PlanningError
 from robocert.planner.guarantee import plan_path
 from robocert.planner.ik import attach_full
 from robocert.planner.optimal_result import OptimalPlanResult
 from robocert.planner.paths import via_points
 from robocert.planner.plan_result import PlanResult
 from robocert.planner.timing import limits_from_robot
-
-import robocert
-from robocert.cli import main
-from robocert.errors import PlanningError
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ROOT / "examples" / "tasks"
@@ -120,6 +120,31 @@ def test_cli_rpdr_pick_and_place_optimal_beside_the_joint_line(tmp_path, capsys)
     assert json.loads((tmp_path / "plan.json").read_text()) == summary     # left as it was
 
 
+def test_circle_with_the_path_fixed_matches_toppra():
+    """The RPDR circle of section 5.7 as a fixed path (q = path(s) at every knot): the
+    collocation then only times it, and its minimum time is toppra's within 1 %."""
+    import math
+
+    from robocert.planner.ik import ClosedChainIK
+    from robocert.planner.optimal import optimal_trajectory
+    from robocert.planner.paths import circle
+
+    robot = load_robot(ROBOTS / "rpdr.toml")
+    domain = (np.radians([-30.0, 150.0, 95.0, -151.0]), np.radians([30.0, 210.0, 151.0, -95.0]))
+    center, radius = np.array([0.1524, 0.254]), 0.0762                  # m
+    path, _ = ClosedChainIK(robot).joint_path(circle(center, radius, start_angle=-math.pi / 2))
+    lim = limits_from_robot(robot, v_norm=3.0741)         # rad/s, and the motors' torques
+    toppra = plan_path(robot, path, lim, domain=domain)
+    ends = path(path.path_interval)
+    res = optimal_trajectory(robot, ends[0], ends[1], limits=lim, domain=domain, path=path,
+                             n_intervals=60)
+    assert res.verification["ok"]
+    assert res.T == pytest.approx(toppra.duration, rel=0.01)
+    # the end effector stays on the circle (between the knots within 0.1 mm)
+    ee = np.asarray(robot.fast("end_effector").batch(res.q_full)).reshape(len(res.t), 2)
+    assert np.abs(np.linalg.norm(ee - center, axis=1) - radius).max() < 1e-4
+
+
 def _task(tmp_path: Path, plan: str, robot: str = "rr.toml") -> Path:
     path = tmp_path / "task.toml"
     path.write_text(f'robot = "{(ROBOTS / robot).as_posix()}"\n\n[plan]\npath = "optimal"\n'
@@ -192,3 +217,13 @@ def test_optimal_keys_need_path_optimal(tmp_path, capsys):
     task.write_text(task.read_text().replace('path = "optimal"', 'path = "joint"'))
     err = _refused(tmp_path, capsys, task)
     assert re.search(r"start.*only for path = \"optimal\"", err)
+
+
+def test_check_failing_after_the_re_solves_exits_2(tmp_path, capsys):
+    """Without re-solves the first solution's proven torque bound between the knots
+    exceeds the limit: the plan is refused naming that check."""
+    code = main(["plan", str(TASKS / "rr_optimal.toml"), "--out", str(tmp_path),
+                 "--set", "plan.replans=0"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert re.search(r"torque\[\d\] exceeds its limit 1?\d\.?\d* by .* after 0 re-solves", err), err

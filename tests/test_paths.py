@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from robocert.dynamics import load_robot
+from robocert.errors import BranchSwitchError, PlanningError, UnreachablePathError
 from robocert.planner.ik import ClosedChainIK
 from robocert.planner.paths import circle, segment, via_points
-
-from robocert.errors import BranchSwitchError, PlanningError, UnreachablePathError
 
 CENTRE = (0.1524, 0.254)   # m, see examples/tasks/rpdr_circle.toml
 RADIUS = 0.0762            # m, 3 in

@@ -9,12 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from robocert.dynamics import load_robot
-from robocert.planner.guarantee import ManifoldBounds, plan_path
-from robocert.planner.ik import ClosedChainIK
-from robocert.planner.paths import circle, via_points
-from robocert.planner.timing import limits_from_robot
 
+from robocert.dynamics import load_robot
 from robocert.errors import (
     BranchSwitchError,
     CertificateError,
@@ -23,6 +19,10 @@ from robocert.errors import (
     LimitViolationError,
     PlanningError,
 )
+from robocert.planner.guarantee import ManifoldBounds, plan_path
+from robocert.planner.ik import ClosedChainIK
+from robocert.planner.paths import circle, via_points
+from robocert.planner.timing import limits_from_robot
 
 # the seed's D' of section 5.7 (deg) and the certificate's r at f_i = 1 kHz (rad/s, exact
 # starts; any speed limit would do for these tests)
@@ -556,7 +556,6 @@ def test_plan_takes_a_certificate_object(rpdr):
     from robocert.certifier.domain import DomainSpec, certify_domain
     from robocert.planner import plan
     from robocert.planner.ik import attach_full
-
     from robocert.tasks import load_task
 
     task = load_task("examples/tasks/rpdr_pick_place.toml")

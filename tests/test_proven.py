@@ -15,6 +15,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.optimize import minimize
+
 from robocert.certifier.proven import (
     prove_b,
     prove_c1,
@@ -28,8 +30,6 @@ from robocert.certifier.proven import (
 )
 from robocert.dynamics import load_robot
 from robocert.dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
-from scipy.optimize import minimize
-
 from robocert.errors import CertificateError, IntervalError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-from robocert.certifier.gains import certified_value, check_bound_consistent
 
+from robocert.certifier.gains import certified_value, check_bound_consistent
 from robocert.cli import main
 from robocert.errors import CertificateError, StageFileError
 from robocert.tasks import load_task

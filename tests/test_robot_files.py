@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from robocert.dynamics import ROBOT_KINDS, ClosedChainRobot, DCMotor, Robot, SerialRobot, load_robot
 
 from robocert.cli import main
+from robocert.dynamics import ROBOT_KINDS, ClosedChainRobot, DCMotor, Robot, SerialRobot, load_robot
 from robocert.errors import RobotFileError, TaskFileError
 from robocert.fields import MAX_TOML_BYTES, FieldReader, load_toml
 from robocert.tasks import load_task

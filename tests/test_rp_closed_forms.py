@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from robocert.dynamics import load_robot
 
+from robocert.dynamics import load_robot
 from tests.conftest import ROBOTS
 
 M1, M2, LC1, LC2, A1, G = 5.0, 4.0, 0.25, 0.2, 0.5, 9.81

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from robocert.dynamics import load_robot
 from robocert.dynamics.closed import ClosedChainRobot
 from robocert.dynamics.rpdr import (
@@ -37,7 +38,6 @@ from robocert.dynamics.rpdr import (
     rpdr_singularity_type,
     rpdr_type2_points,
 )
-
 from robocert.report.rpdr_figures import plot_singularity_map
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from robocert.certifier.bounds import (
     BetaBound,
     BoundContext,
@@ -29,7 +30,6 @@ from robocert.certifier.gains import (
     tomei_delta_min,
 )
 from robocert.dynamics import load_robot
-
 from robocert.errors import CertificateError, ControllerGainError, ModelError
 from tests.conftest import ROBOTS
 

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
+
 from robocert.certifier.bounds import BoundOptions
 from robocert.certifier.serial_certificate import SerialCertificate, certify_serial
-from robocert.dynamics import load_robot
-
 from robocert.cli import main
+from robocert.dynamics import load_robot
 from robocert.errors import CertificateError, TaskFileError
 from robocert.pipeline.certify_serial import run
 from robocert.tasks import load_task
@@ -221,7 +221,9 @@ def test_rr_stage_matches_reference(tmp_path):
     run(load_robot(task.robot_path), task, tmp_path)
     cert = json.loads((tmp_path / "certificate.json").read_text())
     assert list(cert) == ["robot", "robot_file", "kind", "n", "joint_types", "classes",
-                          "bounds", "workspace", "control", "settings", "plots", "source"]
+                          "bounds", "workspace", "control", "settings", "plots", "source",
+                          "digest"]
+    assert set(cert["digest"]) == {"algorithm", "value", "files"}
     assert list(cert["bounds"]) == ["sigma1", "sigma2", "gamma", "beta"]
     for name, want in RR_REFERENCE.items():
         b = cert["bounds"][name]

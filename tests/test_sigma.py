@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from robocert.dynamics import load_robot, realtime
 from robocert.dynamics.backend import compiler_available
 from robocert.dynamics.closed import ClosedChainRobot
@@ -22,7 +23,6 @@ from robocert.dynamics.sigma import (
     psi_jac_inverse,
     psibar,
 )
-
 from robocert.errors import ModelError, SigmaError
 
 RPDR = Path(__file__).resolve().parents[1] / "examples" / "robots" / "rpdr.toml"

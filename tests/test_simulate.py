@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
 from robocert.certifier.controllers import ComputedFeedforward, PDComputedFeedforward, PDGravity
 from robocert.dynamics import load_robot
 from robocert.dynamics.simulate import (
@@ -21,8 +23,6 @@ from robocert.dynamics.simulate import (
     simulate,
 )
 from robocert.dynamics.simulation_result import ARRAY_FIELDS
-from scipy.integrate import solve_ivp
-
 from robocert.errors import CertificateError, SimulationError
 from robocert.report.simulation_figures import plot_simulation
 

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from robocert.certifier import speed_map as sm_mod
 from robocert.certifier.domain import DomainCertificate, DomainSpec, certify_domain
 from robocert.certifier.speed_map import SpeedCell, SpeedMap, certify_speed_map, grid_cells
 from robocert.certifier.speed_map_result import box_distance
 from robocert.dynamics import load_robot
 from robocert.dynamics.rpdr import TABLE_4_1, rpdr_psi_jac, rpdr_sigma_analytic
-
 from robocert.errors import CertificateError, TaskFileError
 from robocert.fields import FieldReader
 from robocert.pipeline import certify_domain as stage

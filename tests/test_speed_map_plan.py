@@ -16,9 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from robocert.certifier.domain import DomainSpec, certify_domain
 from robocert.certifier.speed_map import certify_speed_map
 from robocert.dynamics import load_robot
+from robocert.errors import CertificateError
+from robocert.io import to_jsonable
 from robocert.planner import plan
 from robocert.planner.guarantee import ManifoldBounds, verify
 from robocert.planner.ik import ClosedChainIK
@@ -26,9 +29,6 @@ from robocert.planner.paths import circle
 from robocert.planner.plan_result import PlanResult
 from robocert.planner.speed_limit import SpeedLimit, interval_boxes
 from robocert.planner.timing import limits_from_robot, parameterize, path_data, path_grid
-
-from robocert.errors import CertificateError
-from robocert.io import to_jsonable
 from robocert.report.plan import plan_section
 from robocert.tasks import load_task
 

@@ -197,6 +197,7 @@ def test_sweep_on_a_local_cluster(tmp_path: Path, client: Any) -> None:
     row = table[(table["simulate.Kp"] == 10.0) & (table["robot.link.1.mass"] == 2.0)].iloc[0]
     assert row["verdict"] == direct["verdict"]
     assert row["tracking_error_max"] == pytest.approx(direct["max_tracking_error"], rel=1e-9)
+    assert row["tracking_error_rms"] == pytest.approx(direct["rms_tracking_error"], rel=1e-9)
     assert row["steady_state_error"] == pytest.approx(direct["steady_state_error"], abs=1e-9)
     for vid, digest in zip(table["id"], table["digest"], strict=True):
         vdir = out / VARIANTS / vid
@@ -205,7 +206,8 @@ def test_sweep_on_a_local_cluster(tmp_path: Path, client: Any) -> None:
                            + robot).hexdigest()
         assert digest == h and vid == h[:16]
         assert (vdir / "out" / "report.md").is_file()
-    best = table.loc[table["tracking_error_max"].idxmin()]
+    best = table.loc[table["tracking_error_rms"].idxmin()]
+    assert best["simulate.Kp"] == 10.0 and best["verdict"] == "pass"
     assert result.best is not None and result.best["id"] == best["id"]
     page = (out / "sweep.html").read_text()
     assert f'href="variants/{best["id"]}/out/report.md"' in page

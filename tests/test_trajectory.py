@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from robocert.dynamics import load_robot
+from robocert.errors import InputError
 from robocert.planner.guarantee import plan_path
 from robocert.planner.ik import attach_full
 from robocert.planner.paths import via_points
 from robocert.planner.timing import limits_from_robot
 from robocert.planner.trajectory import Trajectory, concatenate, sample_plan
-
-from robocert.errors import InputError
 
 
 @pytest.fixture(scope="module")

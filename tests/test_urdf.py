@@ -10,11 +10,11 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from robocert.dynamics import load_robot, robot_files
 from robocert.dynamics.description import Link, SerialDescription, parse_serial
 from robocert.dynamics.joints import rpy_from_matrix, rpy_matrix
 from robocert.dynamics.serial import SerialRobot
-
 from robocert.errors import RobotFileError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"

@@ -10,18 +10,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+
 from robocert.certifier import verification
 from robocert.certifier.controllers import InverseDynamics
 from robocert.certifier.verification import Verification
+from robocert.cli import main
 from robocert.dynamics import load_robot
 from robocert.dynamics.plants import DCMotor
 from robocert.dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
-from robocert.planner.plan_section import PLAN_SECTIONS
-
-from robocert.cli import main
 from robocert.errors import CertificateError, ControllerGainError, TaskFileError
 from robocert.io import output_dir, read_stage_json, write_stage_json
 from robocert.pipeline import simulate as simulate_stage
+from robocert.planner.plan_section import PLAN_SECTIONS
 from robocert.provenance import source_block
 from robocert.report.simulation import simulation_section
 from robocert.tasks import load_task

@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier.bounds.expansion import TrigExpansion, expand
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.classes import Classification
 from robocert.dynamics.serial import SerialRobot
-
 from robocert.errors import CertificateError, ModelError
 
 __all__ = [
@@ -259,6 +259,9 @@ CANDIDATE_METHODS = {
     "expansion_christoffel": "Theorem 2.1 (eq. 2.26-2.28) with c_bar the sum of the absolute "
                              "expansion coefficients of each Christoffel symbol",
     "branch_and_bound": "interval branch and bound (robocert.certifier.proven)",
+    "frobenius_expansion": "||C||_2 <= ||C||_F <= sqrt(||G_bar||) ||qdot||, G = M^T M with "
+                           "C = M qdot, G_bar the sums of the absolute coefficients of the "
+                           "exact expansion of G (Lemma 2.4)",
 }
 
 

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.multistart import sample_box
 from robocert.dynamics.serial import SerialRobot
-
 from robocert.errors import ModelError
 
 __all__ = ["TrigExpansion", "expand"]

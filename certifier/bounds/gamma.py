@@ -1,4 +1,5 @@
-"""gamma of eq. 1.3 by Theorem 2.1 (eq. 2.25-2.28), with the Christoffel bounds c_bar.
+"""gamma of eq. 1.3 by Theorem 2.1 (eq. 2.25-2.28), with the Christoffel bounds c_bar, and
+by the Frobenius bound of :func:`frobenius_gamma`.
 
 Outside class BD the same computation gives the local c3 of eq. 1.4.
 """
@@ -6,10 +7,12 @@ Outside class BD the same computation gives the local c3 of eq. 1.4.
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.bounds.base import (
     CANDIDATE_METHODS,
     Bound,
@@ -23,11 +26,14 @@ from robocert.certifier.bounds.base import (
 )
 from robocert.certifier.bounds.expansion import TrigExpansion
 from robocert.certifier.bounds.rounding import REL
+from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
-from robocert.certifier.proven import prove_gamma
+from robocert.certifier.proven import prove_gamma, reduced_christoffel
 from robocert.dynamics.serial import SerialRobot
+from robocert.errors import ModelError
 
-__all__ = ["GammaBound", "christoffel_sound_bounds", "p_bar", "c_matrix_norm"]
+__all__ = ["GammaBound", "christoffel_sound_bounds", "p_bar", "c_matrix_norm",
+           "frobenius_gamma"]
 
 
 def christoffel_sound_bounds(exp: TrigExpansion, n: int) -> np.ndarray:
@@ -43,6 +49,82 @@ def p_bar(cbar: np.ndarray) -> np.ndarray:
 def c_matrix_norm(robot: SerialRobot, q: np.ndarray, qdot: np.ndarray) -> float:
     """||C(q, qdot)||_2 / ||qdot|| (the left side of eq. 1.3 divided by ||qdot||)."""
     return float(np.linalg.norm(robot.C(q, qdot), 2) / np.linalg.norm(qdot))
+
+
+def _coriolis_gram(robot: SerialRobot) -> tuple[ca.SX, list[int]]:
+    """G(q) = M(q)^T M(q) with M[(a, b), i] = c_{iba}(q) (so C(q, qdot) = M(q) qdot
+    reshaped, eq. 2.2), from :func:`reduced_christoffel`; its upper triangle as a column
+    and the joints it depends on."""
+    n = robot.n
+    chris, q = reduced_christoffel(robot)
+    m = ca.SX.zeros(n * n, n)
+    for a in range(n):
+        for b in range(n):
+            for i in range(n):
+                m[a * n + b, i] = chris[i + n * b + n * n * a]
+    g = ca.mtimes(m.T, m)
+    upper = ca.vertcat(*[g[i, j] for i in range(n) for j in range(i, n)])
+    return upper, [k for k in range(n) if ca.depends_on(upper, q[k])]
+
+
+def frobenius_gamma(robot: SerialRobot, checks: int = 8, seed: int = 0,
+                    max_values: int = 20_000_000) -> tuple[float | None, dict[str, Any]]:
+    """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over all q, from the Frobenius norm.
+
+    ``||C||_2 <= ||C||_F = ||M(q) qdot|| <= sqrt(||G(q)||_2) ||qdot||`` with G of
+    :func:`_coriolis_gram`, and ``||G(q)||_2 <= ||G_bar||_2`` when ``|G_ij(q)| <= G_bar_ij``
+    (Lemma 2.4 of the Gunawardana thesis).  The Christoffel symbols have degree <= 2 in
+    every revolute variable, so G has degree <= 4 and is recovered exactly from a tensor
+    grid of 9 angles per joint it depends on (checked at ``checks`` random points); the sum
+    of its absolute Fourier coefficients bounds |G_ij| (section 2.4).  Unlike Theorem 2.1,
+    the maximum over q is taken after the symbols are combined.
+
+    Returns:
+        (gamma or None, details): None when G depends on a prismatic joint or the grid
+        would exceed ``max_values`` values (the bound is then not computed).
+    """
+    n = robot.n
+    upper, dep = _coriolis_gram(robot)
+    links = robot.desc.links
+    n_grid = 9 ** len(dep)
+    if any(not links[k].revolute for k in dep) or n_grid * upper.numel() > max_values:
+        return None, {"frobenius_skipped": "prismatic joint or grid too large"}
+    q = robot.symbols.q
+    x = ca.vertcat(*[q[k] for k in dep]) if dep else ca.SX.sym("unused", 1)
+    f = ca.Function("coriolis_gram", [x], [upper], {"cse": True})
+    nodes = 2 * np.pi * np.arange(9) / 9
+    grid = np.array(list(itertools.product(*[nodes] * len(dep)))) if dep else np.zeros((1, 1))
+    vals = np.asarray(f.map(grid.shape[0])(grid.T), dtype=float).T
+    coeffs = vals.reshape(*([9] * len(dep)), vals.shape[1]).astype(complex)
+    for axis in range(len(dep)):
+        coeffs = np.fft.fft(coeffs, axis=axis) / 9
+    flat = coeffs.reshape(-1, vals.shape[1])
+    modes = np.rint(np.fft.fftfreq(9) * 9)
+    rng = np.random.default_rng(seed)
+    err = 0.0
+    for _ in range(checks):
+        pt = rng.uniform(-np.pi, np.pi, max(len(dep), 1))
+        c = coeffs
+        for axis in range(len(dep)):
+            c = np.tensordot(np.exp(1j * modes * pt[axis]), c, axes=([0], [0]))
+        exact = np.asarray(f(pt), dtype=float).ravel()
+        err = max(err, float(np.abs(np.real(c) - exact).max(initial=0.0)))
+    scale = max(1.0, float(np.abs(vals).max(initial=0.0)))
+    if err > 1e-7 * scale:
+        raise ModelError(f"expansion of the Coriolis Gram matrix does not reproduce the model "
+                         f"(error {err:.3g}): a Christoffel symbol has degree > 2")
+    sums = np.abs(flat).sum(axis=0)
+    sums = sums * (1 + REL) + REL * float(sums.max(initial=0.0)) + err
+    gbar = np.zeros((n, n))
+    r = 0
+    for i in range(n):
+        for j in range(i, n):
+            gbar[i, j] = gbar[j, i] = sums[r]
+            r += 1
+    norm = float(norm2_upper_nonneg(gbar[None])[0])
+    value = math.sqrt(norm) * (1 + REL)
+    return value, {"frobenius_grid_points": int(grid.shape[0]),
+                   "frobenius_check_error": err}
 
 
 class GammaBound(Bound):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from robocert.certifier.classes import axes_parallel, axis_fixed, up_vector
 from robocert.dynamics.serial import SerialRobot
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.bounds.base import BoundContext, bnb_details, merge_attained
 from robocert.certifier.bounds.lipschitz import batched_eigvalsh, lipschitz_grid, matrix_lipschitz
 from robocert.certifier.bounds.rounding import REL

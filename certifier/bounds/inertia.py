@@ -12,9 +12,11 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.bounds.base import (
     BoundContext,
     bnb_details,
+    bnb_processes,
     candidate_details,
     merge_attained,
     pick_tightest,
@@ -98,7 +100,7 @@ def _inertia_bnb(ctx: BoundContext) -> Any:
         ws = ctx.ws_bd
         ctx.cache["inertia_bnb"] = prove_inertia_eigs(
             ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-            max_boxes=opt.bnb_max_boxes, seed=opt.seed)
+            max_boxes=opt.bnb_max_boxes, seed=opt.seed, processes=bnb_processes(opt))
         ctx.progress("sigma branch and bound")
     return ctx.cache["inertia_bnb"]
 

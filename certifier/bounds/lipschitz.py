@@ -12,6 +12,7 @@ import itertools
 from typing import Any
 
 import numpy as np
+
 from robocert.certifier.bounds.expansion import TrigExpansion
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.bounds.workspace import Workspace

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from robocert.dynamics.serial import SerialRobot
 
+from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
 __all__ = ["Workspace"]

@@ -25,11 +25,11 @@ from collections.abc import Callable
 
 import casadi
 import numpy as np
+
 from robocert.certifier.interval.environment import ensure_environment
 from robocert.certifier.interval.opcodes import _BINARY, _DISCONTINUOUS, _OP_NAMES, _UNARY
 from robocert.certifier.interval.rounding import _dn, _up
 from robocert.certifier.interval.scalar import _add, _atan2_cut, _constpow, _mul, _pow
-
 from robocert.errors import IntervalError, UnsupportedOperationError
 
 __all__ = ["IntervalFunction", "enclose_matrix"]

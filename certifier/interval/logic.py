@@ -11,6 +11,7 @@ them is enclosed by the natural form only
 from __future__ import annotations
 
 import numpy as np
+
 from robocert.certifier.interval.scalar import _mig_mag
 
 

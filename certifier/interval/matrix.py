@@ -10,6 +10,7 @@ for sums and dot products (:func:`_gamma`), so the results are proven bounds.
 from __future__ import annotations
 
 import numpy as np
+
 from robocert.certifier.interval.environment import ensure_environment
 from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import casadi
 import numpy as np
+
 from robocert.certifier.interval.logic import (
     _and,
     _ceil,

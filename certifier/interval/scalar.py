@@ -33,6 +33,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+
 from robocert.certifier.interval.rounding import _INF, _dn, _lib_dn, _lib_up, _up
 
 _PI_UP = float(np.nextafter(np.pi, np.inf))

@@ -14,7 +14,8 @@ Quantities, all over a box of joint coordinates (rad for revolute joints, m for 
   2.28) from them (:mod:`~robocert.certifier.proven.christoffel`);
 * :func:`prove_hessian_norm`: beta >= max ||dg/dq(q)||_2 (eq. 1.2 and 3.9);
 * :func:`prove_inertia_eigs`: sigma1 <= min lambda_min(D(q)) (a :class:`ProvenMin`, field
-  ``lower``), sigma2 >= max lambda_max(D(q)) (eq. 1.2)
+  ``lower``; never below :func:`rotor_floor`, the smallest rotor inertia when every link's
+  spatial inertia is positive semidefinite), sigma2 >= max lambda_max(D(q)) (eq. 1.2)
   (:mod:`~robocert.certifier.proven.inertia_gravity`);
 * :func:`prove_c1`: c1 >= max ||psi_q'(q')^{-1}||_2 over the part of a box D' where
   phi(q') = 0 (Definition 5.1), and :func:`prove_b`: b_ij >= max ||d[psi_q']_ij / dq'|| and
@@ -29,7 +30,11 @@ from __future__ import annotations
 
 from robocert.certifier.proven.christoffel import prove_christoffel_maxima, prove_gamma
 from robocert.certifier.proven.closed_chain import prove_b, prove_c1
-from robocert.certifier.proven.inertia_gravity import prove_hessian_norm, prove_inertia_eigs
+from robocert.certifier.proven.inertia_gravity import (
+    prove_hessian_norm,
+    prove_inertia_eigs,
+    rotor_floor,
+)
 from robocert.certifier.proven.reduction import (
     reduced_christoffel,
     reduced_inertia,
@@ -58,6 +63,7 @@ __all__ = [
     "prove_gamma",
     "prove_hessian_norm",
     "prove_inertia_eigs",
+    "rotor_floor",
     "prove_c1",
     "prove_b",
 ]

@@ -21,6 +21,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.globalopt import GlobalMaxResult, global_max
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.proven.reduction import (

@@ -10,11 +10,11 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
 from robocert.certifier.globalopt import global_max
 from robocert.certifier.interval import IntervalFunction, inv_norm2_upper, norm2_upper_nonneg
 from robocert.certifier.proven.reduction import _embed, _fill_point, _variables
 from robocert.certifier.proven.results import _TINY, BMatrix, ProvenResult, _rebrand
-
 from robocert.errors import IntervalError
 
 __all__ = ["prove_c1", "prove_b"]

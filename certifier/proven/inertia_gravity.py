@@ -5,15 +5,22 @@ thesis.
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+from fractions import Fraction
+from itertools import combinations
+from multiprocessing import get_context
 from typing import Any
 
+import casadi as ca
 import numpy as np
-from robocert.certifier.globalopt import global_max, global_min
+
+from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
 from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
+from robocert.dynamics.serial import PARAMS_PER_LINK
 
-__all__ = ["prove_hessian_norm", "prove_inertia_eigs"]
+__all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor"]
 
 
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
@@ -62,52 +69,140 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
 
 
 # ------------------------------------------------------------------------- inertia eigs
+def _psd_exact(m: list[list[Fraction]]) -> bool:
+    """Whether a symmetric matrix of exact rationals is positive semidefinite (every
+    principal minor non-negative)."""
+    k = len(m)
+    for size in range(1, k + 1):
+        for rows in combinations(range(k), size):
+            sub = [[m[i][j] for j in rows] for i in rows]
+            if _det(sub) < 0:
+                return False
+    return True
+
+
+def _det(m: list[list[Fraction]]) -> Fraction:
+    """Exact determinant (Gaussian elimination over the rationals)."""
+    a = [row[:] for row in m]
+    k, det = len(a), Fraction(1)
+    for c in range(k):
+        piv = next((r for r in range(c, k) if a[r][c] != 0), None)
+        if piv is None:
+            return Fraction(0)
+        if piv != c:
+            a[c], a[piv] = a[piv], a[c]
+            det = -det
+        det *= a[c][c]
+        for r in range(c + 1, k):
+            f = a[r][c] / a[c][c]
+            for j in range(c, k):
+                a[r][j] -= f * a[c][j]
+    return det
+
+
+def rotor_floor(robot: Any) -> float | None:
+    """A lower bound of lambda_min(D(q)) valid for every q: the smallest rotor inertia.
+
+    D(q) = sum_l J_l(q)^T S_l J_l(q) + diag(rotor inertias) (eq. 2.3 with the rotors on the
+    diagonal), S_l the 6 x 6 spatial inertia of link l about its frame origin, built from
+    the model's parameters (m, m c, I_O).  When every S_l is positive semidefinite
+    (checked exactly in rational arithmetic: m = 0 with m c = 0 and I_O >= 0, or m > 0 and
+    I_O - (|m c|^2 1 - (m c)(m c)^T) / m >= 0), the sum is positive semidefinite and
+    Weyl's inequality gives lambda_min(D(q)) >= min_l rotor_l.  None when a link fails the
+    check or the smallest rotor inertia is not positive.
+    """
+    params = np.asarray(robot.parameters, dtype=float).reshape(robot.n, PARAMS_PER_LINK)
+    for p in params:
+        m = Fraction(float(p[0]))
+        mc = [Fraction(float(v)) for v in p[1:4]]
+        i_o = [[Fraction(float(p[4])), Fraction(float(p[5])), Fraction(float(p[6]))],
+               [Fraction(float(p[5])), Fraction(float(p[7])), Fraction(float(p[8]))],
+               [Fraction(float(p[6])), Fraction(float(p[8])), Fraction(float(p[9]))]]
+        if m < 0 or (m == 0 and any(v != 0 for v in mc)):
+            return None
+        if m > 0:
+            sq = sum(v * v for v in mc)
+            i_o = [[i_o[i][j] - ((sq if i == j else 0) - mc[i] * mc[j]) / m for j in range(3)]
+                   for i in range(3)]
+        if not _psd_exact(i_o):
+            return None
+    low = float(params[:, PARAMS_PER_LINK - 1].min())
+    return low if low > 0 else None
+
+
+def _eig_search(task: tuple[str, str, np.ndarray, np.ndarray, dict[str, Any]]
+                ) -> GlobalMaxResult:
+    """One of the two searches of :func:`prove_inertia_eigs` (``"min"``: lambda_min,
+    ``"max"``: lambda_max of D) over a box; runs in a worker process when asked (the
+    CasADi function travels serialised)."""
+    sense, text, lo, hi, opts = task
+    f = ca.Function.deserialize(text)
+    itv = IntervalFunction(f)
+    if sense == "min":
+        def lower(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+            ml, mh = itv.enclose_dense(bl, bh, centered=True)
+            return sym_eig_bounds(ml, mh)[0][:, 0]
+
+        return global_min(None, (lo, hi), upper_bound=lower,
+                          evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[0]),
+                          **opts)
+
+    def upper(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        ml, mh = itv.enclose_dense(bl, bh, centered=True)
+        return sym_eig_bounds(ml, mh)[1][:, -1]
+
+    return global_max(None, (lo, hi), upper_bound=upper,
+                      evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
+                      **opts)
+
+
 def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 200_000, max_time_s: float | None = None,
-                       seed: int = 0) -> InertiaEigs:
+                       seed: int = 0, processes: int = 1) -> InertiaEigs:
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
     Per box, :func:`sym_eig_bounds` of the centred enclosure of D; at a point the exact
     eigenvalues.  D is :func:`reduced_inertia`, searched over the joints it depends on.
+    The two searches are independent and run in two worker processes when ``processes``
+    is at least 2 (the results do not depend on it).
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`serial_box`).
         rel_gap: relative gap of each of the two searches.
         max_boxes, max_time_s, seed: passed to :func:`global_max` / :func:`global_min`.
+        processes: worker processes (1: both searches in this process).
 
     Returns:
         :class:`InertiaEigs`.
     """
     lo, hi = _check_box(box, robot.n, robot)
     f, variables = _matrix_problem(robot, "D")
-    itv = IntervalFunction(f)
-    cache: dict[str, Any] = {}
-
-    def eig_bounds(bl: np.ndarray, bh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = (bl.tobytes(), bh.tobytes())
-        if cache.get("key") != key:
-            ml, mh = itv.enclose_dense(bl, bh, centered=True)
-            cache["key"], cache["val"] = key, sym_eig_bounds(ml, mh)
-        return cache["val"]
-
-    def eigs(x: np.ndarray) -> np.ndarray:
-        return np.linalg.eigvalsh(np.asarray(f(x)))
-
     sub = (lo[variables], hi[variables])
     opts = {"rel_gap": rel_gap, "max_boxes": max_boxes, "max_time_s": max_time_s, "seed": seed}
-    r1 = global_min(None, sub, upper_bound=lambda a, b: eig_bounds(a, b)[0][:, 0],
-                    evaluate=lambda x: float(eigs(x)[0]), **opts)
-    r2 = global_max(None, sub, upper_bound=lambda a, b: eig_bounds(a, b)[1][:, -1],
-                    evaluate=lambda x: float(eigs(x)[-1]), **opts)
+    text = f.serialize()
+    tasks = [("min", text, sub[0], sub[1], opts), ("max", text, sub[0], sub[1], opts)]
+    if processes > 1:
+        with ProcessPoolExecutor(2, mp_context=get_context("fork")) as pool:
+            r1, r2 = pool.map(_eig_search, tasks)
+    else:
+        r1, r2 = (_eig_search(t) for t in tasks)
     fill = _fill_point(lo, hi)
     method = ("branch and bound over the joints the reduced D depends on; sym_eig_bounds of "
               "the centred enclosure of D per box")
     # global_min returns its proven lower bound in the field ``upper``
-    s1 = ProvenMin(lower=min(r1.upper, r1.attained), attained=r1.attained,
-                   witness=_embed(r1.witness, variables, fill), gap=r1.gap,
-                   boxes_processed=r1.boxes_processed, time_s=r1.time_s, status=r1.status,
-                   method=method, variables=tuple(variables), quantity="min lambda_min(D)")
+    lower, gap, status, method1 = min(r1.upper, r1.attained), r1.gap, r1.status, method
+    floor = rotor_floor(robot)
+    if floor is not None and floor > lower:
+        lower = min(floor, r1.attained)
+        gap = (r1.attained - lower) / max(abs(r1.attained), 1e-300)
+        status = "converged" if gap <= rel_gap else status
+        method1 = (method + "; raised to the smallest rotor inertia (D = sum of positive "
+                   "semidefinite link terms + diag(rotor inertias), Weyl)")
+    s1 = ProvenMin(lower=lower, attained=r1.attained,
+                   witness=_embed(r1.witness, variables, fill), gap=gap,
+                   boxes_processed=r1.boxes_processed, time_s=r1.time_s, status=status,
+                   method=method1, variables=tuple(variables), quantity="min lambda_min(D)")
     s2 = _rebrand(r2, _embed(r2.witness, variables, fill), variables, "max lambda_max(D)",
                   method)
     return InertiaEigs(sigma1=s1, sigma2=s2)

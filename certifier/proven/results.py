@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from robocert.certifier.globalopt import GlobalMaxResult
 
 __all__ = ["ProvenResult", "ProvenMin", "ChristoffelMaxima", "GammaResult", "InertiaEigs",

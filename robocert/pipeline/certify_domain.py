@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from robocert.certifier.actuated_domain import branch_manifold_sample
 from robocert.certifier.domain import DomainCertificate, DomainSpec, certify_domain
 from robocert.certifier.manifold import sample_manifold
 from robocert.certifier.speed_map import certify_speed_map
@@ -35,7 +36,11 @@ def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSp
     """Write certificate.json, report.md and domain_manifold.png for ``cert`` into ``out``;
     returns the JSON dict."""
     out = Path(out)
-    sample = sample_manifold(robot, spec.lower, spec.upper, n_grid=max(spec.n_grid, PLOT_GRID))
+    if spec.cover == "actuated":   # q' has too many coordinates for a grid over all of it
+        sample = branch_manifold_sample(robot, spec.lower, spec.upper, n_grid=spec.n_grid)
+    else:
+        sample = sample_manifold(robot, spec.lower, spec.upper,
+                                 n_grid=max(spec.n_grid, PLOT_GRID))
     png = plot_manifold(robot, cert, sample, out / "domain_manifold.png")
     data = {"task": task.source, **cert.to_dict(), "source": source_block(task)}
     path = write_stage_json(out / "certificate.json", data)

@@ -62,7 +62,8 @@ def domain_certificate(robot: Any, task: Any, stage_dir: Path,
     """The domain certificate (certificate.json dict) of a closed chain; {} for serial robots.
 
     Reads ``dest_dir/certificate.json`` (digest and manifest checked, its derived
-    numbers r', r, m, Ti_max and ``restart`` recomputed from c1, c2, zeta1 and e,
+    numbers r', r, m, Ti_max and ``restart``, and those of every cell of a ``speed_map``
+    block, recomputed from c1, c2 (c1(K), c2(K)), zeta1 and e,
     :func:`robocert.certifier.verification_task.read_certificate`), or certifies the
     task's [domain] first (writing certificate.json, with its ``source`` block, into
     ``stage_dir``).
@@ -140,7 +141,8 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     assert traj is not None   # plan() always samples its trajectory
     traj.save_npz(stage_dir / "trajectory.npz")
     traj.save_csv(stage_dir / "trajectory.csv")
-    result.plots = [png.name for png in trajectory_figures(traj, stage_dir)]
+    result.plots = [png.name for png in trajectory_figures(
+        traj, stage_dir, speed_limit=result.speed_limit_steps())]
     summary = result.to_dict()
     write_stage_json(stage_dir / "plan.json", summary, files=("trajectory.npz",))
     append_report_section(dest_dir, stage_dir, "## Plan", plan_section(result), task.name)

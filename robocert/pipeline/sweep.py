@@ -17,8 +17,9 @@ digest, :mod:`robocert.io`). Rows stream into ``DIR/sweep.parquet``
 (:data:`TABLE`, rewritten atomically after each result, sorted by id) as
 variants finish.
 
-Failures. A stage that refuses (any :class:`robocert.errors.RobocertError`: an
-unreachable path, a refused domain, ...) is the variant's answer: its row says
+Failures. A stage that refuses (a :class:`robocert.errors.RobocertError` other
+than an unwritable or damaged output folder: an unreachable path, a refused
+domain, gains that break a certified condition, ...) is the variant's answer: its row says
 ``failed: <message>`` and it is committed like a success. Anything else (a
 worker process that dies, an unexpected exception) is recorded with its reason
 and submitted again, at most ``retries`` more times; its last row is kept,
@@ -47,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from robocert.errors import RobocertError, StageFileError, TaskFileError
+from robocert.errors import OutputError, RobocertError, StageFileError, TaskFileError
 from robocert.io import (
     MANIFEST,
     check_output_dir,
@@ -95,7 +96,8 @@ _STAGE_COLUMNS: dict[str, list[tuple[str, str]]] = {
     "certify:serial": [("beta", "float"), ("gamma", "float")],
     "plan": [("plan_duration", "float"), ("plan_verified", "bool"), ("v_max", "float")],
     "simulate": [("verdict", "str"), ("within_guarantee", "bool"),
-                 ("tracking_error_max", "float"), ("steady_state_error", "float")],
+                 ("tracking_error_max", "float"), ("tracking_error_rms", "float"),
+                 ("steady_state_error", "float")],
 }
 #: Columns every row has after the numbers.
 _TAIL = [("status", "str"), ("digest", "str"), ("attempts", "int"), ("time_s", "float")]
@@ -186,6 +188,7 @@ def variant_numbers(out: str | Path) -> dict[str, Any]:
         "v_max": _value(plan, "v_max"),
         "verdict": _value(sim, "verdict"), "within_guarantee": _value(sim, "within_guarantee"),
         "tracking_error_max": _value(sim, "max_tracking_error"),
+        "tracking_error_rms": _value(sim, "rms_tracking_error"),
         "steady_state_error": _value(sim, "steady_state_error"),
     }
 
@@ -216,6 +219,8 @@ def run_variant(variant_dir: str, digest: str, attempt: int,
         run_task(load_task(vdir / TASK_FILE), out, progress=False)
         row = variant_numbers(out)
         row["status"] = "ok"
+    except (OutputError, StageFileError):
+        raise  # the folder, not the design: not the variant's answer, so tried again
     except RobocertError as exc:
         row = {"status": f"failed: {exc}"}
     row.update(id=vdir.name, digest=digest, attempts=attempt,
@@ -377,6 +382,8 @@ def run_sweep(task_path: str | Path, vary: list[str], out_dir: str | Path, *,
     """
     if retries < 0:
         raise TaskFileError("--retries", "", "", f"must be >= 0, got {retries}")
+    if n_workers is not None and n_workers < 1:
+        raise TaskFileError("--workers", "", "", f"must be >= 1, got {n_workers}")
     plan = plan_sweep(task_path, vary, zipped=zip_, seed=seed, overrides=overrides)
     cols = [name for name, _ in sweep_columns(plan)]
     goal = parse_objective(objective, cols) if objective else default_objective(

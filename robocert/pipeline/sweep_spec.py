@@ -221,7 +221,7 @@ def _walk(data: Any, path: tuple[str, ...], item: str, key: str,
     done: list[str] = []
     for i, part in enumerate(path):
         last = i == len(path) - 1
-        here = ".".join([where, *done]) if done else where
+        here = f"{'.'.join(done)} of {where}" if done else where
         if isinstance(node, dict):
             if part not in node:
                 known = ", ".join(str(k) for k in node) or "none"

@@ -211,9 +211,30 @@ def _domain_view(cert: dict[str, Any]) -> dict[str, Any]:
 # -------------------------------------------------------------------------- plan, run
 
 
+def _speed_map_view(block: Any) -> dict[str, Any] | None:
+    """A map plan's stretches: each one's proven max ||qdot|| against its own bound
+    (plan.json ``speed_map.pieces``; a null bound is none), and whether all are within."""
+    pieces = block.get("pieces") if isinstance(block, dict) else None
+    if not isinstance(pieces, list) or not pieces:
+        return None
+    rows, below = [], True
+    for p in pieces:
+        bound, qmax = p.get("v_bound"), p.get("qdot_norm_max")
+        ok = qmax is not None and (bound is None or float(qmax) <= float(bound))
+        below = below and ok
+        rows.append((p.get("leg"), _num(p.get("t_start"), 4), _num(p.get("t_end"), 4),
+                     p.get("cell"), _num(qmax), _num(bound), "yes" if ok else "NO"))
+    return {"below": below, "rows": rows, "n": len(pieces),
+            "v_min": _num(block.get("v_max_min")), "v_max": _num(block.get("v_max_max")),
+            "m": _num(block.get("m"))}
+
+
 def _plan_view(plan: dict[str, Any]) -> dict[str, Any]:
     vmax, qmax = plan.get("v_max"), plan.get("qdot_norm_max")
+    smap = _speed_map_view(plan.get("speed_map"))
     below = None if vmax is None or qmax is None else float(qmax) <= float(vmax)
+    if smap is not None:        # a path-dependent bound: compared stretch by stretch
+        below = smap["below"]
     rows = [("path", str(plan.get("path")), ""), ("mode", str(plan.get("mode")), ""),
             ("duration", _num(plan.get("duration")), "s"),
             ("v_max" + (f" ({plan['v_max_from']})" if plan.get("v_max_from") else ""),
@@ -230,7 +251,8 @@ def _plan_view(plan: dict[str, Any]) -> dict[str, Any]:
                 _num(tlim[j]) if j < len(tlim) else "-") for j, t in enumerate(tmax)]
     return {"rows": rows, "below": below, "qmax": _num(qmax), "vmax": _num(vmax),
             "torques": torques, "torque_upper_proven": _yes(plan.get("torque_upper_proven")),
-            "notes": list(plan.get("notes") or []), "verified": plan.get("verified")}
+            "notes": list(plan.get("notes") or []), "verified": plan.get("verified"),
+            "speed_map": smap}
 
 
 def _guarantee_text(sim: dict[str, Any]) -> str:
@@ -368,10 +390,13 @@ def verdict_rows(inp: ReportInputs) -> list[dict[str, Any]]:
                      "detail": "the task has no [plan] section"})
     else:
         ok = bool(plan.get("verified"))
+        block = plan.get("speed_map")
+        bound = (f"v_max = {_num(plan.get('v_max'), 4)} rad/s" if not isinstance(block, dict)
+                 else f"v_max(q) of the speed map, {_num(block.get('v_max_min'), 4)} to "
+                      f"{_num(block.get('v_max_max'), 4)} rad/s")
         rows.append({"stage": "plan", "ok": ok, "verdict": "verified" if ok else "NOT verified",
                      "detail": f"duration {_num(plan.get('duration'), 4)} s, max ||qdot|| <= "
-                               f"{_num(plan.get('qdot_norm_max'), 4)} rad/s (v_max = "
-                               f"{_num(plan.get('v_max'), 4)} rad/s)"})
+                               f"{_num(plan.get('qdot_norm_max'), 4)} rad/s ({bound})"})
     sim = inp.simulation
     if sim is None:
         rows.append({"stage": "simulation", "verdict": "not run", "ok": None,

@@ -41,7 +41,8 @@ QUANTITIES: dict[str, str] = {
     "m": "m (iterations)", "Ti_max": "T_i max (s)",
     "beta": "beta", "gamma": "gamma",
     "plan_duration": "plan duration (s)", "v_max": "v_max (rad/s)",
-    "tracking_error_max": "max tracking error", "steady_state_error": "steady-state error",
+    "tracking_error_max": "max tracking error", "tracking_error_rms": "rms tracking error",
+    "steady_state_error": "steady-state error",
 }
 
 
@@ -80,7 +81,7 @@ def default_objective(stages: tuple[str, ...], robot_kind: str) -> Objective | N
     if "certify" in stages and robot_kind == "closed_chain":
         return Objective("max", "r_restart")
     if "simulate" in stages:
-        return Objective("min", "tracking_error_max")
+        return Objective("min", "tracking_error_rms")
     if "certify" in stages:
         return Objective("min", "beta")
     return None
@@ -148,7 +149,8 @@ def _heat(rows: list[dict[str, Any]], x: str, yk: str, q: str, path: Path) -> Pa
     ax.set_xlabel(x)
     ax.set_ylabel(yk)
     fig.colorbar(img, ax=ax, label=_label(q))
-    ax.set_title("grey: failed or no value", fontsize=8)
+    if np.isnan(grid).any():
+        ax.set_title("grey: failed or no value", fontsize=8)
     return save(fig, path)
 
 

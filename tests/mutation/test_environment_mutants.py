@@ -21,10 +21,10 @@ import platform
 import casadi as ca
 import numpy as np
 import pytest
+
 import robocert.certifier.interval.environment as env
 from robocert.certifier.globalopt import global_max
 from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
-
 from robocert.errors import IntervalError
 
 _x = ca.SX.sym("x", 2)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+
 import robocert.certifier.globalopt as gopt
 import robocert.certifier.interval.matrix as itv_matrix
 from robocert.certifier.interval import (

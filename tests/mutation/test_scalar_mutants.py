@@ -53,15 +53,15 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from flint import arb
+
 import robocert.certifier.interval.function as itv_function
 import robocert.certifier.interval.logic as itv_logic
 import robocert.certifier.interval.opcodes as itv_opcodes
 import robocert.certifier.interval.scalar as itv_scalar
-from flint import arb
 from robocert.certifier.interval import (
     IntervalFunction,
 )
-
 from tests.test_interval_soundness import OPS, op_violations
 
 # ----------------------------------------------------------------------------- scalar ops

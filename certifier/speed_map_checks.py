@@ -1,0 +1,326 @@
+r"""Checks against a certificate's speed map (Lemma 5.2K / Theorem 5.2K).
+
+A domain certificate may carry a ``speed_map`` block (:mod:`robocert.certifier.speed_map`):
+cells K of the actuated box of D', each with its own c1(K), c2(K) and the radii r'(K),
+r(K), m(K) and restart block computed from them. A consumer of the file
+
+* recomputes those radii from each cell's c1(K), c2(K), zeta1 and e and checks that
+  c1(K) and c2(K) are capped and consistent as :mod:`~robocert.certifier.speed_map`
+  requires (:func:`recheck_speed_map`, called by
+  :func:`robocert.certifier.verification_setup.recheck_domain_certificate`);
+* checks a reference against the local bound ||qdot_d|| <= L(q'_d) / T_i, with the D'
+  margin of each sample compared with the local radius and the loop's m with the map's
+  m_max (:func:`map_reference_checks`, for
+  :func:`robocert.certifier.verification_setup.reference_checks`);
+* states the reference's speed for the condition of eq. 5.23 as r max ||qdot_d|| /
+  L(q_d), at most r / T_i exactly when the local bound holds
+  (:func:`map_equivalent_peak`).
+
+Numbers read from JSON are compared with their recomputation by :func:`same_number`
+(relative tolerance :data:`RECHECK_RTOL`; null stands for inf). Units: rad (m for
+prismatic coordinates), s, rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robocert.certifier.realtime_radii import iterations, radii, restart_radii
+from robocert.certifier.speed_map_result import SpeedMap
+from robocert.certifier.verification_result import Check
+from robocert.dynamics.references import Reference, SampledReference
+from robocert.errors import CertificateError, StageFileError
+from robocert.provenance import StageDoc
+
+__all__ = ["certificate_speed_map", "map_equivalent_peak", "recheck_speed_map",
+           "map_reference_checks", "same_number", "same_restart", "RECHECK_RTOL",
+           "MAP_SPEED_PLANNED", "MAP_SPEED_SAMPLED", "REFERENCE_IN_DOMAIN",
+           "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS"]
+
+#: name of the check that the flown reference's q' stays in D' (kind ``guarantee``)
+REFERENCE_IN_DOMAIN = "reference in D' (Theorem 5.1)"
+#: name of the check of eq. 5.23 on the flown reference's speed (kind ``guarantee``)
+REFERENCE_SPEED = "reference speed (eq. 5.23)"
+#: name of the check that the loop's m is the speed map's m_max at least (kind ``guarantee``)
+SPEED_MAP_ITERATIONS = "iterations m >= m_max of the speed map (Theorem 5.2K)"
+
+
+def certificate_speed_map(cert: Mapping[str, Any] | None,
+                          path: str | Path = "certificate.json") -> SpeedMap | None:
+    """The ``speed_map`` block of a domain certificate dict as a :class:`SpeedMap`, or None
+    without one.
+
+    Raises:
+        StageFileError: the block is malformed (names the file and the field).
+    """
+    block = None if cert is None else cert.get("speed_map")
+    if block is None:
+        return None
+    if not isinstance(block, dict):
+        raise StageFileError(path, "", "speed_map",
+                             f"expected an object, got {type(block).__name__}")
+    try:
+        return SpeedMap.from_dict(block)
+    except CertificateError as exc:
+        raise StageFileError(path, "", "", str(exc).replace("domain certificate: ", "")
+                             ) from None
+
+
+#: How the reference's speed is compared with a speed map in the condition of eq. 5.23.
+MAP_SPEED_PLANNED = ("the planner's proven bounds per stretch (plan.json speed_map) against "
+                     "the certificate's speed map, stated as r times the largest ratio "
+                     "||qdot_d|| / L(q_d) (Theorem 5.2K)")
+MAP_SPEED_SAMPLED = ("the reference sampled at 2001 instants (and its own samples) against the "
+                     "certificate's speed map, stated as r times the largest ratio "
+                     "||qdot_d|| / L(q_d) (Theorem 5.2K; attained)")
+
+
+def map_equivalent_peak(smap: SpeedMap, restarts: bool, r: float, reference: Reference,
+                         t_end: float, planned: dict[str, Any] | None) -> tuple[float, str]:
+    """r max ||qdot_d|| / L(q_d): at most r / T_i exactly when ||qdot_d|| <= L(q_d) / T_i,
+    which is the condition of Theorem 5.2K, so the condition of eq. 5.23 compares it.
+
+    With the plan's ``speed_map`` block (``planned``), each stretch's proven bound of
+    ||qdot|| against the radius it was planned for, never above the certificate's radius
+    R(K) of its cell; else the reference at its samples against L(q_d)."""
+    if planned is not None:
+        factor = float(planned["f_i"]) * (1.0 - float(planned["speed_margin"]))
+        worst = 0.0
+        for piece in planned["pieces"]:
+            cell = int(piece["cell"])
+            own = smap.radius(cell, restarts) if 0 <= cell < len(smap.cells) else 0.0
+            rad = min(float(piece["v_bound"]) / factor, own) if factor > 0.0 else 0.0
+            speed = float(piece["qdot_norm_max"])
+            worst = max(worst, math.inf if rad <= 0.0 else speed / rad)
+        return r * worst, MAP_SPEED_PLANNED
+    ts = np.linspace(0.0, t_end, 2001)
+    if isinstance(reference, SampledReference):
+        ts = np.concatenate([ts, reference.t[reference.t <= t_end]])
+    qd, dqd, _ = reference.at(ts)
+    bound = smap.local_bounds(qd, restarts)
+    speed = np.linalg.norm(dqd, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(speed > 0.0, speed / bound, 0.0)
+    return r * float(np.max(ratio)), MAP_SPEED_SAMPLED
+
+
+#: Relative tolerance of a stated number against its recomputation (JSON keeps floats
+#: exactly, so a certificate as written matches to the last bit).
+RECHECK_RTOL = 1e-9
+
+
+def same_number(stated: Any, want: float | int | bool) -> bool:
+    """Whether a number read from JSON (None: inf) is the recomputed ``want``."""
+    if isinstance(want, bool) or isinstance(stated, bool):
+        return stated is want
+    if stated is None:
+        return isinstance(want, float) and math.isinf(want)
+    if not isinstance(stated, int | float) or isinstance(stated, bool):
+        return False
+    if isinstance(want, float) and not math.isfinite(want):
+        return False
+    return math.isclose(float(stated), float(want), rel_tol=RECHECK_RTOL, abs_tol=0.0)
+
+
+def same_restart(stated: Mapping[str, Any], want: Mapping[str, Any]) -> str | None:
+    """The first key of the recomputed restart block ``want`` that ``stated`` contradicts."""
+    for key, val in want.items():
+        if key != "reason" and (key not in stated or not same_number(stated[key], val)):
+            return key
+    return None
+
+
+def recheck_speed_map(doc: StageDoc, glob: dict[str, Any], zeta1: float, e: float,
+                       lower: np.ndarray, upper: np.ndarray, c2_lower: np.ndarray,
+                       c2_upper: np.ndarray) -> None:
+    """Recompute the ``speed_map`` block of a domain certificate (Lemma 5.2K of
+    :mod:`robocert.certifier.speed_map`) and refuse a file stating other values.
+
+    The map's copy of the global numbers must be the certificate's (recomputed above).
+    For every cell: inside the actuated box of D'; a cell not proven gives no speed
+    (r = r' = 0, no m, no valid restart); a proven cell has c1(K) >= its attained value
+    and, the global c1 being proven, c1(K) <= c1 (M_K lies in the manifold part of D');
+    c2(K) >= its attained value, and <= the global c2 when its box lies in the global
+    c2's box; its box of c2 is K x P grown by ``growth``, with r'(K) <= growth - e; and
+    r'(K), r(K) (eqs. 5.16, 5.19), m(K) (eq. 5.24) and the restart block
+    (:func:`restart_radii` with the growth and the map's T_i) are recomputed from c1(K),
+    c2(K), zeta1 and e. A proven cell without c1 (the enclosure of phi excludes 0 on
+    it) states r = r' = inf, m = 1; that claim, like c1 itself, rests on the digest.
+    """
+    sm = doc.section("speed_map")
+    for key, want in (("zeta1", zeta1), ("e", e), ("Ti", glob["Ti"])):
+        if not same_number(sm.lookup(key), want):
+            raise sm.fail(key, f"states {sm.lookup(key)!r}, the certificate {want!r}; the "
+                               "file was edited; certify again")
+    n = sm.integer("n", minimum=1)
+    if n > lower.size:
+        raise sm.fail("n", f"{n} exceeds the {lower.size} coordinates of D'")
+    if not (np.array_equal(sm.vector("domain.lower", lower.size), lower)
+            and np.array_equal(sm.vector("domain.upper", lower.size), upper)):
+        raise sm.fail("domain", "is not the certificate's box D'; certify again")
+    gw = sm.section("global")
+    for key in ("r", "m", "c1", "c2", "proven"):
+        if not same_number(gw.lookup(key), glob[key]):
+            raise gw.fail(key, f"states {gw.lookup(key)!r}, the certificate gives "
+                               f"{glob[key]!r}; the file was edited; certify again")
+    bad = same_restart(gw.section("restart"), glob["restart"])
+    if bad is not None:
+        raise gw.fail(f"restart.{bad}", "is not the certificate's restart block; the file "
+                                        "was edited; certify again")
+    cells = sm.lookup("cells")
+    if not isinstance(cells, list) or not cells:
+        raise sm.fail("cells", "expected a non-empty list of cells")
+    g_c1, g_c2 = glob["c1"], glob["c2"]
+    for i, raw in enumerate(cells):
+        if not isinstance(raw, dict):
+            raise sm.fail(f"cells[{i}]", "expected an object")
+        cell = StageDoc(raw, doc.path, f"speed_map.cells[{i}]")
+        _recheck_cell(cell, n, zeta1, e, glob, lower, upper, c2_lower, c2_upper, g_c1, g_c2)
+
+
+def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str, Any],
+                  lower: np.ndarray, upper: np.ndarray, c2_lower: np.ndarray,
+                  c2_upper: np.ndarray, g_c1: float, g_c2: float) -> None:
+    """One cell of :func:`recheck_speed_map`."""
+    lo, hi = cell.vector("lower", n), cell.vector("upper", n)
+    if not (np.all(lo < hi) and np.all(lo >= lower[:n] - 1e-12)
+            and np.all(hi <= upper[:n] + 1e-12)):
+        raise cell.fail("lower", "the cell is not a box inside the actuated box of D'")
+    proven = cell.boolean("proven")
+    restart = cell.section("restart")
+    m_stated = cell.lookup("m")
+
+    def expect(key: str, want: Any, why: str) -> None:
+        if not same_number(cell.lookup(key), want):
+            raise cell.fail(key, f"states {cell.lookup(key)!r}, but {why} give {want!r}; "
+                                 "the file was edited; certify again")
+
+    if not proven:
+        expect("r", 0.0, "a cell not proven (no speed)")
+        expect("r_prime", 0.0, "a cell not proven (no speed)")
+        if m_stated is not None or restart.lookup("valid", False) is not False:
+            raise cell.fail("restart.valid", "a cell not proven has no m and no valid "
+                                             "restart block; certify again")
+        return
+    c1, c2 = cell.optional_number("c1"), cell.optional_number("c2")
+    if c1 is None:
+        expect("r", math.inf, "a cell holding no point of the manifold")
+        expect("r_prime", math.inf, "a cell holding no point of the manifold")
+        if m_stated != 1 or not (restart.lookup("valid", False) is True
+                                 and restart.lookup("r", 0.0) is None
+                                 and restart.lookup("m", None) == 1):
+            raise cell.fail("m", "a cell holding no point of the manifold has m = 1 and "
+                                 "the restart block {valid: true, r: inf, m: 1}; certify "
+                                 "again")
+        return
+    if c2 is None:
+        raise cell.fail("c2", "a proven cell needs a proven c2; certify again")
+    for key, val in (("c1", c1), ("c2", c2)):
+        att = cell.number(f"{key}_attained", nonnegative=True)
+        if not val > 0.0 or val < att * (1.0 - RECHECK_RTOL):
+            raise cell.fail(key, f"{val!r} is not an upper bound of the attained {att!r}; "
+                                 "certify again")
+    if glob["proven"] and c1 > g_c1 * (1.0 + RECHECK_RTOL):
+        raise cell.fail("c1", f"{c1!r} exceeds the global c1 = {g_c1!r}, which bounds the "
+                              "manifold in the cell too (speed_map.py caps c1(K) by it); "
+                              "certify again")
+    growth = cell.number("growth", positive=True)
+    box_lo = np.concatenate([lo, lower[n:]]) - growth
+    box_hi = np.concatenate([hi, upper[n:]]) + growth
+    if not (np.allclose(cell.vector("c2_box.lower", lower.size), box_lo, rtol=0, atol=1e-12)
+            and np.allclose(cell.vector("c2_box.upper", lower.size), box_hi, rtol=0,
+                            atol=1e-12)):
+        raise cell.fail("c2_box", "is not the cell x P grown by its growth; certify again")
+    inside = bool(np.all(box_lo >= c2_lower) and np.all(box_hi <= c2_upper))
+    if inside and glob["proven"] and c2 > g_c2 * (1.0 + RECHECK_RTOL):
+        raise cell.fail("c2", f"{c2!r} exceeds the global c2 = {g_c2!r} over a box inside "
+                              "the global c2's box; certify again")
+    r_prime, _, r = radii(c1, c2, zeta1)
+    if r_prime > growth - e:
+        raise cell.fail("growth", f"r' = {r_prime!r} exceeds growth - e = {growth - e!r}, so "
+                                  "the ball of Lemma 5.2K leaves the box of c2; certify again")
+    m, _ = iterations(c1, r, zeta1, e)
+    expect("r_prime", r_prime, "c1(K), c2(K) and zeta1 (eq. 5.16)")
+    expect("r", r, "c1(K), c2(K) and zeta1 (eq. 5.19)")
+    expect("m", m, "c1(K), r(K), zeta1 and e (eq. 5.24)")
+    want = restart_radii(c1, c2, zeta1, e, growth, None, glob["Ti"])
+    bad = same_restart(restart, want)
+    if bad is not None:
+        raise restart.fail(bad, f"states {restart.lookup(bad, 'missing')!r}, but restarts "
+                                f"from the previous iterate (c1(K), c2(K), zeta1, e) give "
+                                f"{want[bad]!r}; the file was edited; certify again")
+
+
+def _moves(reference: Reference, tk: np.ndarray, ts: float, t_end: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(speeds, d): ||qdot_d(t_k)|| and the chord speeds, and the most q_d moves in
+    [t_k, t_k + ts] (rad), per sample (for a sampled reference the largest slope of
+    its linear interpolation there, at least the speed and the chord)."""
+    qd, dqd, _ = reference.at(tk)
+    speeds = np.linalg.norm(dqd, axis=1)
+    if not isinstance(reference, SampledReference):
+        return speeds, speeds * ts
+    qk = reference.at(np.append(tk, tk[-1] + ts))[0]
+    chords = np.linalg.norm(np.diff(qk, axis=0), axis=1) / ts
+    seg = np.linalg.norm(np.diff(reference.q, axis=0), axis=1) / np.diff(reference.t)
+    first = np.clip(np.searchsorted(reference.t, tk, side="right") - 1, 0, seg.size - 1)
+    last = np.clip(np.searchsorted(reference.t, np.minimum(tk + ts, t_end), side="left") - 1,
+                   0, seg.size - 1)
+    slope = np.array([float(np.max(seg[a:max(a, b) + 1])) for a, b in zip(first, last,
+                                                                          strict=True)])
+    return np.maximum(speeds, chords), np.maximum(np.maximum(speeds, chords), slope) * ts
+
+
+def map_reference_checks(robot: Any, reference: Reference, tk: np.ndarray, ts: float,
+                          t_end: float, cert: Mapping[str, Any], smap: SpeedMap,
+                          restarts: bool, T_i: float, m: int | None) -> dict[str, Check]:
+    """:func:`reference_checks` against a certificate's speed map (its docstring)."""
+    qf = reference.q_full_at(robot, tk)
+    bound = smap.local_bounds(qf, restarts)
+    ends = np.minimum(bound, np.append(bound[1:], bound[-1]))
+    speeds, d = _moves(reference, tk, ts, t_end)
+    limits = ends / T_i
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(speeds > 0.0, speeds / limits, 0.0)
+    k = int(np.argmax(ratio))
+    ok_speed = bool(ratio[k] <= 1.0 + 1e-12)
+    radii_text = "r*(K)" if restarts else "r(K)"
+    checks = {REFERENCE_SPEED: Check(
+        float(speeds[k]), ok_speed, limit=float(limits[k]), kind="guarantee",
+        condition=(f"||qdot_d|| of the reference flown, at the simulator's samples (1 / f_s "
+                   f"= {ts:g} s), <= L(q'_d) / T_i of the certificate's speed map ({radii_text}"
+                   ", Theorem 5.2K); value and limit at the sample of the largest ratio, "
+                   f"t = {float(tk[k]):.6g} s" + ("" if ok_speed else ": exceeded")))}
+    c1, zeta1, e = float(cert["c1"]["value"]), float(cert["zeta1"]), float(cert["e"])
+    lower = np.asarray(cert["domain"]["lower"], float)
+    upper = np.asarray(cert["domain"]["upper"], float)
+    margin = c1 * d / (1.0 - zeta1) + e
+    worst = np.min(np.minimum(qf - lower, upper - qf), axis=1)
+    far = d > bound * (1.0 + 1e-12)
+    j = int(np.argmax(far)) if far.any() else int(np.argmin(worst - margin))
+    ok_box = bool(not far.any() and np.all(worst >= margin))
+    text = ("at every sample t_k the margin c1 d_k / (1 - zeta1) + e (rad; d_k the "
+            "reference's largest move in the next sample period, at most L(q'_d(t_k)); "
+            "Lemma 5.1 with the cell's or the global constants) <= the distance of "
+            "q'_d(t_k) to the boundary of D' (Theorem 5.1); value and limit at the "
+            f"tightest sample, t = {float(tk[j]):.6g} s")
+    if not ok_box:
+        text += (f"; d_k = {float(d[j]):.4g} exceeds L = {float(bound[j]):.4g}" if far.any()
+                 else f"; q'_d = {np.round(qf[j], 6).tolist()} is {float(worst[j]):.4g} "
+                      "from the box's boundary")
+    checks[REFERENCE_IN_DOMAIN] = Check(float(margin[j]), ok_box, limit=float(worst[j]),
+                                        kind="guarantee", condition=text)
+    if m is not None:
+        m_max = smap.m_max(restarts)
+        ok_m = m_max is not None and int(m) >= m_max
+        checks[SPEED_MAP_ITERATIONS] = Check(
+            int(m), bool(ok_m), limit=m_max, kind="guarantee",
+            condition=("the loop's iterations per initiation m >= m_max, the largest m over "
+                       f"the cells of the speed map ({'m*(K)' if restarts else 'm(K)'}), so "
+                       "every cell's own m is reached (Theorem 5.2K)"))
+    return checks
