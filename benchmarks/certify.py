@@ -9,8 +9,8 @@ max ||dg/dq|| and min / max eigenvalue of D, the time a tensor grid over the joi
 matter (q2..q5 for dg, q2..q6 for D) needs to reach the attained value of the certificate
 (to 1e-4 relative), with the best value each grid found. A grid search reaches no proven
 value: the comparison is about the attained extremes only. Last, the Frobenius bound of
-gamma (:func:`robocert.certifier.bounds.gamma.frobenius_gamma`) beside the certificate's
-Theorem 2.1 value, with its wall time.
+gamma (:func:`robocert.certifier.bounds.gamma.frobenius_gamma`, the certificate's value)
+beside Theorem 2.1's ||P_bar|| (the certificate's ``formula``), with its wall time.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def main() -> None:
     assert cert is not None
     t0 = time.perf_counter()
     frob, _ = frobenius_gamma(robot)
-    print(f"gamma: certificate {cert.gamma.value:.6g}, Frobenius bound {frob:.6g} "
+    print(f"gamma: Theorem 2.1 {cert.gamma.formula:.6g}, Frobenius bound {frob:.6g} "
           f"({time.perf_counter() - t0:.2f} s), attained {cert.gamma.attained:.6g}")
     cases = [
         ("beta = max ||dg/dq||", "dg", [1, 2, 3, 4], cert.beta.attained,

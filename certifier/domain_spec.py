@@ -19,6 +19,9 @@ Keys of ``[domain]`` (:data:`DOMAIN_KEYS`)::
     cells          a certified speed map over cells of D' (optional):
                    [n_1, ..., n_n] cells per actuated coordinate, or "adaptive"
                    (:mod:`robocert.certifier.speed_map`); absent: no map
+    workers        worker processes certifying the cells of the map, an integer >= 1
+                   (default 1: one cell after the other in this process; e.g.
+                   ``workers = 2`` on two cores); the map does not depend on it
     cover          "full" (default: a grid over q', proofs over boxes of q') or
                    "actuated" (a grid over the actuated coordinates with Krawczyk
                    enclosures of the passive ones, for robots such as the Delta whose
@@ -43,7 +46,7 @@ __all__ = ["Box", "DomainSpec", "DOMAIN_KEYS", "file_units"]
 
 #: Keys of the [domain] section of a task file.
 DOMAIN_KEYS = ("lower", "upper", "zeta1", "e", "qdot_max", "Ti", "prove", "starts", "seed",
-               "grid", "gap", "cells", "cover")
+               "grid", "gap", "cells", "cover", "workers")
 #: Most cells of a speed map grid (each cell runs its own branch and bound).
 MAX_CELLS = 400
 
@@ -116,6 +119,8 @@ class DomainSpec:
         rel_gap: relative gap at which the branch and bound stops.
         cells: the speed map asked for: a tuple of cells per actuated coordinate, or
             ``"adaptive"``; None (default) for no map.
+        workers: worker processes certifying the cells of the map (1, the default: in
+            this process); the map is the same for any value.
         cover: ``"full"`` (default: the manifold covered by a grid over q', c1 and c2
             proven by branch and bound over boxes of q') or ``"actuated"`` (covered by a
             grid over the actuated coordinates only, with Krawczyk enclosures of the
@@ -142,6 +147,7 @@ class DomainSpec:
     source: str = "<DomainSpec>"
     cells: tuple[int, ...] | str | None = None
     cover: str = "full"
+    workers: int = 1
 
     def __post_init__(self) -> None:
         lower = np.asarray(self.lower, dtype=float).ravel()
@@ -159,6 +165,11 @@ class DomainSpec:
             raise fail("n_starts", "need n_starts >= 1, n_grid >= 2 and 0 < rel_gap < 1")
         if self.cells is not None:
             object.__setattr__(self, "cells", _check_cells(self.cells, None, fail))
+        if (isinstance(self.workers, bool) or not isinstance(self.workers, int | np.integer)
+                or self.workers < 1):
+            raise fail("workers", "expected a positive integer (worker processes), got "
+                                  f"{self.workers!r}")
+        object.__setattr__(self, "workers", int(self.workers))
 
     @property
     def box(self) -> Box:
@@ -195,7 +206,8 @@ class DomainSpec:
                    n_grid=reader.integer("grid", 41, minimum=2),
                    rel_gap=_read_gap(reader), source=source,
                    cover=reader.string("cover", "full", choices=("full", "actuated")),
-                   cells=_read_cells(reader, robot.n))
+                   cells=_read_cells(reader, robot.n),
+                   workers=reader.integer("workers", 1, minimum=1))
 
     @classmethod
     def from_task(cls, task: Any, robot: Any = None) -> DomainSpec:

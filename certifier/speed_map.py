@@ -123,6 +123,14 @@ largest c1(K) (an unproven one first) at the middle of its widest actuated coord
 at the relative gap :data:`CELL_REL_GAP` (or the spec's gap when larger); the bound is
 proven either way, only looser.
 
+Worker processes (``workers`` of ``[domain]``): the cells are independent, so with
+``workers`` > 1 they are certified in a pool of that many processes (start method
+:data:`START_METHOD`: a fresh interpreter that rebuilds the robot from its description,
+since CasADi objects are not inherited safely through fork). Each cell is computed by the
+same code from the same inputs and the results are collected in cell order, so the map
+equals the in-process one value for value (only ``time_s`` differs). An adaptive map
+certifies the new cells of each refinement round in the pool.
+
 Units: rad (m for prismatic coordinates), s.
 """
 
@@ -131,6 +139,10 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from multiprocessing import get_context
 from typing import Any
 
 import casadi as ca
@@ -146,12 +158,18 @@ from robocert.certifier.speed_map_result import SpeedCell, SpeedMap
 from robocert.errors import TaskFileError
 
 __all__ = ["certify_speed_map", "certify_cell", "grid_cells", "entry_gradient_norms",
-           "SpeedCell", "SpeedMap", "CELL_REL_GAP", "ADAPTIVE_CELLS"]
+           "SpeedCell", "SpeedMap", "CELL_REL_GAP", "ADAPTIVE_CELLS", "START_METHOD"]
 
 #: Relative gap at which each cell's branch and bound of c1 stops (at least).
 CELL_REL_GAP = 0.05
 #: Cells of an adaptive map.
 ADAPTIVE_CELLS = 10
+#: Start method of the worker processes of a map (``workers`` > 1).
+START_METHOD = "spawn"
+
+#: The problem of a worker process (robot, spec, global certificate, gap, gradient norms),
+#: set once by :func:`_init_worker`.
+_WORKER: dict[str, Any] = {}
 
 
 def grid_cells(lower: np.ndarray, upper: np.ndarray,
@@ -287,9 +305,73 @@ def _split(lo: np.ndarray, hi: np.ndarray, width: np.ndarray
     return (lo, hi1), (lo2, hi)
 
 
+CellBox = tuple[np.ndarray, np.ndarray]
+
+
+def _check_workers(workers: Any, source: str) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise TaskFileError(source, "DomainSpec", "workers",
+                            f"expected a positive integer (worker processes), got {workers!r}")
+    return int(workers)
+
+
+def _robot_recipe(robot: Any, source: str) -> tuple[type, Any, bool]:
+    """What a worker process needs to rebuild ``robot``: its class, its description and
+    whether its numeric functions are compiled."""
+    desc = getattr(robot, "desc", None)
+    if desc is None:
+        raise TaskFileError(source, "DomainSpec", "workers",
+                            f"the robot {getattr(robot, 'name', robot)!r} has no description "
+                            "to rebuild it in a worker process: use workers = 1")
+    return type(robot), desc, bool(getattr(robot, "_compiled", True))
+
+
+def _init_worker(recipe: tuple[type, Any, bool], spec: DomainSpec, cert: DomainCertificate,
+                 gap: float) -> None:
+    """Rebuild the problem of :func:`certify_cell` in a worker process."""
+    cls, desc, compiled = recipe
+    robot = cls(desc, compiled=compiled)
+    _WORKER.update(robot=robot, spec=spec, cert=cert, gap=gap,
+                   grad=entry_gradient_norms(robot))
+
+
+def _cell_task(cell: CellBox) -> SpeedCell:
+    """:func:`certify_cell` of one cell in a worker process."""
+    w = _WORKER
+    return certify_cell(w["robot"], w["spec"], w["cert"], cell[0], cell[1], w["gap"],
+                        w["grad"])
+
+
+@contextmanager
+def _cell_runner(robot: Any, spec: DomainSpec, cert: DomainCertificate, gap: float,
+                 workers: int) -> Iterator[Callable[[list[CellBox]], list[SpeedCell]]]:
+    """A function that certifies a list of cells and returns their :class:`SpeedCell`
+    in the same order: in this process (``workers`` = 1, or a single cell) or in a pool
+    of ``workers`` processes, kept open for the whole map."""
+    grad = entry_gradient_norms(robot)
+
+    def serial(boxes: list[CellBox]) -> list[SpeedCell]:
+        return [certify_cell(robot, spec, cert, lo, hi, gap, grad) for lo, hi in boxes]
+
+    if workers == 1:
+        yield serial
+        return
+    recipe = _robot_recipe(robot, spec.source)
+    with ProcessPoolExecutor(workers, mp_context=get_context(START_METHOD),
+                             initializer=_init_worker,
+                             initargs=(recipe, spec, cert, gap)) as pool:
+
+        def parallel(boxes: list[CellBox]) -> list[SpeedCell]:
+            if len(boxes) < 2:
+                return serial(boxes)
+            return list(pool.map(_cell_task, boxes))
+
+        yield parallel
+
+
 def certify_speed_map(robot: Any, spec: DomainSpec, cells: Any = None,
                       cert: DomainCertificate | None = None, rel_gap: float | None = None,
-                      budget: int = ADAPTIVE_CELLS) -> SpeedMap:
+                      budget: int = ADAPTIVE_CELLS, workers: int = 1) -> SpeedMap:
     """The certified speed map of D' (Lemma 5.2K, Theorem 5.2K).
 
     Args:
@@ -300,12 +382,18 @@ def certify_speed_map(robot: Any, spec: DomainSpec, cells: Any = None,
         rel_gap: relative gap of each cell's proof of c1 (default: the larger of
             :data:`CELL_REL_GAP` and the spec's gap).
         budget: number of cells of an adaptive map.
+        workers: worker processes certifying the cells (1: one after the other in this
+            process); the map does not depend on it (except ``time_s``). The workers
+            start a fresh interpreter (:data:`START_METHOD`), so a script calling this
+            with ``workers`` > 1 keeps its top-level code under
+            ``if __name__ == "__main__":``.
 
     Returns:
         :class:`SpeedMap`.
 
     Raises:
-        TaskFileError: ``cells`` is missing or malformed.
+        TaskFileError: ``cells`` is missing or malformed, ``workers`` is not a positive
+            integer, or (``workers`` > 1) the robot has no description to rebuild it.
         DomainRefusedError: as :func:`robocert.certifier.domain.certify_domain`.
     """
     t0 = time.perf_counter()
@@ -315,25 +403,21 @@ def certify_speed_map(robot: Any, spec: DomainSpec, cells: Any = None,
         raise TaskFileError(spec.source, "DomainSpec", "cells",
                             "missing: give cells per actuated coordinate or 'adaptive'")
     cells_spec = _check_cells(cells, n, spec.source)
+    workers = _check_workers(workers, spec.source)
     cert = certify_domain(robot, spec) if cert is None else cert
     gap = max(CELL_REL_GAP, spec.rel_gap) if rel_gap is None else rel_gap
     lo_a, hi_a = spec.lower[:n], spec.upper[:n]
-    grad = entry_gradient_norms(robot)
-    if cells_spec == "adaptive":
-        done = [certify_cell(robot, spec, cert, lo, hi, gap, grad)
-                for lo, hi in grid_cells(lo_a, hi_a, (2,) * n)]
-        width = hi_a - lo_a
-        while len(done) < budget:
-            worst = max(range(len(done)), key=lambda k: (not done[k].proven,
-                                                         done[k].c1 or 0.0))
-            cell = done.pop(worst)
-            for lo, hi in _split(cell.lower, cell.upper, width):
-                done.append(certify_cell(robot, spec, cert, lo, hi, gap, grad))
-        done.sort(key=lambda c: tuple(c.lower))
-    else:
-        assert isinstance(cells_spec, tuple)
-        done = [certify_cell(robot, spec, cert, lo, hi, gap, grad)
-                for lo, hi in grid_cells(lo_a, hi_a, cells_spec)]
+    first = grid_cells(lo_a, hi_a, (2,) * n if cells_spec == "adaptive" else cells_spec)
+    with _cell_runner(robot, spec, cert, gap, min(workers, len(first))) as run:
+        done = run(first)
+        if cells_spec == "adaptive":
+            width = hi_a - lo_a
+            while len(done) < budget:
+                worst = max(range(len(done)), key=lambda k: (not done[k].proven,
+                                                             done[k].c1 or 0.0))
+                cell = done.pop(worst)
+                done.extend(run(list(_split(cell.lower, cell.upper, width))))
+            done.sort(key=lambda c: tuple(c.lower))
     notes = []
     bad = sum(not c.proven for c in done)
     if bad:

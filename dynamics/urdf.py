@@ -80,7 +80,7 @@ from robocert.dynamics.description import (
 )
 from robocert.dynamics.joints import Body, Placement, lump_bodies, rpy_matrix
 from robocert.errors import RobotFileError
-from robocert.fields import FieldReader
+from robocert.fields import FieldReader, read_input_text
 
 __all__ = ["MAX_URDF_BYTES", "JOINT_TYPES", "UrdfJoint", "UrdfTree", "load_urdf", "parse_urdf",
            "read_urdf"]
@@ -151,23 +151,7 @@ def read_urdf(path: str | Path) -> ET.Element:
             ENTITY declaration, not well-formed XML, or its root is not ``<robot>``.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_URDF_BYTES + 1)
-    except FileNotFoundError:
-        raise RobotFileError(path, "", "", "file not found") from None
-    except IsADirectoryError:
-        raise RobotFileError(path, "", "", "is a directory, expected a URDF file") from None
-    except OSError as exc:
-        raise RobotFileError(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
-    if len(raw) > MAX_URDF_BYTES:
-        raise RobotFileError(path, "", "", f"larger than {MAX_URDF_BYTES // (1024 * 1024)} MiB; "
-                                           "refusing to parse it as a URDF file")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise RobotFileError(path, "", "", f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
-                                           f"at offset {exc.start})") from None
+    text = read_input_text(path, RobotFileError, "a URDF file", MAX_URDF_BYTES, "utf-8-sig")
     found = _REFUSED.search(text)
     if found:
         line = text.count("\n", 0, found.start()) + 1

@@ -18,7 +18,8 @@ import tomllib
 
 from robocert.errors import InputError, RobotFileError
 
-__all__ = ["MAX_TOML_BYTES", "FieldReader", "load_toml", "range_text"]
+__all__ = ["MAX_TOML_BYTES", "FieldReader", "load_toml", "range_text", "read_input_bytes",
+           "read_input_text", "robot_files", "is_urdf_overlay", "overlay_urdf_path"]
 
 
 #: Largest TOML file read (bytes): robot and task files are a few kilobytes.
@@ -38,24 +39,8 @@ def load_toml(path: str | Path, error: type[InputError] = RobotFileError) -> dic
         :class:`~robocert.errors.RobotFileError`): missing, unreadable, too large,
         not UTF-8 or not valid TOML.
     """
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_TOML_BYTES + 1)
-    except FileNotFoundError:
-        raise error(path, "", "", "file not found") from None
-    except IsADirectoryError:
-        raise error(path, "", "", "is a directory, expected a TOML file") from None
-    except OSError as exc:
-        raise error(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
-    if len(raw) > MAX_TOML_BYTES:
-        raise error(path, "", "", f"larger than {MAX_TOML_BYTES // (1024 * 1024)} MiB; "
-                                  "refusing to parse it as a TOML input file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(path, "", "", f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
-                                  f"offset {exc.start}); TOML files must be UTF-8") from None
+    text = read_input_text(path, error, "a TOML file", MAX_TOML_BYTES,
+                           hint="; TOML files must be UTF-8")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -64,6 +49,44 @@ def load_toml(path: str | Path, error: type[InputError] = RobotFileError) -> dic
     except RecursionError:
         raise error(path, "", "", "not valid TOML (arrays or inline tables nested too deeply "
                                   "to parse)") from None
+
+
+def read_input_bytes(path: str | Path, error: type[InputError], kind: str,
+                     max_bytes: int | None = None) -> bytes:
+    """The bytes of an input file, every failure one ``error`` naming the file.
+
+    Args:
+        path: the file.
+        error: the :class:`~robocert.errors.InputError` subclass to raise.
+        kind: what the file should be, for messages (``"a TOML file"``).
+        max_bytes: larger files are refused before they are read in full.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            raw = fh.read(-1 if max_bytes is None else max_bytes + 1)
+    except FileNotFoundError:
+        raise error(path, "", "", "file not found") from None
+    except IsADirectoryError:
+        raise error(path, "", "", f"is a directory, expected {kind}") from None
+    except OSError as exc:
+        raise error(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
+    if max_bytes is not None and len(raw) > max_bytes:
+        raise error(path, "", "", f"larger than {max_bytes // (1024 * 1024)} MiB; "
+                                  f"refusing to parse it as {kind}")
+    return raw
+
+
+def read_input_text(path: str | Path, error: type[InputError], kind: str, max_bytes: int,
+                    encoding: str = "utf-8", hint: str = "") -> str:
+    """:func:`read_input_bytes` decoded as UTF-8 (``encoding``); ``hint`` ends the message
+    of a file that is not."""
+    raw = read_input_bytes(path, error, kind, max_bytes)
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise error(Path(path), "", "", f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                                        f"at offset {exc.start}){hint}") from None
 
 
 def _bound_text(x: float) -> str:

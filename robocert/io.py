@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from robocert.errors import OutputError, StageFileError
+from robocert.fields import read_input_bytes
 from robocert.provenance import (
     DIGEST_ALGORITHM,
     StageDoc,
@@ -176,14 +177,7 @@ def write_stage_json(path: str | Path, obj: Any, files: Iterable[str] = ()) -> P
 
 
 def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise StageFileError(path, "", "", "file not found") from None
-    except IsADirectoryError:
-        raise StageFileError(path, "", "", "is a folder, expected a JSON file") from None
-    except OSError as exc:
-        raise StageFileError(path, "", "", f"cannot be read ({exc.strerror or exc})") from None
+    return read_input_bytes(path, StageFileError, "a JSON file")
 
 
 def read_stage_json(path: str | Path, *, committed: bool = True) -> StageDoc:

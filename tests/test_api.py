@@ -37,12 +37,18 @@ def test_import_is_light() -> None:
 def test_serial_certificate_from_python(tmp_path: Path) -> None:
     robot = robocert.load_robot(ROBOTS / "rr.toml")
     cert = robocert.certify(robot)
-    # Theorem 2.1 for the RR arm of Fig. 2.3: gamma = sqrt(2 + sqrt 2) m2 a1 lc2, and
     # m2 a1 lc2 = 0.25 kg * 0.7 m * 3.0 m = 0.525 kg m^2 for the bundled parameters
-    # (examples/robots/rr.toml). The attained max ||C|| / ||qdot|| lies below it.
-    closed_form = math.sqrt(2.0 + math.sqrt(2.0)) * 0.25 * 0.7 * 3.0
+    # (examples/robots/rr.toml). Theorem 2.1 for the RR arm of Fig. 2.3 gives
+    # ||P_bar|| = sqrt(2 + sqrt 2) m2 a1 lc2 (the formula); the value is the tighter
+    # Frobenius bound: C = h [[-qd2, -(qd1 + qd2)], [qd1, 0]] with h = m2 a1 lc2 sin q2,
+    # ||C||_F^2 = h^2 qd^T [[2, 1], [1, 2]] qd <= 3 (m2 a1 lc2)^2 ||qd||^2. The attained
+    # max ||C|| / ||qdot|| lies below both.
+    k = 0.25 * 0.7 * 3.0
+    theorem_2_1 = math.sqrt(2.0 + math.sqrt(2.0)) * k
+    frobenius = math.sqrt(3.0) * k
     assert cert.gamma.proven
-    assert cert.gamma.value == pytest.approx(closed_form, rel=1e-6)
+    assert cert.gamma.formula == pytest.approx(theorem_2_1, rel=1e-6)
+    assert cert.gamma.value == pytest.approx(frobenius, rel=1e-6)
     assert cert.gamma.attained <= cert.gamma.value
     path = robocert.save(cert, tmp_path / "rr")
     assert json.loads(path.read_text())["bounds"]["gamma"]["value"] == cert.gamma.value

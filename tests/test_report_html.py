@@ -163,10 +163,13 @@ def _chromium() -> Path:
     if os.geteuid() != 0 or shutil.which("apt-get") is None:
         pytest.skip("chromium is not installed (/usr/bin/chromium) and this user cannot "
                     "install it (apt-get install -y chromium needs root)")
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
     try:
+        # a new machine has no package lists yet: update them once, then install
+        subprocess.run(["apt-get", "update", "-q"], check=True, capture_output=True,
+                       timeout=600, env=env)
         subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], check=True,
-                       capture_output=True, timeout=900,
-                       env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
+                       capture_output=True, timeout=900, env=env)
     except (subprocess.SubprocessError, OSError) as exc:
         pytest.skip(f"chromium is not installed and apt-get install -y chromium failed "
                     f"(no network?): {exc}")

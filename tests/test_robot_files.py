@@ -168,7 +168,7 @@ def test_oversized_toml_is_refused_before_parsing(tmp_path: Path) -> None:
         fh.write(b"#" + b" " * MAX_TOML_BYTES + b"\n")
     assert MAX_TOML_BYTES == 16 * 1024 * 1024
     with pytest.raises(RobotFileError, match=r"huge\.toml: larger than 16 MiB; refusing to "
-                                             r"parse it as a TOML input file$"):
+                                             r"parse it as a TOML file$"):
         load_toml(path)
     with pytest.raises(TaskFileError, match=r"huge\.toml: larger than 16 MiB"):
         load_toml(path, TaskFileError)

@@ -59,14 +59,34 @@ def cached(name: str) -> tuple:
 
 
 def test_rr_gamma_closed_form():
-    """Section 2.4: gamma = ||[[1, sqrt2], [1, 0]]|| m2 a1 lc2 = 1.8478 m2 a1 lc2."""
+    """Section 2.4: Theorem 2.1 gives ||P_bar|| = ||[[1, sqrt2], [1, 0]]|| m2 a1 lc2 =
+    1.8478 m2 a1 lc2 (kept as ``formula``); the certificate's value is the tighter
+    Frobenius bound sqrt(3) m2 a1 lc2.
+
+    With k = m2 a1 lc2 and h = k sin q2 the RR arm has c_121 = c_211 = c_221 = -h,
+    c_112 = h and the other symbols 0 (C[a, b] = sum_i c_iba qd_i), so
+    C(q, qdot) = h [[-qd2, -(qd1 + qd2)], [qd1, 0]]
+    and ||C||_F^2 = h^2 (qd2^2 + (qd1 + qd2)^2 + qd1^2) = h^2 qdot^T [[2, 1], [1, 2]] qdot.
+    G(q) = k^2 sin^2 q2 [[2, 1], [1, 2]]; sin^2 q2 = 1/2 - (e^{2iq2} + e^{-2iq2}) / 4 has
+    absolute coefficients summing to 1, so G_bar = k^2 [[2, 1], [1, 2]] with norm 3 k^2
+    and gamma <= sqrt(3) k.
+    """
     robot, _, _, res = cached("rr")
     k = 0.25 * 0.7 * 3.0
     assert np.sqrt(2 + np.sqrt(2)) == pytest.approx(1.8478, abs=1e-4)
-    assert res["gamma"].value == pytest.approx(np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
-    # the branch and bound meets the closed form inside the rounding margin of the expansion
-    assert res["gamma"].proven and res["gamma"].value <= res["gamma"].formula
+    assert res["gamma"].value == pytest.approx(np.sqrt(3.0) * k, rel=1e-8)
+    assert res["gamma"].value >= np.sqrt(3.0) * k
+    assert res["gamma"].details["value_from"] == "frobenius_expansion"
+    assert res["gamma"].proven and res["gamma"].value < res["gamma"].formula
     assert res["gamma"].formula == pytest.approx(np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
+    # the closed form of C above, evaluated numerically, is the model's C
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd = rng.uniform(-np.pi, np.pi, 2), rng.standard_normal(2)
+        h = k * np.sin(q[1])
+        np.testing.assert_allclose(robot.C(q, qd), h * np.array([[-qd[1], -qd[0] - qd[1]],
+                                                                  [qd[0], 0.0]]), atol=1e-12)
+    # the branch and bound meets Theorem 2.1's closed form inside the expansion's margin
     assert res["gamma"].details["proven_candidates"]["branch_and_bound"] == pytest.approx(
         np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
     # Christoffel bounds: c_bar = m2 a1 lc2 exactly where the symbol is +-k sin q2.

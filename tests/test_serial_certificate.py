@@ -79,8 +79,9 @@ def test_puma_certificate(tmp_path):
     Numbers for the PUMA 560 file: the entry-wise expansion proves beta = 47.138, the
     branch and bound 47.55 (gap 1%), the closed form of Lemma 3.5 48.017; the branch and
     bound (budget 150000 boxes) lifts the proven sigma1 from 0.053 (Lipschitz grid) to
-    0.1794 (the attained minimum is 0.1796); gamma: 2.601 by the expansion, 2.591 by one
-    budget-limited pass over the Christoffel symbols.
+    0.1794 (the attained minimum is 0.1796); gamma: Theorem 2.1 gives 2.601 by the
+    expansion and 2.591 by one budget-limited pass over the Christoffel symbols, the
+    Frobenius bound 2.1386 (attained 1.795).
     """
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false")
@@ -118,7 +119,8 @@ def test_puma_certificate(tmp_path):
     assert s2["value"] < s2["details"]["proven_candidates"]["lipschitz_grid"] == \
         pytest.approx(7.8392, abs=1e-4)
     g = b["gamma"]
-    assert g["details"]["value_from"] == "branch_and_bound"
+    assert g["details"]["value_from"] == "frobenius_expansion"
+    assert g["value"] == pytest.approx(2.1386, abs=1e-4)
     assert g["attained"] <= g["value"] <= g["formula"] == pytest.approx(2.6013, abs=1e-4)
     assert cert["settings"]["branch_and_bound"] is True
     report = (tmp_path / "puma" / "report.md").read_text()
@@ -137,7 +139,8 @@ def test_puma_certificate_without_branch_and_bound(tmp_path):
     # without it the proven sigma1 is the Lipschitz grid's 0.053
     assert b["sigma1"]["details"]["value_from"] == "lipschitz_grid"
     assert b["sigma1"]["value"] == pytest.approx(0.05304, abs=1e-5)
-    assert b["gamma"]["value"] == b["gamma"]["formula"]
+    assert b["gamma"]["value"] <= b["gamma"]["formula"]
+    assert b["gamma"]["details"]["value_from"] == "frobenius_expansion"
 
 
 def test_bad_certify_settings(tmp_path):
@@ -185,9 +188,9 @@ RR_REFERENCE = {
     "sigma2": {"value": 7.255142877403222, "attained": 7.255142854298626,
                "upper": 7.255142877403222, "gap": 3.1845818782986957e-09,
                "witness": [-2.4955351324495134, 0.0]},
-    "gamma": {"value": 0.9700735091368526, "attained": 0.8633575277170785,
-              "formula": 0.9700735122479807, "upper": 0.9700735091368526,
-              "gap": 0.12360578091205901, "witness": [2.143583270462859, -1.570796326794379]},
+    "gamma": {"value": 0.9093266759438691, "attained": 0.8633575277170785,
+              "formula": 0.9700735122479807, "upper": 0.9093266759438691,
+              "gap": 0.05324462548944682, "witness": [2.143583270462859, -1.570796326794379]},
     "beta": {"value": 17.72775655420975, "attained": 17.727756494440936,
              "formula": 17.85615382578747, "upper": 17.72775655420975,
              "gap": 3.3714822117074027e-09, "witness": [-1.5707963267946714, 0.0]},
@@ -205,6 +208,7 @@ RR_KEYS = {
                "upper", "value", "witness"},
               {"branch_and_bound", "candidate_methods", "christoffel_bounds_max",
                "christoffel_maxima_status", "expansion_check_error",
+               "frobenius_check_error", "frobenius_grid_points",
                "gamma_from_christoffel_maxima", "proven_candidates", "value_from",
                "witness_qdot"}),
     "beta": ({"attained", "details", "formula", "gap", "method", "proven", "scope", "status",
@@ -215,8 +219,9 @@ RR_KEYS = {
 
 
 def test_rr_stage_matches_reference(tmp_path):
-    """The stage writes the keys and numbers of the reference file; gamma is also the
-    closed form sqrt(2 + sqrt(2)) m2 a1 lc2 of section 2.4 (m2 a1 lc2 = 0.525)."""
+    """The stage writes the keys and numbers of the reference file; gamma is the Frobenius
+    bound sqrt(3) m2 a1 lc2 (m2 a1 lc2 = 0.525; derivation in test_serial_bounds.py) and its
+    formula Theorem 2.1's sqrt(2 + sqrt(2)) m2 a1 lc2 of section 2.4."""
     task = load_task(ROBOTS / "rr.toml")
     run(load_robot(task.robot_path), task, tmp_path)
     cert = json.loads((tmp_path / "certificate.json").read_text())
@@ -231,7 +236,8 @@ def test_rr_stage_matches_reference(tmp_path):
         assert set(b) == keys and set(b["details"]) == details
         for key, value in want.items():
             assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
-    assert cert["bounds"]["gamma"]["value"] == pytest.approx(
+    assert cert["bounds"]["gamma"]["value"] == pytest.approx(np.sqrt(3.0) * 0.525, rel=1e-8)
+    assert cert["bounds"]["gamma"]["formula"] == pytest.approx(
         np.sqrt(2 + np.sqrt(2)) * 0.525, rel=1e-8)
     assert cert["control"]["pd_gravity_compensation"]["kp_min"] == \
         cert["bounds"]["beta"]["value"]

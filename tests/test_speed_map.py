@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -289,13 +290,16 @@ def test_stage_writes_the_map_only_when_asked(robot, smap, tmp_path, monkeypatch
     calls = []
 
     def fake(robot_, spec_, cert=None, **kw):
-        calls.append(spec_.cells)
+        calls.append((spec_.cells, kw.get("workers")))
         return smap
 
     monkeypatch.setattr(stage, "certify_speed_map", fake)
     task = load_task(MAP_TASK)
     data = stage.run(robot, task, tmp_path)
-    assert calls == [(4, 4)] and data["speed_map"] == smap.to_dict()
+    assert calls == [((4, 4), 1)] and data["speed_map"] == smap.to_dict()
+    (tmp_path / "w2").mkdir()
+    stage.run(robot, load_task(MAP_TASK, ["domain.workers=2"]), tmp_path / "w2")
+    assert calls[-1] == ((4, 4), 2)
     written = json.loads((tmp_path / "certificate.json").read_text())
     assert DomainCertificate.from_dict(written).speed_map == smap
     text = (tmp_path / "report.md").read_text()
@@ -357,3 +361,44 @@ def test_adaptive_splits_where_c1_is_largest(robot, spec, cert, monkeypatch):
     assert np.prod(at_corner[0].upper - at_corner[0].lower) == pytest.approx(
         np.prod(width) / 4 / 8, rel=1e-12)
     assert len(grid_cells(spec.lower[:2], spec.upper[:2], (2, 5))) == 10
+
+
+def _without_time(m: SpeedMap) -> str:
+    d = m.to_dict()
+    d.pop("time_s")
+    return json.dumps(d, sort_keys=True)
+
+
+def test_workers_give_the_same_map(robot, spec, cert, smap):
+    """Cells certified in two worker processes: the same map as in process, value for
+    value (to_dict; floats compared exactly through their JSON text), cells in grid
+    order; only the wall time differs."""
+    t0 = time.perf_counter()
+    par = certify_speed_map(robot, spec, cells=list(GRID), cert=cert, workers=2)
+    wall = time.perf_counter() - t0
+    print(f"\n{GRID[0]}x{GRID[1]} speed map: workers=1 {smap.time_s:.2f} s, "
+          f"workers=2 {wall:.2f} s")
+    assert par.to_dict() == {**smap.to_dict(), "time_s": par.time_s}
+    assert _without_time(par) == _without_time(smap)
+    assert [tuple(c.lower) for c in par.cells] == [
+        tuple(lo) for lo, _ in grid_cells(spec.lower[:2], spec.upper[:2], GRID)]
+
+
+def test_workers_key_validation(robot, spec, cert):
+    base = {"lower": [-30.0, 150.0, 95.0, -151.0], "upper": [30.0, 210.0, 151.0, -95.0],
+            "e": 5e-4, "qdot_max": 6.0, "cells": [2, 2]}
+
+    def read(**kw):
+        table = dict(base, **kw)
+        return DomainSpec.from_reader(FieldReader("t.toml", "[domain]", table, TaskFileError),
+                                      robot)
+
+    assert read().workers == 1 and read(workers=2).workers == 2
+    with pytest.raises(TaskFileError, match="workers.*must be >= 1"):
+        read(workers=0)
+    with pytest.raises(TaskFileError, match="workers.*expected an integer"):
+        read(workers=True)
+    with pytest.raises(TaskFileError, match="workers.*positive integer"):
+        DomainSpec(np.zeros(4), np.ones(4), e=1e-3, Ti=1e-3, workers=0)
+    with pytest.raises(TaskFileError, match="workers.*positive integer"):
+        certify_speed_map(robot, spec, cells=[1, 1], cert=cert, workers=1.5)

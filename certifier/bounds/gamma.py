@@ -128,7 +128,9 @@ def frobenius_gamma(robot: SerialRobot, checks: int = 8, seed: int = 0,
 
 
 class GammaBound(Bound):
-    """gamma of eq. 1.3 by Theorem 2.1 (local c3 of eq. 1.4 outside class BD)."""
+    """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
+    2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
+    and, when enabled, the branch-and-bound one."""
 
     name = "gamma"
 
@@ -143,6 +145,10 @@ class GammaBound(Bound):
         cands = {"expansion_christoffel": formula}
         details: dict[str, Any] = {"witness_qdot": att["qdot"]}
         opt = ctx.options
+        frob, frob_info = frobenius_gamma(robot, seed=opt.seed)
+        if frob is not None:
+            cands["frobenius_expansion"] = frob
+        details.update(frob_info)
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
                               max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
@@ -167,10 +173,10 @@ class GammaBound(Bound):
                         "expansion_check_error": exp.check_error})
         return BoundResult(
             "gamma", best, att["attained"], att["witness"],
-            f"Theorem 2.1 (gamma = ||P_bar||, eq. 2.26-2.28) with proven c_bar: the smallest "
-            f"of the proven candidates (here {best_name.replace('_', ' ')}: "
-            f"{CANDIDATE_METHODS[best_name]}); attained = max ||C(q, qdot)|| over unit qdot "
-            "by multi-start IPOPT", True,
+            f"the smallest of the proven candidates {', '.join(k.replace('_', ' ') for k in cands)}"
+            f" (Theorem 2.1's gamma = ||P_bar||, eq. 2.26-2.28, is recorded as formula; here "
+            f"{best_name.replace('_', ' ')}: {CANDIDATE_METHODS[best_name]}); attained = "
+            "max ||C(q, qdot)|| over unit qdot by multi-start IPOPT", True,
             formula=formula, upper=best, gap=relative_gap(best, att["attained"]),
             status=att["status"], details=details)
 

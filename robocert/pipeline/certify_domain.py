@@ -63,10 +63,13 @@ def run(robot: Any, task: Any, out: Path) -> dict[str, Any]:
     spec = DomainSpec.from_task(task, robot)
     cert = certify_domain(robot, spec)
     if spec.cells is not None:
-        cert = dataclasses.replace(cert, speed_map=certify_speed_map(robot, spec, cert=cert))
+        smap = certify_speed_map(robot, spec, cert=cert, workers=spec.workers)
+        cert = dataclasses.replace(cert, speed_map=smap)
     data = write_outputs(robot, task, cert, spec, out)
     if not cert.proven:
         which = " and ".join(k for k, b in (("c1", cert.c1), ("c2", cert.c2)) if not b.proven)
+        rest = ("upper bounds on the branch followed from the reference, see their status"
+                if spec.cover == "actuated" else "attained values")
         print(f"robocert: warning: {task.source}: {which} not proven; certificate.json has "
-              "proven = false (r, Ti_max and m rest on attained values)", file=sys.stderr)
+              f"proven = false (r, Ti_max and m rest on {rest})", file=sys.stderr)
     return data

@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import base64
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from robocert.report.render import fmt_number, render
+from robocert.report.render import fmt_number, render, render_html
 
 __all__ = ["ReportInputs", "render_report", "summary_lines", "verdict_rows", "robot_tables",
            "bound_rows", "seed_rows_html", "figure_views"]
@@ -437,17 +436,6 @@ def figure_views(figures: dict[str, bytes]) -> dict[str, dict[str, Any]]:
     return out
 
 
-@lru_cache(maxsize=1)
-def _environment() -> Any:
-    import jinja2
-
-    env = jinja2.Environment(loader=jinja2.PackageLoader("robocert.report", "templates"),
-                             undefined=jinja2.StrictUndefined, autoescape=True,
-                             trim_blocks=True, lstrip_blocks=True)
-    env.filters["g"] = fmt_number
-    return env
-
-
 def _plots(doc: dict[str, Any] | None, key: str = "plots") -> list[str]:
     plots = (doc or {}).get(key)
     if isinstance(plots, dict):
@@ -480,4 +468,4 @@ def render_report(inp: ReportInputs) -> str:
         "sim_figures": [figs[n] for n in _plots(sim) if n in figs],
         "seed_text": seed_text, "seeds": seeds,
     }
-    return _environment().get_template("report.html.j2").render(**context)
+    return render_html("report.html.j2", **context)

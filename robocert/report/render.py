@@ -1,8 +1,8 @@
 """Report text from the Jinja2 templates in ``robocert/report/templates``.
 
-Templates are plain Markdown with Jinja2 statements; the environment is strict
-(an undefined name is an error, not an empty string) and autoescaping is off
-for Markdown. Number formatting lives in the filters registered here, so that
+Templates are Markdown or HTML with Jinja2 statements; the environments are
+strict (an undefined name is an error, not an empty string); autoescaping is off
+for Markdown and on for HTML. Number formatting lives in the filters registered here, so that
 every report writes numbers the same way.
 """
 
@@ -12,7 +12,7 @@ import math
 from functools import lru_cache
 from typing import Any
 
-__all__ = ["render", "fmt_number"]
+__all__ = ["render", "render_html", "fmt_number"]
 
 
 def fmt_number(x: Any, digits: int = 4) -> str:
@@ -30,15 +30,16 @@ def fmt_number(x: Any, digits: int = 4) -> str:
     return str(x)
 
 
-@lru_cache(maxsize=1)
-def _environment() -> Any:
+@lru_cache(maxsize=2)
+def _environment(html: bool = False) -> Any:
+    """The Markdown environment, or with ``html`` the HTML one (autoescape on)."""
     import jinja2
 
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("robocert.report", "templates"),
         undefined=jinja2.StrictUndefined,
-        autoescape=False,
-        keep_trailing_newline=True,
+        autoescape=html,
+        keep_trailing_newline=not html,
         trim_blocks=True,
         lstrip_blocks=True,
     )
@@ -47,5 +48,11 @@ def _environment() -> Any:
 
 
 def render(template: str, **context: Any) -> str:
-    """Render ``templates/<template>`` with ``context``."""
+    """Render the Markdown template ``templates/<template>`` with ``context``."""
     return _environment().get_template(template).render(**context)
+
+
+def render_html(template: str, **context: Any) -> str:
+    """Render the HTML template ``templates/<template>``, every value escaped unless it
+    is ``markupsafe.Markup``."""
+    return _environment(True).get_template(template).render(**context)

@@ -23,13 +23,12 @@ import base64
 import math
 import os
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from robocert.errors import TaskFileError
 from robocert.report.figures import figure, save
-from robocert.report.render import fmt_number
+from robocert.report.render import fmt_number, render_html
 
 __all__ = ["Objective", "parse_objective", "default_objective", "best_row", "QUANTITIES",
            "write_sweep_report", "sweep_figures", "render_sweep_html"]
@@ -185,17 +184,6 @@ def sweep_figures(rows: list[dict[str, Any]], keys: list[str], zipped: bool,
 # ------------------------------------------------------------------------------- page
 
 
-@lru_cache(maxsize=1)
-def _environment() -> Any:
-    import jinja2
-
-    env = jinja2.Environment(loader=jinja2.PackageLoader("robocert.report", "templates"),
-                             undefined=jinja2.StrictUndefined, autoescape=True,
-                             trim_blocks=True, lstrip_blocks=True)
-    env.filters["g"] = fmt_number
-    return env
-
-
 def _cell(x: Any) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "-"
@@ -222,7 +210,7 @@ def render_sweep_html(rows: list[dict[str, Any]], definition: dict[str, Any],
                      "value": _cell(best.get(goal.column)), "objective": goal.text,
                      "params": [(k, _cell(best.get(k))) for k in keys]}
     n_ok = sum(1 for r in rows if r.get("status") == "ok")
-    return _environment().get_template("sweep.html.j2").render(
+    return render_html("sweep.html.j2",
         definition=definition, keys=keys, columns=columns, rows=table, figures=figs,
         best=best_view, goal=None if goal is None else goal.text, n_ok=n_ok,
         n_failed=len(rows) - n_ok)
