@@ -21,6 +21,7 @@ the output folder as it was (:func:`robocert.io.output_dir`).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Iterator, Sequence
@@ -165,7 +166,7 @@ def _run(args: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 success, 2 bad input or refused, 130 Ctrl-C,
-    143 SIGTERM)."""
+    141 stdout closed by its reader, 143 SIGTERM)."""
     try:
         with _sigterm_unwinds():
             args = build_parser().parse_args(argv)
@@ -179,6 +180,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print("robocert: terminated", file=sys.stderr)
         return 143
+    except BrokenPipeError:
+        # the reader of stdout went away (``robocert show ... | head``): stop quietly,
+        # and keep Python from reporting the pipe again when it flushes at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return 0
 
 

@@ -46,3 +46,22 @@ def test_override_of_a_section_the_stage_does_not_read_is_named(
     assert "robocert: warning: --set simulate.Kp=3: the certify stage does not read " \
            "[simulate]" in err
     assert "certify.starts" not in err
+
+
+def test_closed_stdout_ends_quietly(tmp_path: Path) -> None:
+    """``robocert show ROBOT | head -0``: no traceback when the reader has gone away."""
+    import os
+    import subprocess
+    import sys
+
+    robot = Path(__file__).resolve().parents[1] / "examples" / "robots" / "puma560.toml"
+    read_end, write_end = os.pipe()
+    os.close(read_end)                        # the reader is gone before anything is written
+    try:
+        proc = subprocess.run([sys.executable, "-m", "robocert.cli", "show", str(robot)],
+                              stdout=write_end, stderr=subprocess.PIPE, cwd=tmp_path,
+                              timeout=300, check=False)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141
+    assert proc.stderr.decode() == ""
