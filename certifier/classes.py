@@ -41,6 +41,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from robocert.certifier.json_fields import typed
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
@@ -196,19 +197,19 @@ class PairCheck:
         where = "classes.pairs"
         if not isinstance(data, dict):
             raise CertificateError(f"{where}: expected a table, got {type(data).__name__}")
-        rev = _field(data, "revolute_joint", int, where)
-        pris = _field(data, "prismatic_joint", int, where)
-        zero = _field(data, "axes_always_parallel", bool, where)
+        rev = typed(data, "revolute_joint", int, where)
+        pris = typed(data, "prismatic_joint", int, where)
+        zero = typed(data, "axes_always_parallel", bool, where)
         at = data.get("not_parallel_at")
         if at is not None and not isinstance(at, list):
             raise CertificateError(f"{where}: field 'not_parallel_at' must be a list")
-        parallel = ParallelDecision(zero, _field(data, "parallel_method", str, where),
+        parallel = ParallelDecision(zero, typed(data, "parallel_method", str, where),
                                     None if at is None else tuple(at),
                                     0.0 if zero else float("nan"), 0)
         vertical = None
         if "revolute_axis_always_vertical" in data:
-            vzero = _field(data, "revolute_axis_always_vertical", bool, where)
-            vertical = ParallelDecision(vzero, _field(data, "vertical_method", str, where), None,
+            vzero = typed(data, "revolute_axis_always_vertical", bool, where)
+            vertical = ParallelDecision(vzero, typed(data, "vertical_method", str, where), None,
                                         0.0 if vzero else float("nan"), 0)
         return cls(rev - 1, pris - 1, parallel, vertical)
 
@@ -255,20 +256,12 @@ class Classification:
             if data[key] is not None and not isinstance(data[key], dict):
                 raise CertificateError(f"{where}: field '{key}' must be a table or null")
             witnesses.append(data[key])
-        return cls(_field(data, "BD", bool, where), _field(data, "BGJ", bool, where),
-                   [PairCheck.from_dict(p) for p in _field(data, "pairs", list, where)],
-                   witnesses[0], witnesses[1], _field(data, "method", str, where))
+        return cls(typed(data, "BD", bool, where), typed(data, "BGJ", bool, where),
+                   [PairCheck.from_dict(p) for p in typed(data, "pairs", list, where)],
+                   witnesses[0], witnesses[1], typed(data, "method", str, where))
 
 
-def _field(data: dict[str, Any], key: str, kind: type, where: str) -> Any:
-    """``data[key]``, which must be a ``kind`` (bool is not an int here)."""
-    if key not in data:
-        raise CertificateError(f"{where}: missing field '{key}'")
-    value = data[key]
-    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-        raise CertificateError(f"{where}: field '{key}' must be {kind.__name__}, got "
-                               f"{type(value).__name__}")
-    return value
+
 
 
 def _affine_root(value0: float, slope: float, threshold: float) -> float:

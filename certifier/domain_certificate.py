@@ -15,8 +15,11 @@ from typing import Any
 import numpy as np
 
 from robocert.certifier.domain_spec import Box
+from robocert.certifier.json_fields import domain_fail as _fail
+from robocert.certifier.json_fields import get as _get
+from robocert.certifier.json_fields import number as _number
+from robocert.certifier.json_fields import of_type as _typed
 from robocert.certifier.speed_map_result import SpeedMap
-from robocert.errors import CertificateError
 from robocert.io import to_jsonable
 
 __all__ = ["DomainBound", "DomainCertificate"]
@@ -28,41 +31,6 @@ _UNBOUNDED = {"r_prime": math.inf, "r": math.inf, "qdot_max": math.inf, "Ti_max"
 
 
 # ------------------------------------------------------------------------ from JSON
-def _fail(where: str, reason: str) -> CertificateError:
-    return CertificateError(f"domain certificate: field '{where}': {reason}")
-
-
-def _get(d: Any, key: str, where: str) -> Any:
-    """``d[key]``; ``where`` is the dotted path of ``d`` (for messages)."""
-    path = f"{where}.{key}" if where else key
-    if not isinstance(d, dict):
-        raise _fail(where or "<root>", f"expected an object, got {type(d).__name__}")
-    if key not in d:
-        raise _fail(path, "missing")
-    return d[key]
-
-
-def _number(d: Any, key: str, where: str = "", null: float | None = math.inf) -> Any:
-    """A number; JSON null (a non-finite value when written) reads as ``null``."""
-    v = _get(d, key, where)
-    if v is None:
-        return null
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise _fail(f"{where}.{key}" if where else key,
-                    f"expected a number, got {type(v).__name__}")
-    return float(v)
-
-
-def _typed(d: Any, key: str, types: type | tuple[type, ...], where: str = "") -> Any:
-    """``d[key]`` checked to be of ``types`` (a bool is not an int here)."""
-    v = _get(d, key, where)
-    kinds = types if isinstance(types, tuple) else (types,)
-    if not isinstance(v, kinds) or (isinstance(v, bool) and bool not in kinds):
-        raise _fail(f"{where}.{key}" if where else key,
-                    f"expected {' or '.join(t.__name__ for t in kinds)}, got {type(v).__name__}")
-    return v
-
-
 def _unnull(v: Any) -> Any:
     return math.inf if v is None else [_unnull(x) for x in v] if isinstance(v, list) else v
 

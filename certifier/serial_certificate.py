@@ -31,8 +31,8 @@ from robocert.certifier.bounds import (
     Sigma1Bound,
     Sigma2Bound,
 )
-from robocert.certifier.bounds.base import typed
 from robocert.certifier.classes import Classification, classify
+from robocert.certifier.json_fields import typed
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 

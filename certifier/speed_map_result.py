@@ -16,7 +16,10 @@ from typing import Any
 import numpy as np
 
 from robocert.certifier.domain_spec import Box, file_units
-from robocert.errors import CertificateError
+from robocert.certifier.json_fields import domain_fail as _fail
+from robocert.certifier.json_fields import get as _get
+from robocert.certifier.json_fields import number as _num
+from robocert.certifier.json_fields import of_type as _typed
 from robocert.io import to_jsonable
 
 __all__ = ["SpeedCell", "SpeedMap", "box_distance", "TOUCH_RTOL"]
@@ -39,37 +42,6 @@ def box_distance(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
 
 
 # ------------------------------------------------------------------------ from JSON
-def _fail(where: str, reason: str) -> CertificateError:
-    return CertificateError(f"domain certificate: field '{where}': {reason}")
-
-
-def _get(d: Any, key: str, where: str) -> Any:
-    path = f"{where}.{key}"
-    if not isinstance(d, dict):
-        raise _fail(where, f"expected an object, got {type(d).__name__}")
-    if key not in d:
-        raise _fail(path, "missing")
-    return d[key]
-
-
-def _num(d: Any, key: str, where: str, null: float | None = math.inf) -> Any:
-    v = _get(d, key, where)
-    if v is None:
-        return null
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise _fail(f"{where}.{key}", f"expected a number, got {type(v).__name__}")
-    return float(v)
-
-
-def _typed(d: Any, key: str, types: type | tuple[type, ...], where: str) -> Any:
-    v = _get(d, key, where)
-    kinds = types if isinstance(types, tuple) else (types,)
-    if not isinstance(v, kinds) or (isinstance(v, bool) and bool not in kinds):
-        raise _fail(f"{where}.{key}",
-                    f"expected {' or '.join(t.__name__ for t in kinds)}, got {type(v).__name__}")
-    return v
-
-
 def _vec(d: Any, key: str, where: str) -> np.ndarray:
     v = _get(d, key, where)
     if not isinstance(v, list) or not all(

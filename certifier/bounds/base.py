@@ -20,6 +20,7 @@ import numpy as np
 from robocert.certifier.bounds.expansion import TrigExpansion, expand
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.classes import Classification
+from robocert.certifier.json_fields import typed
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError, ModelError
 
@@ -127,15 +128,7 @@ class BoundResult:
             details=typed(data, "details", dict, where) if "details" in data else {})
 
 
-def typed(data: dict[str, Any], key: str, kind: type, where: str) -> Any:
-    """``data[key]``, which must be a ``kind`` (a CertificateError naming the field if not)."""
-    if key not in data:
-        raise CertificateError(f"{where}: missing field '{key}'")
-    value = data[key]
-    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-        raise CertificateError(f"{where}: field '{key}' must be {kind.__name__}, got "
-                               f"{type(value).__name__}")
-    return value
+
 
 
 def optional_number(data: dict[str, Any], key: str, where: str) -> float | None:
