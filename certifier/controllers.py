@@ -20,11 +20,14 @@ Members (seed 000 = Gunawardana thesis, seed 001 = Rueda Meza thesis):
   equilibrium of eq. 4.12 unique, which is reported as information.
 * :class:`InverseDynamics` - computed torque (section 5.8 of seed 000); with an
   exact model the error obeys e'' + K_d e' + K_p e = 0, stable for positive
-  definite gains; for closed chains Theorem 5.2 (eqs. 5.23-5.24) also needs
-  ||qdot|| <= r / T_i (T_i <= Ti_max) and m >= m of the domain certificate; the
-  simulated loop restarts every initiation from the previous iterate, so the
-  certificate's ``restart`` values r*, m* are used when it has them
-  (:func:`robocert.certifier.domain.restart_radii`).
+  definite gains; a simulated loop with terms the law does not model (friction,
+  a torque limit, encoder quantisation, filtered velocity: :class:`Unmodelled`)
+  is not certified by it (no robustness bound is claimed). For closed chains
+  Theorem 5.2 (eqs. 5.23-5.24) also needs ||qdot|| <= r / T_i (T_i <= Ti_max)
+  and m >= m of the domain certificate (with a speed map, Theorem 5.2K: R(K) /
+  T_i and m(K) along the reference); the simulated loop restarts every
+  initiation from the previous iterate, so the certificate's ``restart`` values
+  r*, m* are used when it has them (:func:`robocert.certifier.domain.restart_radii`).
 * :class:`TomeiAdaptivePD` - Tomei's adaptive PD (section 1.1 of seed 000) with
   the regressor E(q) of g; eqs. 1.5-1.6 via :mod:`robocert.certifier.gains`.
 * :class:`PDAdaptiveFeedforward` - PD plus adaptive feedforward for the DC
@@ -52,11 +55,14 @@ from robocert.certifier.gains import (
     check_tomei,
     gain_matrix,
 )
+from robocert.certifier.verification_map import MapSpeedAlong
 from robocert.dynamics.signals import Signals
 from robocert.errors import CertificateError, ControllerGainError, ModelError
 
 __all__ = [
     "Guarantee",
+    "Unmodelled",
+    "NOT_EXACT_MODEL",
     "enforce",
     "Controller",
     "PDGravity",
@@ -75,8 +81,9 @@ class Guarantee:
 
     Attributes:
         condition: the condition in words and maths.
-        holds: True / False, or None when the controller has no certified condition
-            or the numbers it needs are unavailable.
+        holds: True / False, or None when the controller has no certified condition,
+            the numbers it needs are unavailable, or the condition does not apply to the
+            simulated loop (a plant term the law does not model; the note names it).
         values: the numbers compared.
         note: what the condition buys, or why it was not checked.
         proven: False when the bounds the condition uses are not proven (then ``holds``
@@ -144,6 +151,53 @@ def _positive(val: Any, name: str) -> float:
     if not (np.isfinite(val) and val > 0.0):
         raise ControllerGainError(f"{name} > 0", {name: val})
     return val
+
+
+@dataclass(frozen=True)
+class Unmodelled:
+    """What a simulated loop has beyond a law's model D(q), C(q, qdot), g(q): friction, a
+    torque limit, sensor effects (built by
+    :func:`robocert.certifier.verification_setup.unmodelled_terms`).
+
+    Attributes:
+        terms: each term in words, naming the joints and the numbers with their units.
+        values: the numbers by name (added to the guarantee's ``values``).
+    """
+
+    terms: tuple[str, ...] = ()
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+#: How the note of a guarantee starts when its exact-model condition does not apply.
+NOT_EXACT_MODEL = "not certified: the exact-model condition does not apply"
+
+
+def _without_exact_model(guarantee: Guarantee, unmodelled: Unmodelled | None,
+                         compared: str) -> Guarantee:
+    """``guarantee`` when the loop is the law's model (``unmodelled`` None or empty); else
+    not certified (``holds`` None, or False when the comparison fails, which no plant
+    term rescues), the note naming the terms the law leaves out and saying how the
+    comparison (``compared``) came out, for information."""
+    if unmodelled is None or not unmodelled.terms:
+        return guarantee
+    found = {True: "holds", False: "fails", None: "certifies nothing"}[guarantee.holds]
+    note = (f"{NOT_EXACT_MODEL}: the simulated loop has {'; '.join(unmodelled.terms)}, which "
+            "the law does not model, so the error does not obey e'' + Kd e' + Kp e = 0. "
+            f"{compared} {found}, for information")
+    return Guarantee(guarantee.condition, False if guarantee.holds is False else None,
+                     {**guarantee.values, **unmodelled.values}, note, guarantee.proven)
+
+
+def _map_condition(along: MapSpeedAlong, T_i: float, m: int, values: dict[str, Any]) -> bool:
+    """Eqs. 5.23-5.24 against a speed map (Theorem 5.2K): the tightest piece's speed <= its
+    radius / T_i and m >= the largest m(K) of the cells holding the reference; the numbers
+    go into ``values`` (rad/s, and the cell's index)."""
+    limit = along.radius / T_i
+    values.update({"m_required": along.m_required, "qdot_peak": along.peak,
+                   "qdot_tightest": along.speed, "qdot_limit_tightest": limit,
+                   "cell_tightest": along.cell})
+    ok_m = along.m_required is not None and m >= along.m_required
+    return bool(ok_m and along.speed <= limit * (1 + 1e-12))
 
 
 class Controller(ABC):
@@ -330,9 +384,11 @@ class InverseDynamics(Controller):
 
     def guarantee(self, T_i: float | None = None, m: int | None = None,
                   domain: dict[str, Any] | None = None, qdot_peak: float | None = None,
-                  qdot_source: str = "the reference's peak speed", **_: Any) -> Guarantee:
-        """Closed chains: Theorem 5.2 needs ||qdot|| <= r / T_i (eq. 5.23) and m >= m_cert
-        (eq. 5.24), with r and m of a proven domain certificate.
+                  qdot_source: str = "the reference's peak speed",
+                  speed_along: MapSpeedAlong | None = None,
+                  unmodelled: Unmodelled | None = None, **_: Any) -> Guarantee:
+        """The exact-model condition, and for closed chains Theorem 5.2: ||qdot|| <= r / T_i
+        (eq. 5.23) and m >= m_cert (eq. 5.24), with r and m of a proven domain certificate.
 
         Args:
             T_i: initiation period of the real-time sigma (s); m: its iterations.
@@ -342,39 +398,71 @@ class InverseDynamics(Controller):
             qdot_peak: max ||qdot_d|| of the reference (rad/s); eq. 5.23 is checked on it,
                 otherwise on the certificate's assumed ||qdot||max, i.e. T_i <= Ti_max.
             qdot_source: which speed ``qdot_peak`` is (named in the condition text).
+            speed_along: the reference against the certificate's speed map
+                (:func:`robocert.certifier.verification_map.map_speed_along`); then eq. 5.23
+                is the local bound of Theorem 5.2K, speed <= R(K) / T_i on every piece, and
+                eq. 5.24 reads m >= the largest m(K) of the cells holding the reference.
+            unmodelled: what the simulated loop has beyond the law's model (friction, a
+                torque limit, sensor effects; :class:`Unmodelled`). With any such term the
+                error equation e'' + Kd e' + Kp e = 0 does not hold, so nothing is
+                certified (``holds`` None, or False when a comparison fails). None: the
+                caller states nothing about the plant and the condition assumes it is D,
+                C, g.
 
         The condition is checked before the run; the simulated speed is checked against
-        r / T_i again after it (:func:`robocert.certifier.verification.verify`). With c1 or c2
-        not proven, ``holds`` is None (r, Ti_max and m are then estimates).
+        r / T_i (L(q) / T_i with a speed map) again after it
+        (:func:`robocert.certifier.verification.verify`). With c1 or c2 not proven,
+        ``holds`` is None (r, Ti_max and m are then estimates).
         """
-        cond = "m >= m_cert (eq. 5.24) and "
         if not hasattr(self.robot, "n_full"):
-            return Guarantee("Kp, Kd positive definite", True,
-                             {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
-                              "lambda_min(Kd)": float(np.linalg.eigvalsh(self.Kd)[0])},
-                             "exact model: linear error dynamics, exponentially stable")
+            guarantee = Guarantee(
+                "exact model (the plant is the law's D, C, g) and Kp, Kd positive definite",
+                True, {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
+                       "lambda_min(Kd)": float(np.linalg.eigvalsh(self.Kd)[0])},
+                "linear error dynamics e'' + Kd e' + Kp e = 0, exponentially stable")
+            return _without_exact_model(guarantee, unmodelled, "Kp, Kd positive definite")
+        guarantee = self._theorem_5_2(T_i, m, domain, qdot_peak, qdot_source, speed_along)
+        compared = "The comparison of Theorem 5.2" + (
+            f" ({guarantee.note})" if guarantee.note else "")
+        return _without_exact_model(guarantee, unmodelled, compared)
+
+    def _theorem_5_2(self, T_i: float | None, m: int | None, domain: dict[str, Any] | None,
+                     qdot_peak: float | None, qdot_source: str,
+                     along: MapSpeedAlong | None) -> Guarantee:
+        """Theorem 5.2 (5.2K with a speed map) for a closed chain (see :meth:`guarantee`)."""
+        cond = "m >= m_cert (eq. 5.24) and "
         if domain is None or T_i is None or m is None:
             return Guarantee(cond + "||qdot|| <= r / T_i (eq. 5.23)", None, {},
                              "no domain certificate (run robocert certify)")
         # the real-time iteration starts from the previous iterate: Theorem 5.2 with
         # restarts (robocert.certifier.domain.restart_radii) when the certificate has it
         ti_max, m_cert, r, restarts = realtime_constants(domain)
-        if restarts:
-            cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
-        values: dict[str, Any] = {"T_i": float(T_i), "m": int(m), "m_cert": m_cert, "r": r,
-                                  "r_over_T_i": r / float(T_i),
-                                  "restarts_covered": restarts}
-        holds = m >= m_cert
-        if qdot_peak is not None:
-            values["qdot_peak"] = float(qdot_peak)
-            holds = holds and qdot_peak <= r / T_i * (1 + 1e-12)
-            cond += (f"max ||qdot_d|| <= r / T_i, ||qdot_d|| from {qdot_source} "
-                     "(Theorem 5.2, eq. 5.23)")
+        values: dict[str, Any] = {"T_i": float(T_i), "m": int(m)}
+        if along is not None:
+            holds = _map_condition(along, float(T_i), int(m), values)
+            radii = "r*(K), m*(K)" if restarts else "r(K), m(K)"
+            cond = (f"with the certificate's speed map ({radii}; Theorem 5.2K): m >= the "
+                    "largest m(K) of the cells holding the reference (eq. 5.24) and "
+                    "||qdot_d|| <= R(K) / T_i on every piece of the reference, R(K) the "
+                    f"radius of the map that bounds it (eq. 5.23), ||qdot_d|| from "
+                    f"{along.source}; tightest piece: {along.where}")
+            values.update(r=r, r_over_T_i=r / float(T_i), restarts_covered=restarts)
         else:
-            values["Ti_max"] = ti_max
-            holds = holds and T_i <= ti_max * (1 + 1e-12)
-            cond += ("T_i <= Ti_max = r / ||qdot||max, ||qdot||max assumed by the certificate "
-                     "(Theorem 5.2, eq. 5.23)")
+            values.update(m_cert=m_cert, r=r, r_over_T_i=r / float(T_i),
+                          restarts_covered=restarts)
+            holds = m >= m_cert
+            if qdot_peak is not None:
+                values["qdot_peak"] = float(qdot_peak)
+                holds = holds and qdot_peak <= r / T_i * (1 + 1e-12)
+                cond += (f"max ||qdot_d|| <= r / T_i, ||qdot_d|| from {qdot_source} "
+                         "(Theorem 5.2, eq. 5.23)")
+            else:
+                values["Ti_max"] = ti_max
+                holds = holds and T_i <= ti_max * (1 + 1e-12)
+                cond += ("T_i <= Ti_max = r / ||qdot||max, ||qdot||max assumed by the "
+                         "certificate (Theorem 5.2, eq. 5.23)")
+        if restarts and along is None:
+            cond = "with restarts from the previous iterate (r*, m* of the certificate): " + cond
         if not certificate_proven(domain):
             return Guarantee(cond, None, values,
                              "not certified: c1 and/or c2 of the domain certificate are not "

@@ -42,6 +42,7 @@ from robocert.certifier.verification_setup import (
     recheck_domain_certificate,
     reference_checks,
     sampled_beta,
+    unmodelled_terms,
 )
 from robocert.certifier.verification_task import SIMULATE_KEYS, setup_from_task
 from robocert.dynamics.references import Reference, SampledReference
@@ -53,7 +54,8 @@ from robocert.errors import SimulationError
 __all__ = ["SIMULATE_KEYS", "POST_RUN_SPEED", "PLANNED_SPEED_SOURCE", "REFERENCE_IN_DOMAIN",
            "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS", "recheck_domain_certificate", "Specification",
            "Check", "RunMetrics", "Verification", "Setup", "ConditionInputs",
-           "setup_from_task", "sampled_beta", "condition_inputs", "check_condition",
+           "setup_from_task", "sampled_beta", "unmodelled_terms", "condition_inputs",
+           "check_condition",
            "metrics", "verify", "verify_setup"]
 
 _POST_RUN_CONDITION = ("max ||qdot|| of the simulated run over its recorded samples (every "
@@ -220,6 +222,9 @@ def verify(robot: Any, controller: ctl.Controller, reference: Reference, *,
         f_s: sampling frequency (Hz; None: analog controller).
         sigma: real-time sigma schedule of a closed chain (default T_i = 1 / f_s, m = 8).
         integrator, sim_options: further settings of :func:`robocert.dynamics.simulate.simulate`.
+            The plant's friction (``viscous``, ``coulomb`` and the robot file's), a
+            ``torque_limit`` and the ``measurement`` enter the condition of a law that
+            assumes the exact model (:func:`unmodelled_terms`).
 
     Raises:
         ControllerGainError: the gains violate the certified condition (no override).
@@ -244,7 +249,8 @@ def verify(robot: Any, controller: ctl.Controller, reference: Reference, *,
         certificate = recheck_domain_certificate(certificate, source or "certificate.json")
     inputs = condition_inputs(robot, controller, reference, q0, float(t_end), certificate,
                               sigma, planned_qdot_peak=planned_qdot_peak,
-                              certificate_path=source or "certificate.json")
+                              certificate_path=source or "certificate.json",
+                              unmodelled=unmodelled_terms(robot, sim_options))
     guarantee = check_condition(controller, inputs, override)
     checks = {} if inputs.qdot_limit is None or sigma is None or f_s is None else \
         reference_checks(robot, reference, float(t_end), f_s, certificate or {}, sigma.T_i,

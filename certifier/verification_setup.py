@@ -5,8 +5,10 @@ settings and the guarantee checked before the run. :func:`condition_inputs`
 gathers the numbers a controller's condition compares from a certificate dict
 (beta, sigma1, sigma2, gamma of a serial certificate; r, m, Ti_max of a domain
 certificate, :func:`robocert.certifier.domain.realtime_constants`) and the
-reference; :func:`check_condition` evaluates the condition and refuses gains
-that violate it unless overridden.
+reference, and :func:`unmodelled_terms` what the simulated loop has beyond the
+laws' model D, C, g (friction, a torque limit, sensor effects), which a law that
+assumes the exact model must not ignore; :func:`check_condition` evaluates the
+condition and refuses gains that violate it unless overridden.
 
 Numbers read back from a certificate are not trusted as written where they can be
 recomputed: :func:`recheck_domain_certificate` recomputes r', r, m, Ti_max and the
@@ -45,21 +47,23 @@ from robocert.certifier.speed_map_checks import (
     REFERENCE_SPEED,
     SPEED_MAP_ITERATIONS,
     certificate_speed_map,
-    map_equivalent_peak,
     map_reference_checks,
     recheck_speed_map,
 )
 from robocert.certifier.speed_map_checks import same_number as _same
 from robocert.certifier.speed_map_result import SpeedMap
+from robocert.certifier.verification_map import map_speed_along
 from robocert.certifier.verification_result import Check, Specification
+from robocert.dynamics.plant_ode import _link_friction
 from robocert.dynamics.references import Reference, SampledReference, SetPointSchedule
 from robocert.dynamics.sigma import newton
 from robocert.dynamics.sigma_schedule import SigmaSchedule
-from robocert.errors import CertificateError, StageFileError
+from robocert.errors import CertificateError, SimulationError, StageFileError
 from robocert.io import to_jsonable
 from robocert.provenance import StageDoc
 
-__all__ = ["Setup", "ConditionInputs", "sampled_beta", "condition_inputs", "check_condition",
+__all__ = ["Setup", "ConditionInputs", "sampled_beta", "unmodelled_terms", "condition_inputs",
+           "check_condition",
            "recheck_domain_certificate", "reference_checks", "certificate_speed_map",
            "REFERENCE_IN_DOMAIN", "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS",
            "PLANNED_SPEED_SOURCE", "NO_CERTIFICATE"]
@@ -185,13 +189,74 @@ def sampled_beta(robot: Any, points: np.ndarray, grid: int = 15) -> float:
     return best
 
 
+def _joint_labels(robot: Any, count: int) -> list[str]:
+    """How the free-system joints are named in messages: joint i (link) of a serial robot,
+    q'_i (link) of a closed chain (q' order), joint i of a plant without a file."""
+    desc = getattr(robot, "desc", None)
+    if hasattr(robot, "n_full"):
+        return [f"q'_{i + 1} ({desc.chains[c].links[j].name})"
+                for i, (c, j) in enumerate(desc.full_index)]
+    if desc is not None:
+        return [f"joint {i + 1} ({lk.name})" for i, lk in enumerate(desc.links)]
+    return [f"joint {i + 1}" for i in range(count)]
+
+
+def _per_joint(vals: np.ndarray, labels: list[str], unit: str) -> str:
+    return ", ".join(f"{float(vals[i]):g} {unit} at {labels[i]}" for i in np.flatnonzero(vals))
+
+
+def unmodelled_terms(robot: Any, options: Mapping[str, Any]) -> ctl.Unmodelled:
+    """What the loop simulated with ``options`` (keywords of
+    :func:`robocert.dynamics.simulate.simulate`) has beyond the laws' model D, C, g:
+
+    * friction of the plant, F_v qdot' + F_c tanh(qdot' / v_s) over every free-system
+      joint: the robot file's coefficients, those of the actuated joints replaced by
+      ``viscous`` / ``coulomb`` when given (as :func:`robocert.dynamics.plant_ode.plant_model`
+      builds the plant);
+    * ``torque_limit`` (|u_i| clipped: the torque applied is not the law's when it binds);
+    * the ``measurement``: encoder quantisation, velocity from filtered differentiation.
+
+    Raises:
+        SimulationError: a friction coefficient is negative.
+    """
+    n = int(robot.n)
+    fv, fc = _link_friction(robot)
+    for arr, key in ((fv, "viscous"), (fc, "coulomb")):
+        if options.get(key) is not None:
+            arr[:n] = np.broadcast_to(np.asarray(options[key], dtype=float), (n,))
+            if np.any(arr < 0.0):
+                raise SimulationError(f"{key} friction must be >= 0, got {arr[:n].tolist()}")
+    labels = _joint_labels(robot, fv.size)
+    terms: list[str] = []
+    values: dict[str, Any] = {}
+    for arr, key, what, unit in ((fv, "viscous", "viscous friction F_v", "N m s/rad"),
+                                 (fc, "coulomb", "Coulomb friction F_c", "N m")):
+        if np.any(arr != 0.0):
+            terms.append(f"{what} = {_per_joint(arr, labels, unit)}")
+            values[key] = arr.copy()
+    limit = options.get("torque_limit")
+    if limit is not None:
+        values["torque_limit"] = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
+        terms.append("a torque limit |u_i| <= " + ", ".join(
+            f"{v:g}" for v in values["torque_limit"]) + " (N m, or V for a motor)")
+    meas = options.get("measurement")
+    if meas is not None and meas.encoder_cpr is not None:
+        values["encoder_cpr"] = int(meas.encoder_cpr)
+        terms.append(f"encoder quantisation ({meas.encoder_cpr} counts/rev)")
+    if meas is not None and meas.velocity == "filtered":
+        values["cutoff"] = float(meas.cutoff)
+        terms.append(f"velocity from filtered differentiation (cutoff {meas.cutoff:g} Hz)")
+    return ctl.Unmodelled(tuple(terms), values)
+
+
 def condition_inputs(robot: Any, controller: ctl.Controller, reference: Reference,
                      q0: np.ndarray, t_end: float, certificate: dict[str, Any] | None = None,
                      sigma: SigmaSchedule | None = None, *,
                      planned_qdot_peak: float | None = None,
                      certificate_path: str | Path = "certificate.json",
                      no_certificate: str = NO_CERTIFICATE,
-                     planned_speed_map: dict[str, Any] | None = None) -> ConditionInputs:
+                     planned_speed_map: dict[str, Any] | None = None,
+                     unmodelled: ctl.Unmodelled | None = None) -> ConditionInputs:
     """The inputs of ``controller``'s certified condition for a run of ``reference``.
 
     * PD with gravity compensation, PD plus computed feedforward, Tomei: beta (and
@@ -202,16 +267,19 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
       (``certificate`` when its ``kind`` is ``parallel``), the reference's peak speed
       (``planned_qdot_peak``, the planner's proven bound, when given; else the reference
       sampled at 2001 instants), and r / T_i for the check after the run. With a speed
-      map in the certificate, the speed compared is r max ||qdot_d|| / L(q_d)
-      (:func:`map_equivalent_peak`: within r / T_i exactly when ||qdot_d|| <= L(q_d) /
-      T_i, Theorem 5.2K), from the plan's per-stretch bounds (``planned_speed_map``)
-      or the sampled reference.
+      map in the certificate, the condition takes the map itself (Theorem 5.2K): the
+      reference's pieces against their radii R(K) and the m(K) of the cells holding it
+      (:func:`~robocert.certifier.verification_map.map_speed_along`), from the plan's
+      per-stretch bounds (``planned_speed_map``) or the sampled reference; ``qdot_peak``
+      is then the largest speed of those pieces.
 
     Args:
         certificate_path: where ``certificate`` was read from (messages).
         no_certificate: the note of a bound when ``certificate`` is None.
         planned_speed_map: the ``speed_map`` block of plan.json, when the reference is
             the trajectory planned with the certificate's map.
+        unmodelled: what the simulated loop has beyond the law's model
+            (:func:`unmodelled_terms`), for the conditions that assume the exact model.
 
     Raises:
         CertificateError: the domain certificate's r, m or Ti_max are unusable.
@@ -219,7 +287,7 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
     name = controller.name
     closed = hasattr(robot, "n_full")
     cert = certificate
-    bounds: dict[str, Any] = {}
+    bounds: dict[str, Any] = {} if unmodelled is None else {"unmodelled": unmodelled}
     note = ""
     if name in ("pd_gravity", "pd_feedforward", "tomei"):
         if closed and (cert is None or "bounds" not in cert):
@@ -243,10 +311,12 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
         smap = certificate_speed_map(dom, certificate_path)
         peak = planned_qdot_peak
         if smap is not None:
-            _, _, r, restarts = realtime_constants(dom, certificate_path)
-            peak, source = map_equivalent_peak(
-                smap, restarts, r, reference, t_end,
-                planned_speed_map if planned_qdot_peak is not None else None)
+            restarts = realtime_constants(dom, certificate_path)[3]
+            along = map_speed_along(smap, restarts, reference, t_end,
+                                    planned_speed_map if planned_qdot_peak is not None
+                                    else None)
+            bounds["speed_along"] = along
+            peak, source = along.peak, along.source
         elif peak is not None:
             source = PLANNED_SPEED_SOURCE
         else:

@@ -23,7 +23,11 @@ a trajectory named by ``trajectory = "..."`` has no plan.json to vouch for it
 and rests on that check alone. With a speed map in the certificate these checks
 use the local bound L(q) / T_i (Theorem 5.2K), the loop's m is checked against
 the map's m_max, and the condition reads the plan's per-stretch bounds
-(plan.json ``speed_map.pieces``).
+(plan.json ``speed_map.pieces``). The inverse dynamics law assumes the exact model:
+with friction in the plant (the robot file's, or ``viscous`` / ``coulomb``), a
+``torque_limit``, ``encoder_cpr`` or ``velocity = "filtered"``, its condition is
+not certified, naming those terms
+(:func:`~robocert.certifier.verification_setup.unmodelled_terms`).
 
 ``[simulate]`` keys (angles in ``angle_unit``, degrees by default; gains SI):
 
@@ -76,6 +80,7 @@ from robocert.certifier.verification_setup import (
     condition_inputs,
     recheck_domain_certificate,
     reference_checks,
+    unmodelled_terms,
 )
 from robocert.dynamics.references import (
     Reference,
@@ -289,7 +294,8 @@ def _plan_speed(plan: StageDoc | None, ref: Reference) -> float | None:
 
 def _plan_speed_map(plan: StageDoc | None, planned: float | None) -> dict[str, Any] | None:
     """What the condition reads of plan.json's ``speed_map`` block (f_i, speed_margin and
-    every piece's cell, v_bound and qdot_norm_max; types checked, fields named), when
+    every piece's cell, v_bound, qdot_norm_max, t_start and t_end; types checked, fields
+    named), when
     the plan's proven bound is used (:func:`_plan_speed`) and it was planned with a map."""
     if plan is None or planned is None or plan.get("speed_map") is None:
         return None
@@ -305,7 +311,8 @@ def _plan_speed_map(plan: StageDoc | None, planned: float | None) -> dict[str, A
         bound = piece.optional_number("v_bound", nonnegative=True)     # null: no bound
         out.append({"cell": piece.integer("cell", minimum=-1),
                     "v_bound": math.inf if bound is None else bound,
-                    "qdot_norm_max": piece.number("qdot_norm_max", nonnegative=True)})
+                    "qdot_norm_max": piece.number("qdot_norm_max", nonnegative=True),
+                    "t_start": piece.number("t_start"), "t_end": piece.number("t_end")})
     return {"f_i": block.number("f_i", positive=True),
             "speed_margin": block.number("speed_margin", nonnegative=True), "pieces": out}
 
@@ -435,16 +442,6 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     cert = read_certificate(dest, task, robot)
     controller = _controller(r, robot, name, n)
     f_s, sigma = _sampling(r, closed)
-    planned = _plan_speed(plan, ref) if name == "inverse_dynamics" and closed else None
-    inputs = condition_inputs(robot, controller, ref, q0, t_end, cert, sigma,
-                              planned_qdot_peak=planned,
-                              certificate_path=dest / "certificate.json",
-                              no_certificate=NO_CERTIFICATE_IN_FOLDER,
-                              planned_speed_map=_plan_speed_map(plan, planned))
-    override = r.boolean("override", False)
-    guarantee = check_condition(controller, inputs, override)
-    checks = {} if inputs.qdot_limit is None or sigma is None or f_s is None else \
-        reference_checks(robot, ref, t_end, f_s, cert or {}, sigma.T_i, m=sigma.m)
     meas = Measurement(r.integer("encoder_cpr", minimum=1) if r.has("encoder_cpr") else None,
                        r.string("velocity", "exact", choices=("exact", "filtered")),
                        r.number("cutoff", 200.0, positive=True))
@@ -465,6 +462,17 @@ def setup_from_task(robot: Any, task: Any, dest_dir: Path) -> Setup:
     opts["max_steps"] = check_simulation(
         r, t_end, f_s, opts["record_dt"], robot.n + getattr(robot, "n_full", robot.n),
         opts["integrator"], opts["substeps"])
+    planned = _plan_speed(plan, ref) if name == "inverse_dynamics" and closed else None
+    inputs = condition_inputs(robot, controller, ref, q0, t_end, cert, sigma,
+                              planned_qdot_peak=planned,
+                              certificate_path=dest / "certificate.json",
+                              no_certificate=NO_CERTIFICATE_IN_FOLDER,
+                              planned_speed_map=_plan_speed_map(plan, planned),
+                              unmodelled=unmodelled_terms(robot, opts))
+    override = r.boolean("override", False)
+    guarantee = check_condition(controller, inputs, override)
+    checks = {} if inputs.qdot_limit is None or sigma is None or f_s is None else \
+        reference_checks(robot, ref, t_end, f_s, cert or {}, sigma.T_i, m=sigma.m)
     spec = Specification(
         settle_tol=None if not r.has("settle_tol") else r.number("settle_tol",
                                                                  positive=True) * scale,

@@ -7,6 +7,12 @@ circle task end to end, as ``robocert run examples/tasks/rpdr_circle.toml
 --out DIR`` (default ``out/demo``): domain certificate, certified trajectory,
 closed-loop simulation and ``DIR/report.html``, then prints the run's
 five-line summary.
+
+The files the demo reads ship with the package (``robocert/data/``: copies of
+``examples/tasks/rpdr_circle.toml`` and of the robot files ``rpdr.toml``,
+``puma560.toml``, ``rr.toml`` of ``examples/robots/``), so the demo runs from an
+installed wheel as from a checkout. An installation without them is refused with
+a message naming the missing file and the command that takes a path instead.
 """
 
 from __future__ import annotations
@@ -17,13 +23,30 @@ from pathlib import Path
 import numpy as np
 
 from robocert.dynamics import load_robot
+from robocert.errors import InputError
 
-__all__ = ["run_demo", "print_models", "show", "DEFAULT_ROBOTS", "DEMO_TASK"]
+__all__ = ["run_demo", "print_models", "show", "DATA", "DEFAULT_ROBOTS", "DEMO_TASK",
+           "DEMO_ROBOT"]
 
-_EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-DEFAULT_ROBOTS = (_EXAMPLES / "robots" / "puma560.toml", _EXAMPLES / "robots" / "rr.toml")
-#: The task ``robocert demo`` runs.
-DEMO_TASK = _EXAMPLES / "tasks" / "rpdr_circle.toml"
+#: The example files shipped with the package (``robots/``, ``tasks/``).
+DATA = Path(__file__).resolve().parent / "data"
+#: The robots ``robocert demo --models-only`` prints without ``--robots``.
+DEFAULT_ROBOTS = (DATA / "robots" / "puma560.toml", DATA / "robots" / "rr.toml")
+#: The task ``robocert demo`` runs, and the robot file it names.
+DEMO_TASK = DATA / "tasks" / "rpdr_circle.toml"
+DEMO_ROBOT = DATA / "robots" / "rpdr.toml"
+
+
+def _bundled(path: Path, instead: str) -> Path:
+    """``path`` when this installation holds it, else an error saying what to run instead.
+
+    Raises:
+        InputError: the file is missing (an installation without the package data).
+    """
+    if not path.is_file():
+        raise InputError(path, "", "", f"this installation of robocert lacks the example "
+                                       f"file of the demo; {instead}")
+    return path
 
 
 def _fmt(a: np.ndarray) -> str:
@@ -37,10 +60,13 @@ def run_demo(paths: Sequence[Path] | None = None, out: Path | None = None) -> li
     if out is None:
         print_models(paths)
         return []
+    instead = "run a task file instead: robocert run TASK.toml --out DIR"
+    task = _bundled(DEMO_TASK, instead)
+    _bundled(DEMO_ROBOT, instead)
     from robocert.pipeline.run import run_task
     from robocert.tasks import load_task
 
-    outcome = run_task(load_task(DEMO_TASK), Path(out))
+    outcome = run_task(load_task(task), Path(out))
     print("\n".join(outcome.summary))
     return outcome.summary
 
@@ -58,7 +84,8 @@ def print_models(paths: Sequence[Path] | None = None, q_deg: float = 30.0) -> No
     The configuration is q_i = ``q_deg`` degrees for revolute joints (0.1 m for
     prismatic ones) and qd_i = 1.
     """
-    for path in paths or DEFAULT_ROBOTS:
+    instead = "name robot files instead: robocert show ROBOT.toml"
+    for path in paths or [_bundled(p, instead) for p in DEFAULT_ROBOTS]:
         robot = load_robot(path)
         if hasattr(robot, "n_full"):
             print(f"{robot.name}: closed chain, {robot.n} actuated of {robot.n_full} joints\n")

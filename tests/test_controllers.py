@@ -12,14 +12,20 @@ from scipy.integrate import solve_ivp
 
 from robocert.certifier.controllers import (
     CONTROLLERS,
+    NOT_EXACT_MODEL,
     InverseDynamics,
     PDAdaptiveFeedforward,
     PDComputedFeedforward,
     PDGravity,
     TomeiAdaptivePD,
+    Unmodelled,
     enforce,
 )
 from robocert.certifier.domain import DomainSpec, certify_domain
+from robocert.certifier.domain_spec import Box
+from robocert.certifier.speed_map_result import SpeedCell, SpeedMap
+from robocert.certifier.verification import verify
+from robocert.certifier.verification_map import MAP_SPEED_PLANNED, map_speed_along
 from robocert.dynamics import load_robot
 from robocert.dynamics.plants import DCMotor, load_dc_motor
 from robocert.dynamics.simulate import SetPoint, Sinusoid, simulate
@@ -103,6 +109,46 @@ def test_inverse_dynamics_closed_form(rr) -> None:  # type: ignore[no-untyped-de
     np.testing.assert_allclose(res.error, expect, atol=1e-7)
 
 
+def test_inverse_dynamics_with_friction_is_not_certified(rr) -> None:  # type: ignore[no-untyped-def]
+    # Viscous friction F_v = 0.5 N m s/rad on joint 2, which the law does not compensate:
+    # the plant is D qdd + C qd + g + F_v qd = u, so qdd = v - D^-1 F_v qd and the error
+    # leaves the exact-model closed form e0 (1 + 10 t) exp(-10 t). The run is compared
+    # with that equation solved by scipy, and the guarantee says the exact-model
+    # condition does not apply.
+    ref = Sinusoid([0.5, 0.3], [1.0, 2.0])
+    e0 = np.array([0.05, -0.02])
+    qd0, dqd0, _ = ref.at(np.zeros(1))
+    kp, kd, fv = 100.0, 20.0, np.array([0.0, 0.5])
+    ctrl = InverseDynamics(rr, kp, kd)
+    run = verify(rr, ctrl, ref, t_end=1.0, q0=qd0[0] - e0, dq0=dqd0[0], f_s=None,
+                 record_dt=0.01, viscous=fv)
+    res = run.simulation
+    assert res is not None and res.meta["viscous"].tolist() == fv.tolist()
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        q, dq = x[:2], x[2:]
+        qd, dqd, ddqd = (a[0] for a in ref.at(np.array([t])))
+        v = ddqd + kd * (dqd - dq) + kp * (qd - q)
+        return np.concatenate([dq, v - np.linalg.solve(rr.D(q), fv * dq)])
+
+    sol = solve_ivp(rhs, (0.0, 1.0), np.concatenate([qd0[0] - e0, dqd0[0]]), t_eval=res.t,
+                    rtol=1e-11, atol=1e-12, method="DOP853")
+    np.testing.assert_allclose(res.q, sol.y[:2].T, atol=1e-7)
+    exact = e0[None, :] * ((1 + 10 * res.t) * np.exp(-10 * res.t))[:, None]
+    assert np.max(np.abs(res.error - exact)) > 0.01     # 0.012 and 0.015 rad here
+    g = run.guarantee
+    assert g.holds is None and g.proven is True and run.within_guarantee is None
+    assert g.note.startswith(NOT_EXACT_MODEL + ": the simulated loop has viscous friction "
+                             "F_v = 0.5 N m s/rad at joint 2 (")
+    assert g.values["viscous"].tolist() == [0.0, 0.5]
+    assert "exact model" in g.condition and g.values["lambda_min(Kd)"] == kd
+    # the same law on the plant without friction: the exact model, certified
+    free = verify(rr, ctrl, ref, t_end=0.1, q0=qd0[0] - e0, dq0=dqd0[0], f_s=None,
+                  record_dt=0.01)
+    assert free.guarantee.holds is True and free.within_guarantee is True
+    assert ctrl.guarantee(unmodelled=Unmodelled()).holds is True
+
+
 def test_inverse_dynamics_theorem_5_2() -> None:
     # The seed's printed constants (r = 0.0066 rad, Ti_max = 1.1 ms, m = 8), taken as a
     # proven certificate only to exercise the comparisons; the real ones follow below.
@@ -118,6 +164,21 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     with pytest.raises(ControllerGainError, match=r"m >= m_cert \(eq. 5.24\) and max "
                                                   r"\|\|qdot_d\|\| <= r / T_i.*T_i=0.01"):
         enforce(late)
+    # A plant term the law does not model leaves a passed comparison uncertified and a
+    # failed one refused.
+    coulomb = Unmodelled(("Coulomb friction F_c = 0.1 N m at q'_1 (link1)",),
+                         {"coulomb": [0.1, 0.0, 0.0, 0.0]})
+    off = ctrl.guarantee(T_i=1e-3, m=8, domain=dom, qdot_peak=6.0, qdot_source="the test",
+                         unmodelled=coulomb)
+    assert off.holds is None and off.condition == ok.condition
+    assert off.values == {**ok.values, "coulomb": [0.1, 0.0, 0.0, 0.0]}
+    assert off.note.startswith(f"{NOT_EXACT_MODEL}: the simulated loop has Coulomb "
+                               "friction F_c = 0.1 N m at q'_1 (link1), which the law")
+    assert off.note.endswith("The comparison of Theorem 5.2 (the iteration (5.3) then "
+                             "reaches the tolerance e of the certificate) holds, for "
+                             "information")
+    with pytest.raises(ControllerGainError, match=r"T_i=0.01"):
+        enforce(ctrl.guarantee(T_i=1e-2, m=8, domain=dom, qdot_peak=6.0, unmodelled=coulomb))
     # Without the reference's speed, eq. 5.23 is checked with the certificate's Ti_max.
     slow = ctrl.guarantee(T_i=2e-3, m=8, domain=dom)
     assert slow.holds is False and slow.values["Ti_max"] == 1.1e-3
@@ -132,6 +193,70 @@ def test_inverse_dynamics_theorem_5_2() -> None:
     exact = ctrl.guarantee(T_i=1e-3, m=8, domain={**seed, "proven": True}, qdot_peak=1.0)
     assert exact.holds is None and "Theorem 5.2 as printed (exact starts) does not cover" \
         in exact.note
+
+
+def _two_cell_map() -> SpeedMap:
+    """Cells q1 in [-1, 0] (r*(K) = 0.004 rad, m* = 7) and [0, 1] (0.01 rad, m* = 9) of
+    the box [-1, 1]^2, global r* = 0.003 rad (m* = 6): R(K) = 0.004 and 0.01 rad."""
+    def cell(lo: float, hi: float, r: float, m: int) -> SpeedCell:
+        box = Box(np.array([lo, -1.0]), np.array([hi, 1.0]))
+        return SpeedCell(box.lower, box.upper, 2.0, 2.0, 1.0, 1.0, box.grown(0.1), 0.1, 0.1,
+                         r, m, {"valid": True, "r": r, "m": m}, True, "test")
+
+    return SpeedMap("test", (2, 1), Box(-np.ones(2), np.ones(2)), 2, 0.5, 1e-3, 1e-3, 0.003,
+                    6, {"valid": True, "r": 0.003, "m": 6}, 2.0, 1.0, True,
+                    (cell(-1.0, 0.0, 0.004, 7), cell(0.0, 1.0, 0.01, 9)), 0.0)
+
+
+def _crossing_rule(q1: np.ndarray) -> np.ndarray:
+    """L(q) of :func:`_two_cell_map` written out: 0.004 rad in the first cell and within
+    0.004 rad of it (the second cell's R = 0.01 never bounds below that), else 0.01."""
+    return np.where(q1 <= 0.004, 0.004, 0.01)
+
+
+def test_inverse_dynamics_condition_reads_the_speed_map() -> None:
+    # q1 = 0.8 sin(t - 1) crosses from the first cell into the second at t = 1 s, where
+    # it is fastest (0.8 rad/s). Theorem 5.2K: ||qdot_d|| <= L(q_d) / T_i, so T_i <=
+    # 0.004 / 0.8 = 5 ms; the reference visits both cells, so m >= 9.
+    smap, robot = _two_cell_map(), load_robot(ROBOTS / "rpdr.toml")
+    ref = Sinusoid([0.8, 0.0], 1.0, -1.0, n=2)
+    along = map_speed_along(smap, True, ref, 3.0)
+    ts = np.unique(np.linspace(0.0, 3.0, 2001))
+    q1, speed = 0.8 * np.sin(ts - 1.0), np.abs(0.8 * np.cos(ts - 1.0))
+    k = int(np.argmax(speed / _crossing_rule(q1)))
+    assert along.peak == pytest.approx(np.max(speed), rel=1e-12)
+    assert along.speed == pytest.approx(speed[k], rel=1e-12) and along.radius == 0.004
+    assert along.cell == 0 and along.m_required == 9 and along.where == f"t = {ts[k]:.6g} s"
+    ctrl = InverseDynamics(robot, 900.0, 60.0)
+    dom = {"Ti_max": 1e-3, "m": 6, "r": 0.003, "proven": True,
+           "restart": {"valid": True, "Ti_max": 1e-3, "m": 6, "r": 0.003}}
+    ok = ctrl.guarantee(T_i=4.9e-3, m=9, domain=dom, speed_along=along)
+    assert ok.holds is True and "speed map (r*(K), m*(K); Theorem 5.2K)" in ok.condition
+    # qdot_peak is the reference's own peak speed, not r* times the largest ratio (0.6)
+    assert ok.values["qdot_peak"] == along.peak and along.peak > 0.799
+    assert ok.values["qdot_limit_tightest"] == pytest.approx(0.004 / 4.9e-3, rel=1e-12)
+    assert ok.values["m_required"] == 9 and ok.values["cell_tightest"] == 0
+    assert ctrl.guarantee(T_i=5.1e-3, m=9, domain=dom, speed_along=along).holds is False
+    assert ctrl.guarantee(T_i=4.9e-3, m=8, domain=dom, speed_along=along).holds is False
+    # staying in the first cell needs only its m* = 7
+    left = map_speed_along(smap, True, Sinusoid([0.3, 0.0], 1.0, offset=[-0.5, 0.0], n=2),
+                           3.0)
+    assert left.m_required == 7 and left.radius == 0.004
+    # the plan's stretches: radius v_bound / (f_i (1 - margin)), capped by R(K) of the cell
+    pieces = [{"cell": 0, "v_bound": 3.8, "qdot_norm_max": 3.5, "t_start": 0.0, "t_end": 1.0},
+              {"cell": 1, "v_bound": 9.5, "qdot_norm_max": 9.4, "t_start": 1.0, "t_end": 2.0},
+              {"cell": 0, "v_bound": 9.5, "qdot_norm_max": 3.0, "t_start": 2.0, "t_end": 3.0}]
+    plan = {"f_i": 1000.0, "speed_margin": 0.05, "pieces": pieces}
+    along = map_speed_along(smap, True, ref, 3.0, plan)
+    assert along.source == MAP_SPEED_PLANNED and along.peak == 9.4
+    assert (along.speed, along.cell) == (9.4, 1)          # 9.4 / 0.01 > 3.5 / 0.004
+    assert along.radius == pytest.approx(9.5 / 950.0, rel=1e-12)
+    assert along.where == "stretch 2 of plan.json (t = 1 to 2 s)"
+    assert ctrl.guarantee(T_i=1e-3, m=9, domain=dom, speed_along=along).holds is True
+    pieces[2]["qdot_norm_max"] = 4.5                      # above R(K) / T_i = 4 rad/s
+    along = map_speed_along(smap, True, ref, 3.0, plan)
+    assert (along.speed, along.radius, along.cell) == (4.5, 0.004, 0)
+    assert ctrl.guarantee(T_i=1e-3, m=9, domain=dom, speed_along=along).holds is False
 
 
 @pytest.fixture(scope="module")

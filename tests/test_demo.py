@@ -7,7 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from robocert import demo
 from robocert.cli import main
+from robocert.tasks import load_task
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 @pytest.mark.slow
@@ -59,3 +63,38 @@ def test_show_prints_the_models_of_robot_and_task_files(
     assert "=== RR arm (Fig. 2.3) (RR)" in text
     # the pendulum of the task: g(q) = m g l sin(q) = 10 sin(30 deg) = 5 N m
     assert "=== pendulum (m = l = 1, g = 10) (R)" in text and "g(q) [N m] =\n[5.]" in text
+
+
+def test_demo_files_ship_with_the_package() -> None:
+    """The demo reads copies of the examples inside the package (package data of the
+    wheel), byte for byte the files of examples/, the task naming the copied robot."""
+    package = Path(demo.__file__).resolve().parent
+    assert demo.DATA == package / "data"
+    shipped = sorted(p.relative_to(demo.DATA).as_posix() for p in demo.DATA.rglob("*.toml"))
+    assert shipped == ["robots/puma560.toml", "robots/rpdr.toml", "robots/rr.toml",
+                       "tasks/rpdr_circle.toml"]
+    for rel in shipped:
+        assert (demo.DATA / rel).read_bytes() == (EXAMPLES / rel).read_bytes(), rel
+    assert load_task(demo.DEMO_TASK).robot_path == demo.DEMO_ROBOT
+    assert all(p.parent == demo.DATA / "robots" for p in demo.DEFAULT_ROBOTS)
+
+
+def test_demo_without_its_files_says_what_to_run(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """An installation without the package data: exit 2, the missing file named and the
+    command that takes a path instead; no traceback, nothing written."""
+    missing = tmp_path / "data" / "tasks" / "rpdr_circle.toml"
+    monkeypatch.setattr(demo, "DEMO_TASK", missing)
+    assert main(["demo", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"robocert: error: {missing}: this installation of robocert lacks the "
+                   "example file of the demo; run a task file instead: robocert run "
+                   "TASK.toml --out DIR\n")
+    assert not (tmp_path / "out" / "certificate.json").exists()
+    robot = tmp_path / "data" / "robots" / "rr.toml"
+    monkeypatch.setattr(demo, "DEFAULT_ROBOTS", (robot,))
+    assert main(["demo", "--models-only"]) == 2
+    assert capsys.readouterr().err.endswith(
+        f"{robot}: this installation of robocert lacks the example file of the demo; name "
+        "robot files instead: robocert show ROBOT.toml\n")

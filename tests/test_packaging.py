@@ -66,8 +66,10 @@ def test_installed_wheel_imports_from_its_own_folder(wheel: Path, tmp_path: Path
     assert {n for n in installed if not n.endswith(".dist-info")} == {"robocert"}
     assert (target / "bin" / "robocert").exists()
     code = ("import robocert.dynamics.serial as s, robocert.certifier.domain as d, "
-            "robocert.planner.timing as t, robocert.report.seeds as r; "
+            "robocert.planner.timing as t, robocert.report.seeds as r, "
+            "robocert.demo as m, robocert.tasks as k; "
             "print(s.__file__); print(d.__file__); print(t.__file__); "
+            "print(m.DEMO_TASK); print(k.load_task(m.DEMO_TASK).robot_path); "
             "print(len(r.load_seeds()[1]))")
     env = dict(os.environ, PYTHONPATH=str(target))
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
@@ -75,4 +77,5 @@ def test_installed_wheel_imports_from_its_own_folder(wheel: Path, tmp_path: Path
     assert proc.returncode == 0, proc.stderr[-3000:]
     *files, n_values = proc.stdout.split()
     assert all(Path(f).is_relative_to(target) for f in files), files
+    assert all(Path(f).is_file() for f in files), files
     assert int(n_values) > 0

@@ -16,9 +16,11 @@ from robocert.certifier.controllers import InverseDynamics
 from robocert.certifier.verification import Verification
 from robocert.cli import main
 from robocert.dynamics import load_robot
+from robocert.dynamics.plant_ode import plant_model
 from robocert.dynamics.plants import DCMotor
+from robocert.dynamics.signals import Measurement
 from robocert.dynamics.simulate import SampledReference, SigmaSchedule, SimulationResult, simulate
-from robocert.errors import CertificateError, ControllerGainError, TaskFileError
+from robocert.errors import CertificateError, ControllerGainError, SimulationError, TaskFileError
 from robocert.io import output_dir, read_stage_json, write_stage_json
 from robocert.pipeline import simulate as simulate_stage
 from robocert.planner.plan_section import PLAN_SECTIONS
@@ -446,3 +448,58 @@ def test_library_verify_without_task_files() -> None:
     assert free.guarantee.holds is None and free.within_guarantee is None
     np.testing.assert_array_equal(free.simulation.q, v.simulation.q)
     assert Verification.from_dict(v.to_dict()).to_dict() == v.to_dict()
+
+
+# ------------------------------------------------- terms the law's model leaves out
+def test_unmodelled_terms_are_the_simulated_plant() -> None:
+    # The friction the condition names is the friction the simulator's plant has: the
+    # robot file's (UR5 overlay: 0.5 N m s/rad on joint 6), the actuated joints' replaced
+    # by the task's, over every free-system joint of a closed chain.
+    ur5 = load_robot(ROBOTS / "ur5_overlay.toml", compiled=False)
+    terms = verification.unmodelled_terms(ur5, {})
+    assert terms.terms == ("viscous friction F_v = 0.5 N m s/rad at joint 6 (wrist_3_link)",)
+    np.testing.assert_array_equal(terms.values["viscous"], plant_model(ur5).viscous)
+    rpdr = load_robot(ROBOTS / "rpdr.toml", compiled=False)
+    opts = {"coulomb": [0.1, 0.2], "torque_limit": 5.0,
+            "measurement": Measurement(40000, "filtered", 150.0)}
+    terms = verification.unmodelled_terms(rpdr, opts)
+    np.testing.assert_array_equal(terms.values["coulomb"],
+                                  plant_model(rpdr, coulomb=[0.1, 0.2]).coulomb)
+    assert terms.values["coulomb"].size == rpdr.n_full == 4
+    assert terms.terms == ("Coulomb friction F_c = 0.1 N m at q'_1 (link1), 0.2 N m at q'_2 "
+                           "(link2)", "a torque limit |u_i| <= 5, 5 (N m, or V for a motor)",
+                           "encoder quantisation (40000 counts/rev)",
+                           "velocity from filtered differentiation (cutoff 150 Hz)")
+    assert terms.values["torque_limit"].tolist() == [5.0, 5.0]
+    assert (terms.values["encoder_cpr"], terms.values["cutoff"]) == (40000, 150.0)
+    assert verification.unmodelled_terms(rpdr, {"measurement": Measurement()}).terms == ()
+    with pytest.raises(SimulationError, match=r"viscous friction must be >= 0"):
+        verification.unmodelled_terms(rpdr, {"viscous": -1.0})
+
+
+def test_ur5_computed_torque_with_friction_is_not_certified(tmp_path: Path) -> None:
+    # examples/tasks/ur5_computed_torque.toml: the overlay gives joint 6 viscous friction
+    # that the computed-torque law does not compensate. simulation.json and the report
+    # say the exact-model condition does not apply, and the run is not called within the
+    # guarantee. (A sinusoid instead of the planned trajectory keeps the test short.)
+    sets = ["simulate.q_d=\"sin\"", "simulate.amplitude=10.0", "simulate.omega=3.0",
+            "simulate.offset=[0.0, -90.0, 0.0, -90.0, 0.0, 0.0]", "simulate.t_end=0.1"]
+    task = load_task(TASKS / "ur5_computed_torque.toml", sets)
+    robot = load_robot(task.robot_path)
+    result = verification.verify_setup(verification.setup_from_task(robot, task, tmp_path))
+    summary = result.to_dict()
+    g = summary["guarantee"]
+    assert g["holds"] is None and summary["within_guarantee"] is None
+    assert g["values"]["viscous"] == [0.0] * 5 + [0.5]
+    assert result.simulation is not None
+    assert result.simulation.meta["viscous"].tolist() == g["values"]["viscous"]
+    assert g["note"].startswith("not certified: the exact-model condition does not apply: "
+                                "the simulated loop has viscous friction F_v = 0.5 N m s/rad "
+                                "at joint 6 (wrist_3_link)")
+    assert g["note"] in simulation_section(result, [])
+    assert ("Status: **not certified: the exact-model condition does not apply"
+            in simulation_section(result, []))
+    # without the friction (a task override), the exact model is certified
+    free = load_task(TASKS / "ur5_computed_torque.toml", [*sets, "simulate.viscous=0.0"])
+    setup = verification.setup_from_task(robot, free, tmp_path)
+    assert setup.guarantee.holds is True and "viscous" not in setup.guarantee.values

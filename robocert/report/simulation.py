@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from robocert.certifier.controllers import NOT_EXACT_MODEL
 from robocert.certifier.verification_result import POST_RUN_SPEED, Verification
 from robocert.report.render import render
 
@@ -50,6 +51,8 @@ def guarantee_status(v: Verification) -> str:
         return "OUTSIDE the guarantee (override)"
     if not v.guarantee.proven:
         return "not certified: the bound the condition uses is not proven"
+    if v.guarantee.note.startswith(NOT_EXACT_MODEL):
+        return v.guarantee.note.split(". ", 1)[0]
     return "no certified condition checked"
 
 
