@@ -21,6 +21,12 @@ IPOPT solves started at the centre of the best live box during the search (and, 
 constraints, from evaluating ``f`` at the children's centres).  A single process is used:
 the batches are already vectorised, and shipping CasADi functions to worker processes
 would cost more than the work they save on two cores.
+
+Proof of the bound: with ``record=True`` the result also holds the final :class:`Cover`,
+the leaves of the bisection tree (every box discarded, and every box still live at the
+end) with the bound computed on each.  They tile the search box, and each bound is at most
+``upper``, so re-evaluating the same enclosure on them (:func:`box_upper_bounds`) checks
+the result without searching (:mod:`robocert.certifier.proof_check`).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from __future__ import annotations
 import heapq
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi
 import numpy as np
@@ -36,7 +42,7 @@ import numpy as np
 from robocert.certifier.interval import IntervalFunction
 from robocert.errors import IntervalError
 
-__all__ = ["GlobalMaxResult", "global_max", "global_min"]
+__all__ = ["GlobalMaxResult", "Cover", "global_max", "global_min", "box_upper_bounds"]
 
 _TINY = 1e-300
 
@@ -70,6 +76,32 @@ def _proven_upper(top: float, attained: float) -> float:
 
 
 @dataclass(frozen=True)
+class Cover:
+    """The final cover of a branch and bound: the leaves of its bisection tree.
+
+    Every box the search discarded and every box still live at its end, so that the boxes
+    tile the search box ``root_lo <= x <= root_hi`` (each split is at the float midpoint
+    ``0.5 lo + 0.5 hi`` of one coordinate).
+
+    Attributes:
+        root_lo, root_hi: the search box, shape (n,).
+        lo, hi: the leaves, shape (n_leaves, n), in the order the search left them.
+        bound: the proven bound computed on each leaf, shape (n_leaves,): an upper bound
+            of f on the box for a maximisation (``sense`` +1), a lower bound for a
+            minimisation (``sense`` -1); +-inf where the enclosure had no finite value,
+            -inf (+inf) where the constraints excluded the box.
+        sense: +1 for :func:`global_max`, -1 for :func:`global_min`.
+    """
+
+    root_lo: np.ndarray
+    root_hi: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    bound: np.ndarray
+    sense: int = 1
+
+
+@dataclass(frozen=True)
 class GlobalMaxResult:
     """Outcome of :func:`global_max` (or :func:`global_min`, with signs restored).
 
@@ -85,6 +117,7 @@ class GlobalMaxResult:
         status: "converged" (gap reached), "budget" (box or time budget exhausted) or
             "infeasible" (every box excluded by the constraints: no feasible point).
         method: description of the bounds used.
+        cover: the final :class:`Cover` when the search was asked to record it, else None.
     """
 
     attained: float
@@ -95,6 +128,7 @@ class GlobalMaxResult:
     time_s: float
     status: str
     method: str
+    cover: Cover | None = None
 
 
 class _BoxStore:
@@ -122,6 +156,57 @@ class _BoxStore:
         return slots
 
 
+def _enclose_boxes(lo: np.ndarray, hi: np.ndarray, f_itv: IntervalFunction | None,
+                   upper_bound: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
+                   g_itv: IntervalFunction | None, centered: bool,
+                   scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The proven upper bound of f on each box (rows of lo, hi) and the coordinate widths
+    to bisect by (the smear of the centred form where it is usable, else the widths scaled
+    by ``scale``); -inf where the constraints exclude the box."""
+    ub = np.full(lo.shape[0], np.inf)
+    split = (hi - lo) / scale
+    if f_itv is not None:
+        if centered:
+            _, h, smear = f_itv.enclose_centered_smear(lo, hi)
+            usable = (smear.max(axis=1) > 0) & np.isfinite(smear).all(axis=1)
+            if g_itv is None:
+                split = np.where(usable[:, None], smear, split)
+        else:
+            _, h = f_itv.enclose(lo, hi)
+        ub = np.where(np.isnan(h[:, 0]), np.inf, h[:, 0])
+    if upper_bound is not None:
+        ub = np.fmin(ub, np.asarray(upper_bound(lo, hi), dtype=float).reshape(-1))
+    if g_itv is not None:
+        gl, gh = g_itv.enclose_centered(lo, hi)
+        ub = np.where(_excluded(gl, gh), -np.inf, ub)
+    return ub, split
+
+
+def box_upper_bounds(lo: np.ndarray, hi: np.ndarray, f: IntervalFunction | None = None,
+                     upper_bound: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                     centered: bool = True) -> np.ndarray:
+    """The bound :func:`global_max` computes on each box of an unconstrained search.
+
+    Bitwise the same numbers as the search (same code), whatever the batch: the bound
+    of f (its centred enclosure intersected with the natural one when ``centered``, NaN
+    read as +inf) and/or ``upper_bound(lo, hi)``, the smaller of the two.
+
+    Args:
+        lo, hi: boxes, shape (n_boxes, n).
+        f: the interval function of f (None when only ``upper_bound`` was used).
+        upper_bound: the search's ``upper_bound`` callable, if any.
+        centered: the search's ``centered``.
+
+    Returns:
+        array (n_boxes,).
+    """
+    lo = np.atleast_2d(np.asarray(lo, dtype=float))
+    hi = np.atleast_2d(np.asarray(hi, dtype=float))
+    if f is None and upper_bound is None:
+        raise IntervalError("box_upper_bounds needs f or upper_bound")
+    return _enclose_boxes(lo, hi, f, upper_bound, None, centered, np.ones(lo.shape[1]))[0]
+
+
 def _as_scalar_function(f: casadi.Function, what: str) -> None:
     if not isinstance(f, casadi.Function) or f.n_in() != 1 or not f.sparsity_in(0).is_dense() \
             or f.size2_in(0) != 1:
@@ -144,6 +229,7 @@ def global_max(
     centered: bool = True,
     feas_tol: float = 1e-9,
     local_every: int = 10,
+    record: bool = False,
 ) -> GlobalMaxResult:
     """Proven upper bound and attained value of ``max f(x)`` over a box (and ``g(x) = 0``).
 
@@ -167,6 +253,8 @@ def global_max(
         centered: use the mean-value enclosure of f (intersected with the natural one).
         feas_tol: a witness is feasible when ``max |g(x)| <= feas_tol``.
         local_every: run an IPOPT solve from the best live box every this many batches.
+        record: keep the final :class:`Cover` (every leaf box and its bound) in the
+            result's ``cover``, the proof of ``upper``.
 
     Returns:
         :class:`GlobalMaxResult`.
@@ -232,24 +320,9 @@ def global_max(
     scale = np.where(upper_box > lower, upper_box - lower, 1.0)
 
     def bound(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ub = np.full(lo.shape[0], np.inf)
-        split = (hi - lo) / scale
-        if f_itv is not None:
-            if centered:
-                _, h, smear = f_itv.enclose_centered_smear(lo, hi)
-                usable = (smear.max(axis=1) > 0) & np.isfinite(smear).all(axis=1)
-                if constraints is None:
-                    split = np.where(usable[:, None], smear, split)
-            else:
-                _, h = f_itv.enclose(lo, hi)
-            ub = np.where(np.isnan(h[:, 0]), np.inf, h[:, 0])
-        if upper_bound is not None:
-            ub = np.fmin(ub, np.asarray(upper_bound(lo, hi), dtype=float).reshape(-1))
-        if g_itv is not None:
-            gl, gh = g_itv.enclose_centered(lo, hi)
-            ub = np.where(_excluded(gl, gh), -np.inf, ub)
-        return ub, split
+        return _enclose_boxes(lo, hi, f_itv, upper_bound, g_itv, centered, scale)
 
+    leaves: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # discarded boxes
     store = _BoxStore(n)
     heap: list[tuple[float, int, int]] = []
     counter = 0
@@ -259,6 +332,8 @@ def global_max(
         slot = store.put(lower[None, :], upper_box[None, :], np.argmax(split0, axis=1))[0]
         heap.append((-float(ub0[0]), counter, slot))
         counter += 1
+    elif record:
+        leaves.append((lower[None, :], upper_box[None, :], ub0))
     batches = 0
     status = "budget"
     while True:
@@ -302,6 +377,10 @@ def global_max(
             if vals[i] > best["value"]:
                 offer(centres[i])
         keep = _kept(ub, best["value"])
+        if record:
+            gone = np.ones(ub.shape[0], dtype=bool)
+            gone[keep] = False
+            leaves.append((clo[gone], chi[gone], ub[gone]))
         if keep.size:
             new_slots = store.put(clo[keep], chi[keep], np.argmax(split[keep], axis=1))
             for j, s in zip(keep, new_slots, strict=True):
@@ -324,10 +403,26 @@ def global_max(
     method = "branch and bound (" + " + ".join(parts) + ")" + (
         ", constraint pruning by interval g" if constraints is not None else "") + (
         ", IPOPT multi-start incumbents")
+    cover = _final_cover(lower, upper_box, leaves, store, heap) if record else None
     return GlobalMaxResult(
         attained=float(att), upper=float(proven), witness=best["x"], gap=float(gap),
         boxes_processed=int(processed), time_s=time.perf_counter() - t0, status=status,
-        method=method)
+        method=method, cover=cover)
+
+
+def _final_cover(lower: np.ndarray, upper: np.ndarray,
+                 leaves: list[tuple[np.ndarray, np.ndarray, np.ndarray]], store: _BoxStore,
+                 heap: list[tuple[float, int, int]]) -> Cover:
+    """The discarded boxes, then the live ones in the order they were made."""
+    live = sorted(heap, key=lambda item: item[1])
+    slots = [item[2] for item in live]
+    n = lower.size
+    lo = [b[0] for b in leaves] + [store.lo[slots]]
+    hi = [b[1] for b in leaves] + [store.hi[slots]]
+    bound = [b[2] for b in leaves] + [np.array([-item[0] for item in live], dtype=float)]
+    return Cover(root_lo=lower.copy(), root_hi=upper.copy(),
+                 lo=np.concatenate(lo).reshape(-1, n), hi=np.concatenate(hi).reshape(-1, n),
+                 bound=np.concatenate(bound), sense=1)
 
 
 def _values(f: casadi.Function | None, evaluate: Callable | None, xs: np.ndarray) -> np.ndarray:
@@ -374,7 +469,8 @@ def global_min(f: casadi.Function | None, box: tuple[np.ndarray, np.ndarray],
     """``min f`` as ``-max(-f)``: ``attained`` is the best (smallest) value at the witness
     and ``upper`` the proven LOWER bound (every feasible x has f(x) >= upper).  Same
     arguments as :func:`global_max`; ``upper_bound`` must then be a proven lower bounder
-    and ``evaluate`` the value of f."""
+    and ``evaluate`` the value of f.  A recorded cover holds the lower bounds of f
+    (``sense`` -1)."""
     neg = None
     if f is not None:
         _as_scalar_function(f, "f")
@@ -386,7 +482,8 @@ def global_min(f: casadi.Function | None, box: tuple[np.ndarray, np.ndarray],
         neg, box, constraints,
         upper_bound=None if lb is None else (lambda lo, hi: -np.asarray(lb(lo, hi))),
         evaluate=None if ev is None else (lambda x: -float(ev(x))), **kwargs)
+    cover = None if res.cover is None else replace(res.cover, bound=-res.cover.bound, sense=-1)
     return GlobalMaxResult(
         attained=-res.attained, upper=-res.upper, witness=res.witness, gap=res.gap,
         boxes_processed=res.boxes_processed, time_s=res.time_s, status=res.status,
-        method=res.method)
+        method=res.method, cover=cover)

@@ -175,6 +175,12 @@ class SerialCertificate:
         """Local c4 of Theorem 3.3 (robots outside class BGJ), else None."""
         return self.bounds.get("c4")
 
+    def proofs(self) -> dict[str, Any]:
+        """The proof (:class:`robocert.certifier.proof_record.BoundProof`) of every proven
+        bound that carries one, by name (none after :meth:`from_dict`)."""
+        return {name: b.proof for name, b in self.bounds.items()
+                if b.proven and b.value is not None and b.proof is not None}
+
     @property
     def settings(self) -> dict[str, Any]:
         """The ``settings`` block of the file."""

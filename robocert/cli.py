@@ -4,7 +4,8 @@
     robocert report DIR                             report.html again from DIR's files
     robocert show ROBOT...                          print the models (D, g, dg/dq, C)
     robocert demo [--out DIR]                       the RPDR circle task end to end
-    robocert certify FILE --out DIR [--set k=v]     certificate.json + report.md
+    robocert certify FILE --out DIR [--set k=v]     certificate.json + proofs + report.md
+    robocert check DIR [--processes N]              verify the proofs of DIR's certificate
     robocert plan TASK --out DIR [--set k=v]        trajectory.npz/.csv + plan.json
     robocert simulate TASK --out DIR [--set k=v]    simulation.npz/.json + plots
     robocert sweep TASK --vary KEY=SPEC ... --out DIR   variants on Dask: sweep.parquet
@@ -12,6 +13,10 @@
 
 FILE is a robot file or a task file. Any :class:`robocert.errors.RobocertError`
 is printed as one line on stderr and exits with code 2, without a traceback.
+``robocert check`` exits with 0 when every proven bound is confirmed, 1 when a proof
+fails and 3 when a proven bound has no proof (:mod:`robocert.pipeline.check`);
+``plan`` and ``simulate`` with ``--require-checked`` first check the certificate in
+``--out`` that way and refuse (exit 2) unless every proven bound is confirmed.
 The output folder is checked before any computation
 (:func:`robocert.io.check_output_dir`). Ctrl-C (SIGINT) prints one line and
 exits with 130, SIGTERM with 143; a stage interrupted before its commit leaves
@@ -65,6 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument("--out", required=True, help="output folder")
         cmd.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="SECTION.KEY=VALUE", help="override a task setting")
+        if name != "certify":
+            cmd.add_argument("--require-checked", action="store_true",
+                             help="refuse unless the proofs of the certificate in --out "
+                                  "are all confirmed (robocert check)")
+    check = sub.add_parser("check", help="verify the proofs of a serial certificate without "
+                                         "searching (exit 0 confirmed, 1 failed, 3 no proof)")
+    check.add_argument("dir", type=Path, help="output folder of robocert certify")
+    check.add_argument("--processes", type=int, default=2,
+                       help="worker processes re-evaluating the enclosures (default 2; the "
+                            "outcome does not depend on it)")
     sweep = sub.add_parser("sweep", help="many variants of a task on a Dask cluster: "
                                          "sweep.parquet and sweep.html")
     sweep.add_argument("file", type=Path, help="task file (TOML)")
@@ -115,8 +130,16 @@ def _sigterm_unwinds() -> Iterator[None]:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _run(args: argparse.Namespace) -> None:
+def _run(args: argparse.Namespace) -> int:
+    """Run the command; returns its exit code (errors propagate as exceptions)."""
     from robocert.io import check_output_dir
+
+    if args.command == "check":
+        from robocert.pipeline.check import check_folder
+
+        report = check_folder(args.dir, args.processes)
+        print("\n".join(report.lines()))
+        return report.exit_code
 
     if args.command == "demo":
         from robocert.demo import run_demo
@@ -124,17 +147,17 @@ def _run(args: argparse.Namespace) -> None:
         if not args.models_only:
             check_output_dir(args.out)
         run_demo(args.robots, None if args.models_only else Path(args.out))
-        return
+        return 0
     if args.command == "show":
         from robocert.demo import show
 
         show(args.robots)
-        return
+        return 0
     if args.command == "report":
         from robocert.pipeline.run import write_report
 
         print(f"report: {write_report(args.dir)}")
-        return
+        return 0
     if args.command == "sweep":
         from robocert.pipeline.sweep import run_sweep
 
@@ -146,7 +169,7 @@ def _run(args: argparse.Namespace) -> None:
                            on_result=lambda row: print(f"{row['id']}: {row['status']}",
                                                        file=sys.stderr, flush=True))
         print("\n".join(result.summary))
-        return
+        return 0
     from robocert.tasks import load_task
 
     check_output_dir(args.out)
@@ -155,22 +178,28 @@ def _run(args: argparse.Namespace) -> None:
 
         outcome = run_task(load_task(args.file, args.overrides), Path(args.out))
         print("\n".join(outcome.summary))
-        return
+        return 0
     task = load_task(args.file, args.overrides)
     for line in task.override_warnings(args.command):
         print(f"robocert: warning: {line}", file=sys.stderr)
+    if getattr(args, "require_checked", False):
+        from robocert.pipeline.check import require_checked
+
+        require_checked(Path(args.out))
     from robocert import stages
 
     getattr(stages, args.command)(task, Path(args.out))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 success, 2 bad input or refused, 130 Ctrl-C,
-    141 stdout closed by its reader, 143 SIGTERM)."""
+    141 stdout closed by its reader, 143 SIGTERM; ``check``: 1 a proof failed, 3 a proven
+    bound without proof)."""
     try:
         with _sigterm_unwinds():
             args = build_parser().parse_args(argv)
-            _run(args)
+            code = _run(args)
     except RobocertError as exc:
         print(f"robocert: error: {exc}", file=sys.stderr)
         return 2
@@ -185,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # and keep Python from reporting the pipe again when it flushes at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-    return 0
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -64,6 +64,10 @@ class BoundResult:
             or ``"none"`` (no uniform bound exists).
         limits: prismatic limits the value depends on, {"q2": [lo, hi]} (m).
         details: further numbers (candidate bounds, Christoffel maxima, velocities).
+        proof: the proof of a proven ``value``
+            (:class:`robocert.certifier.proof_record.BoundProof`: the argument of
+            ``details["value_from"]``), kept beside the certificate and not part of its
+            JSON form; None when not proven or rebuilt from JSON.
     """
 
     name: str
@@ -80,6 +84,7 @@ class BoundResult:
     scope: str = "global"
     limits: dict[str, list[float]] | None = None
     details: dict[str, Any] = field(default_factory=dict)
+    proof: Any = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (the bound's entry of ``certificate.json``; no ``name``)."""

@@ -16,7 +16,12 @@ from robocert.certifier.bounds.base import (
     relative_gap,
 )
 from robocert.certifier.bounds.geometry import Geometry
-from robocert.certifier.bounds.gravity_jacobian import dg_attained, dg_candidates, dg_proven
+from robocert.certifier.bounds.gravity_jacobian import (
+    dg_attained,
+    dg_candidates,
+    dg_proof,
+    dg_proven,
+)
 from robocert.certifier.bounds.rounding import REL
 from robocert.dynamics.serial import SerialRobot
 
@@ -60,7 +65,7 @@ class BetaBound(Bound):
                          "attained_over": "W (prismatic joints within limits)"})
         att = dg_attained(ctx, ctx.ws_bgj, "beta")
         cands = {"lemma_3_5": b, **dg_proven(ctx, ctx.ws_bgj)}
-        att, extra = dg_candidates(ctx, ctx.ws_bgj, att, cands)
+        att, extra, bnb = dg_candidates(ctx, ctx.ws_bgj, att, cands)
         best_name, best = pick_tightest(cands, +1, att["attained"], "beta")
         return BoundResult(
             "beta", best, att["attained"], att["witness"],
@@ -69,5 +74,6 @@ class BetaBound(Bound):
             f"{CANDIDATE_METHODS[best_name]}); attained = max ||dg/dq|| by multi-start IPOPT",
             True, formula=b, upper=best, gap=relative_gap(best, att["attained"]),
             status=att["status"],
-            details={**candidate_details(cands, best_name), **extra, **info})
+            details={**candidate_details(cands, best_name), **extra, **info},
+            proof=dg_proof(ctx, "beta", ctx.ws_bgj, cands, best_name, bnb))
 

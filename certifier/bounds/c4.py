@@ -18,7 +18,12 @@ from robocert.certifier.bounds.base import (
 )
 from robocert.certifier.bounds.beta import lemma35_b
 from robocert.certifier.bounds.geometry import Geometry
-from robocert.certifier.bounds.gravity_jacobian import dg_attained, dg_candidates, dg_proven
+from robocert.certifier.bounds.gravity_jacobian import (
+    dg_attained,
+    dg_candidates,
+    dg_proof,
+    dg_proven,
+)
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.dynamics.serial import SerialRobot
@@ -64,7 +69,7 @@ class C4Bound(Bound):
         formula, info = theorem33_c4(ctx.robot, ws)
         att = dg_attained(ctx, ws, "c4")
         cands = {"theorem_3_3": formula, **dg_proven(ctx, ws)}
-        att, extra = dg_candidates(ctx, ws, att, cands)
+        att, extra, bnb = dg_candidates(ctx, ws, att, cands)
         best_name, best = pick_tightest(cands, +1, att["attained"], "c4")
         lim = ", ".join(f"{k} in [{v[0]:g}, {v[1]:g}] m" for k, v in ws.limits_dict().items())
         return BoundResult(
@@ -74,4 +79,5 @@ class C4Bound(Bound):
             f"{CANDIDATE_METHODS[best_name]}); attained by multi-start IPOPT", True,
             formula=formula, upper=best, gap=relative_gap(best, att["attained"]),
             status=att["status"], scope="local", limits=ws.limits_dict(),
-            details={**candidate_details(cands, best_name), **extra, **info})
+            details={**candidate_details(cands, best_name), **extra, **info},
+            proof=dg_proof(ctx, "c4", ws, cands, best_name, bnb))

@@ -25,6 +25,7 @@ from robocert.certifier.bounds.base import (
     relative_gap,
 )
 from robocert.certifier.bounds.expansion import TrigExpansion
+from robocert.certifier.bounds.proofs import christoffel_proof, recompute_proof
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
@@ -33,7 +34,7 @@ from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
 __all__ = ["GammaBound", "christoffel_sound_bounds", "p_bar", "c_matrix_norm",
-           "frobenius_gamma"]
+           "frobenius_gamma", "expansion_gamma"]
 
 
 def christoffel_sound_bounds(exp: TrigExpansion, n: int) -> np.ndarray:
@@ -127,6 +128,15 @@ def frobenius_gamma(robot: SerialRobot, checks: int = 8, seed: int = 0,
                    "frobenius_check_error": err}
 
 
+def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray]:
+    """Theorem 2.1's gamma = ||P_bar|| (eq. 2.26-2.28) with c_bar the sums of the absolute
+    coefficients of the exact expansion of each Christoffel symbol over W; returns it,
+    the expansion and c_bar."""
+    exp = ctx.expansion("christoffel", 2, ctx.ws_bd)
+    cbar = christoffel_sound_bounds(exp, ctx.robot.n)
+    return float(np.linalg.norm(p_bar(cbar), 2)) * (1 + REL), exp, cbar
+
+
 class GammaBound(Bound):
     """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
@@ -136,10 +146,7 @@ class GammaBound(Bound):
 
     def compute(self, ctx: BoundContext) -> BoundResult:
         robot, ws = ctx.robot, ctx.ws_bd
-        n = robot.n
-        exp = ctx.expansion("christoffel", 2, ws)
-        cbar = christoffel_sound_bounds(exp, n)
-        formula = float(np.linalg.norm(p_bar(cbar), 2)) * (1 + REL)
+        formula, exp, cbar = expansion_gamma(ctx)
         maxima = self._christoffel_maxima(ctx, exp, cbar)
         att = self._attained(ctx)
         cands = {"expansion_christoffel": formula}
@@ -149,10 +156,11 @@ class GammaBound(Bound):
         if frob is not None:
             cands["frobenius_expansion"] = frob
         details.update(frob_info)
+        res = None
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
                               max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
-                              processes=bnb_processes(opt))
+                              processes=bnb_processes(opt), record=True)
             ctx.progress("gamma branch and bound")
             cands["branch_and_bound"] = float(res.upper)
             bnb = bnb_details(res, res.upper)
@@ -166,6 +174,10 @@ class GammaBound(Bound):
             maxima = np.maximum(maxima, res.maxima.attained)
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
+        if best_name == "branch_and_bound" and res is not None:
+            proof = christoffel_proof("gamma", res, ws)
+        else:
+            proof = recompute_proof("gamma", best_name, +1, cands[best_name], ws, opt)
         details.update({"gamma_from_christoffel_maxima": float(np.linalg.norm(p_bar(maxima),
                                                                               2)),
                         "christoffel_maxima_status": ctx.cache.get("chris_status", ""),
@@ -178,7 +190,7 @@ class GammaBound(Bound):
             f"{best_name.replace('_', ' ')}: {CANDIDATE_METHODS[best_name]}); attained = "
             "max ||C(q, qdot)|| over unit qdot by multi-start IPOPT", True,
             formula=formula, upper=best, gap=relative_gap(best, att["attained"]),
-            status=att["status"], details=details)
+            status=att["status"], details=details, proof=proof)
 
     def _christoffel_maxima(self, ctx: BoundContext, exp: TrigExpansion,
                             cbar: np.ndarray) -> np.ndarray:

@@ -14,13 +14,15 @@ import numpy as np
 
 from robocert.certifier.bounds.base import BoundContext, bnb_details, merge_attained
 from robocert.certifier.bounds.lipschitz import batched_eigvalsh, lipschitz_grid, matrix_lipschitz
+from robocert.certifier.bounds.proofs import recompute_proof, search_proof
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.multistart import MultiStartNLP, sample_box
+from robocert.certifier.proof_record import BoundProof
 from robocert.certifier.proven import prove_hessian_norm
 from robocert.dynamics.serial import SerialRobot
 
-__all__ = ["gravity_jacobian_norm", "dg_attained", "dg_proven", "dg_candidates"]
+__all__ = ["gravity_jacobian_norm", "dg_attained", "dg_proven", "dg_candidates", "dg_proof"]
 
 
 def gravity_jacobian_norm(robot: SerialRobot, q: np.ndarray) -> float:
@@ -77,16 +79,25 @@ def dg_proven(ctx: BoundContext, ws: Workspace) -> dict[str, float]:
 
 
 def dg_candidates(ctx: BoundContext, ws: Workspace, att: dict[str, Any],
-                   cands: dict[str, float]) -> tuple[dict[str, Any], dict[str, Any]]:
+                  cands: dict[str, float]) -> tuple[dict[str, Any], dict[str, Any], Any]:
     """Add the branch-and-bound candidate for max ||dg/dq|| over ``ws`` (when switched on)
-    to ``cands``; returns (attained, possibly from its witness, and details)."""
+    to ``cands``; returns (attained, possibly from its witness, details, and the
+    branch-and-bound result with its cover or None)."""
     opt = ctx.options
     if not opt.branch_and_bound:
-        return att, {}
+        return att, {}, None
     res = prove_hessian_norm(ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-                             max_boxes=opt.bnb_max_boxes, seed=opt.seed)
+                             max_boxes=opt.bnb_max_boxes, seed=opt.seed, record=True)
     ctx.progress("dg/dq branch and bound")
     cands["branch_and_bound"] = float(res.upper)
     return merge_attained(att, res, +1, ws), {"branch_and_bound": bnb_details(res,
-                                                                                 res.upper)}
+                                                                                 res.upper)}, res
+
+
+def dg_proof(ctx: BoundContext, quantity: str, ws: Workspace, cands: dict[str, float],
+             best_name: str, bnb: Any) -> BoundProof:
+    """The proof of the winning candidate ``best_name`` of beta or c4 (``quantity``)."""
+    if best_name == "branch_and_bound":
+        return search_proof(quantity, bnb, "sym_norm_upper_centred", +1, cands[best_name], ws)
+    return recompute_proof(quantity, best_name, +1, cands[best_name], ws, ctx.options)
 

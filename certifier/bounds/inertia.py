@@ -3,7 +3,8 @@
 The attained extremes (multi-start IPOPT on u^T D(q) u over unit u), the proven candidates
 of the expansion (Weyl-type, entry-wise, Lipschitz grid) and the branch and bound of
 :func:`robocert.certifier.proven.prove_inertia_eigs`, each computed once per certificate
-(cached in the :class:`~robocert.certifier.bounds.base.BoundContext`).
+(cached in the :class:`~robocert.certifier.bounds.base.BoundContext`), and the proof of
+the tightest (:mod:`.proofs`).
 """
 
 from __future__ import annotations
@@ -22,11 +23,13 @@ from robocert.certifier.bounds.base import (
     pick_tightest,
 )
 from robocert.certifier.bounds.lipschitz import batched_eigvalsh, lipschitz_grid, matrix_lipschitz
+from robocert.certifier.bounds.proofs import recompute_proof, search_proof
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.multistart import MultiStartNLP, sample_box
+from robocert.certifier.proof_record import BoundProof
 from robocert.certifier.proven import prove_inertia_eigs
 
-__all__ = ["inertia_bound"]
+__all__ = ["inertia_bound", "inertia_proven"]
 
 
 def _inertia_attained(ctx: BoundContext, sense: int, label: str) -> dict[str, Any]:
@@ -66,7 +69,7 @@ def _inertia_attained(ctx: BoundContext, sense: int, label: str) -> dict[str, An
     return out
 
 
-def _inertia_proven(ctx: BoundContext) -> dict[str, Any]:
+def inertia_proven(ctx: BoundContext) -> dict[str, Any]:
     """Proven candidates for min lambda_min(D) and max lambda_max(D) over W."""
     if "inertia_proven" in ctx.cache:
         return ctx.cache["inertia_proven"]
@@ -100,20 +103,21 @@ def _inertia_bnb(ctx: BoundContext) -> Any:
         ws = ctx.ws_bd
         ctx.cache["inertia_bnb"] = prove_inertia_eigs(
             ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-            max_boxes=opt.bnb_max_boxes, seed=opt.seed, processes=bnb_processes(opt))
+            max_boxes=opt.bnb_max_boxes, seed=opt.seed, processes=bnb_processes(opt),
+            record=True)
         ctx.progress("sigma branch and bound")
     return ctx.cache["inertia_bnb"]
 
 
 
 def inertia_bound(ctx: BoundContext, name: str
-                   ) -> tuple[dict[str, Any], str, float, dict[str, Any]]:
-    """(attained, best candidate name, its value, details) of sigma1 (``name`` "sigma1":
-    min lambda_min(D)) or sigma2 (max lambda_max(D)) over W, from the proven
-    candidates of :func:`_inertia_proven` and, when switched on, branch and bound."""
+                  ) -> tuple[dict[str, Any], str, float, dict[str, Any], BoundProof]:
+    """(attained, best candidate name, its value, details, its proof) of sigma1 (``name``
+    "sigma1": min lambda_min(D)) or sigma2 (max lambda_max(D)) over W, from the proven
+    candidates of :func:`inertia_proven` and, when switched on, branch and bound."""
     sense = -1 if name == "sigma1" else +1
     att = _inertia_attained(ctx, -sense, name)
-    prov = _inertia_proven(ctx)
+    prov = inertia_proven(ctx)
     ctx.progress(f"{name} proof")
     cands = dict(prov["lower" if sense < 0 else "upper"])
     bnb = _inertia_bnb(ctx)
@@ -127,5 +131,12 @@ def inertia_bound(ctx: BoundContext, name: str
         att = merge_attained(att, res, sense, ctx.ws_bd)
     best_name, best = pick_tightest(cands, sense, att["attained"], name)
     details.update(candidate_details(cands, best_name))
-    return att, best_name, best, details
+    if best_name == "branch_and_bound":
+        form = "sym_eig_lower_centred" if sense < 0 else "sym_eig_upper_centred"
+        proof = search_proof(name, getattr(bnb, name), form, sense, cands[best_name],
+                             ctx.ws_bd)
+    else:
+        proof = recompute_proof(name, best_name, sense, cands[best_name], ctx.ws_bd,
+                                ctx.options)
+    return att, best_name, best, details, proof
 

@@ -22,7 +22,7 @@ class Sigma1Bound(Bound):
     name = "sigma1"
 
     def compute(self, ctx: BoundContext) -> BoundResult:
-        att, best_name, best, details = inertia_bound(ctx, "sigma1")
+        att, best_name, best, details, proof = inertia_bound(ctx, "sigma1")
         if best > 0:
             return BoundResult("sigma1", best, att["attained"], att["witness"],
                                f"proven lower bound: the largest of the proven candidates "
@@ -30,7 +30,7 @@ class Sigma1Bound(Bound):
                                f"{CANDIDATE_METHODS[best_name]}); attained by multi-start "
                                "IPOPT", True, lower=best,
                                gap=relative_gap(best, att["attained"]), status=att["status"],
-                               details=details)
+                               details=details, proof=proof)
         if not att["converged"]:
             return BoundResult("sigma1", None, att["attained"], att["witness"],
                                "no proven bound and the optimisation did not converge", False,

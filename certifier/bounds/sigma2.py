@@ -20,11 +20,11 @@ class Sigma2Bound(Bound):
     name = "sigma2"
 
     def compute(self, ctx: BoundContext) -> BoundResult:
-        att, best_name, best, details = inertia_bound(ctx, "sigma2")
+        att, best_name, best, details, proof = inertia_bound(ctx, "sigma2")
         return BoundResult("sigma2", best, att["attained"], att["witness"],
                            f"proven upper bound: the smallest of the proven candidates "
                            f"(here {best_name.replace('_', ' ')}: "
                            f"{CANDIDATE_METHODS[best_name]}); attained by multi-start IPOPT",
                            True, upper=best, gap=relative_gap(best, att["attained"]),
-                           status=att["status"], details=details)
+                           status=att["status"], details=details, proof=proof)
 

@@ -33,7 +33,21 @@ from robocert.certifier.proven.reduction import (
 )
 from robocert.certifier.proven.results import _TINY, ChristoffelMaxima, GammaResult
 
-__all__ = ["prove_christoffel_maxima", "prove_gamma"]
+__all__ = ["prove_christoffel_maxima", "prove_gamma", "symbol_problem", "p_bar_upper",
+           "gamma_from_maxima"]
+
+
+def symbol_problem(chris: ca.SX, q: ca.SX, i: int, j: int, k: int
+                   ) -> tuple[ca.Function, list[int]] | None:
+    """|c_{ijk}| of :func:`reduced_christoffel` (``chris``, ``q``) as a Function of the
+    joints it depends on, and those joints; None for a structural zero."""
+    n = q.numel()
+    e = chris[i + n * j + n * n * k]
+    if e.is_zero():
+        return None
+    var = _variables(e, q)
+    x = ca.vertcat(*[q[v] for v in var])
+    return ca.Function(f"abs_c_{i + 1}{j + 1}{k + 1}", [x], [ca.fabs(e)], {"cse": True}), var
 
 
 def _max_abs_task(task: tuple[str, np.ndarray, np.ndarray, dict[str, Any]]) -> GlobalMaxResult:
@@ -47,8 +61,8 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
                              rel_gap: float = 0.01, abs_gap: float | None = None,
                              max_boxes: int = 100_000, seed: int = 0, n_starts: int = 4,
                              processes: int = 1,
-                             symbols: Collection[tuple[int, int, int]] | None = None
-                             ) -> ChristoffelMaxima:
+                             symbols: Collection[tuple[int, int, int]] | None = None,
+                             record: bool = False) -> ChristoffelMaxima:
     """Proven c_bar_{ijk} >= max |c_{ijk}(q)| over a box (eq. 2.25 of the Gunawardana thesis).
 
     The symbols with i <= j are bounded (c_{ijk} = c_{jik}, eq. 2.23), structural zeros of
@@ -67,6 +81,8 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
         processes: worker processes (symbols are independent; results do not depend on it).
         symbols: search only these (i, j, k) (i <= j); the other non-zero symbols get
             status ``"not searched"`` and upper = +inf.
+        record: keep each symbol's final cover (``covers``; enclosure form
+            ``scalar_centred`` of :mod:`~robocert.certifier.proven.enclosures`).
 
     Returns:
         :class:`ChristoffelMaxima`.
@@ -87,22 +103,19 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
     variables: dict[tuple[int, int, int], tuple[int, ...]] = {}
     keys, tasks = [], []
     kwargs = {"rel_gap": rel_gap, "abs_gap": abs_gap, "max_boxes": max_boxes, "seed": seed,
-              "n_starts": n_starts}
+              "n_starts": n_starts, "record": record}
     for k in range(n):
         for i in range(n):
             for j in range(i, n):
-                e = chris[i + n * j + n * n * k]
-                if e.is_zero():
+                problem = symbol_problem(chris, q, i, j, k)
+                if problem is None:
                     sym_status[(i, j, k)] = "structural zero"
                     continue
                 if symbols is not None and (i, j, k) not in symbols:
                     sym_status[(i, j, k)] = "not searched"
                     upper[i, j, k] = upper[j, i, k] = np.inf
                     continue
-                var = _variables(e, q)
-                x = ca.vertcat(*[q[v] for v in var])
-                f = ca.Function(f"abs_c_{i + 1}{j + 1}{k + 1}", [x], [ca.fabs(e)],
-                                {"cse": True})
+                f, var = problem
                 keys.append(((i, j, k), var))
                 tasks.append((f.serialize(), lo[var], hi[var], kwargs))
     if processes > 1 and len(tasks) > 1:
@@ -111,6 +124,7 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
     else:
         results = [_max_abs_task(t) for t in tasks]
     boxes = 0
+    covers = {} if record else None
     for ((i, j, k), var), res in zip(keys, results, strict=True):
         up = max(res.upper, res.attained)
         for a, b in ((i, j), (j, i)):
@@ -120,6 +134,8 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
         sym_status[(i, j, k)] = res.status
         variables[(i, j, k)] = tuple(var)
         boxes += res.boxes_processed
+        if covers is not None:
+            covers[(i, j, k)] = res.cover
     scale = max(float(attained.max(initial=0.0)), _TINY)
     gap = float((upper - attained).max(initial=0.0)) / scale
     ok = all(st in ("converged", "structural zero") for st in sym_status.values())
@@ -131,10 +147,11 @@ def prove_christoffel_maxima(robot: Any, box: tuple[Any, Any] | None = None,
                              symbol_status=sym_status, variables=variables,
                              abs_gap=float(abs_gap), gap=gap,
                              status="converged" if ok else "budget", boxes_processed=boxes,
-                             time_s=time.perf_counter() - t0, method=method, box=(lo, hi))
+                             time_s=time.perf_counter() - t0, method=method, box=(lo, hi),
+                             covers=covers)
 
 
-def _p_bar_upper(cbar: np.ndarray) -> np.ndarray:
+def p_bar_upper(cbar: np.ndarray) -> np.ndarray:
     """Proven upper bound of P_bar[a, b] = sqrt(sum_i cbar[i, b, a]^2) (eq. 2.26; the
     entry (a, b) of C is sum_i c_{iba} qdot_i, eq. 2.2)."""
     n = cbar.shape[0]
@@ -143,8 +160,10 @@ def _p_bar_upper(cbar: np.ndarray) -> np.ndarray:
 
 
 def _merge(a: ChristoffelMaxima, b: ChristoffelMaxima) -> ChristoffelMaxima:
-    """Both proven: keep the smaller upper and the larger attained value per symbol."""
+    """Both proven: keep the smaller upper (and its cover) and the larger attained value per
+    symbol."""
     upper = np.fmin(a.upper, b.upper)
+    covers = None if a.covers is None or b.covers is None else dict(a.covers)
     attained = np.fmax(a.attained, b.attained)
     witness, status, variables = dict(a.witness), dict(a.symbol_status), dict(a.variables)
     for key, st in b.symbol_status.items():
@@ -154,6 +173,8 @@ def _merge(a: ChristoffelMaxima, b: ChristoffelMaxima) -> ChristoffelMaxima:
                 witness[key] = b.witness[key]
             status[key] = "converged" if "converged" in (st, status[key]) else "budget"
             variables[key] = b.variables[key]
+            if covers is not None and b.upper[i, j, k] < a.upper[i, j, k]:
+                covers[key] = b.covers[key]
     scale = max(float(attained.max(initial=0.0)), _TINY)
     ok = all(st in ("converged", "structural zero") for st in status.values())
     return ChristoffelMaxima(
@@ -162,12 +183,17 @@ def _merge(a: ChristoffelMaxima, b: ChristoffelMaxima) -> ChristoffelMaxima:
         gap=float((upper - attained).max(initial=0.0)) / scale,
         status="converged" if ok else "budget",
         boxes_processed=a.boxes_processed + b.boxes_processed, time_s=a.time_s + b.time_s,
-        method=a.method, box=a.box)
+        method=a.method, box=a.box, covers=covers)
+
+
+def gamma_from_maxima(cbar: np.ndarray) -> float:
+    """Proven ||P_bar||_2 of Theorem 2.1 from proven Christoffel maxima ``cbar`` (n, n, n)."""
+    return float(norm2_upper_nonneg(p_bar_upper(cbar)[None])[0])
 
 
 def _gamma_pair(maxima: ChristoffelMaxima) -> tuple[float, float]:
     """(proven gamma, gamma of the attained maxima)."""
-    up = float(norm2_upper_nonneg(_p_bar_upper(maxima.upper)[None])[0])
+    up = gamma_from_maxima(maxima.upper)
     att = float(np.linalg.norm(np.sqrt(np.einsum("iba->ab", maxima.attained ** 2)), 2))
     return max(up, att), att
 
@@ -213,8 +239,7 @@ def prove_gamma(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float =
             i, j, k = key
             trial = maxima.upper.copy()
             trial[i, j, k] = trial[j, i, k] = maxima.attained[i, j, k]
-            gains.append((gamma_up - float(norm2_upper_nonneg(_p_bar_upper(trial)[None])[0]),
-                          key))
+            gains.append((gamma_up - gamma_from_maxima(trial), key))
         gains.sort(reverse=True)
         chosen, total = [], 0.0
         for gain, key in gains:
@@ -236,4 +261,4 @@ def prove_gamma(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float =
         time_s=time.perf_counter() - t0,
         status="converged" if gap <= rel_gap else "budget",
         method="Theorem 2.1 (eq. 2.26, 2.28) with proven Christoffel maxima: "
-               + maxima.method, p_bar=_p_bar_upper(maxima.upper), maxima=maxima)
+               + maxima.method, p_bar=p_bar_upper(maxima.upper), maxima=maxima)

@@ -15,7 +15,8 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
-from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
+from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
 from robocert.dynamics.serial import PARAMS_PER_LINK
@@ -25,18 +26,22 @@ __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor"]
 
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 400_000, max_time_s: float | None = None,
-                       seed: int = 0, batch_size: int = 256) -> ProvenResult:
+                       seed: int = 0, batch_size: int = 256,
+                       record: bool = False) -> ProvenResult:
     """Proven beta >= max ||dg/dq(q)||_2 over a box (eq. 1.2, 3.9 of the Gunawardana thesis).
 
     dg/dq is symmetric, so ||dg/dq||_2 = max |lambda|.  Per box the centred enclosure of
     dg/dq is bounded by the smaller of :func:`norm2_upper` and max(|lambda_lo|,
-    |lambda_hi|) of :func:`sym_eig_bounds`; at a point the exact eigenvalues are used.
+    |lambda_hi|) of :func:`sym_eig_bounds` (form ``sym_norm_upper_centred`` of
+    :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues are
+    used.
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`serial_box`).
         rel_gap: relative gap.
-        max_boxes, max_time_s, seed, batch_size: passed to :func:`global_max`.
+        max_boxes, max_time_s, seed, batch_size, record: passed to :func:`global_max`
+            (``record``: keep the final cover in the result's ``cover``).
 
     Returns:
         :class:`ProvenResult` (N m / rad; witness q in full coordinates).
@@ -48,20 +53,15 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                             boxes_processed=0, time_s=0.0, status="converged",
                             method="dg/dq is a structural zero (gravity does no work)",
                             variables=(), quantity="max ||dg/dq||_2")
-    itv = IntervalFunction(f)
-
-    def upper_bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        ml, mh = itv.enclose_dense(bl, bh, centered=True)
-        lam_lo, lam_hi = sym_eig_bounds(ml, mh)
-        eig = np.maximum(np.abs(lam_lo[:, 0]), np.abs(lam_hi[:, -1]))
-        return np.fmin(norm2_upper(ml, mh), eig)
+    upper_bound = FORMS["sym_norm_upper_centred"].bounder(IntervalFunction(f))
 
     def evaluate(x: np.ndarray) -> float:
         return float(np.abs(np.linalg.eigvalsh(np.asarray(f(x)))).max())
 
     res = global_max(None, (lo[variables], hi[variables]), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-                     upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size)
+                     upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size,
+                     record=record)
     return _rebrand(res, _embed(res.witness, variables, _fill_point(lo, hi)), variables,
                     "max ||dg/dq||_2",
                     "branch and bound over the joints dg/dq depends on (centred enclosure of "
@@ -139,32 +139,27 @@ def _eig_search(task: tuple[str, str, np.ndarray, np.ndarray, dict[str, Any]]
     f = ca.Function.deserialize(text)
     itv = IntervalFunction(f)
     if sense == "min":
-        def lower(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-            ml, mh = itv.enclose_dense(bl, bh, centered=True)
-            return sym_eig_bounds(ml, mh)[0][:, 0]
-
-        return global_min(None, (lo, hi), upper_bound=lower,
+        return global_min(None, (lo, hi),
+                          upper_bound=FORMS["sym_eig_lower_centred"].bounder(itv),
                           evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[0]),
                           **opts)
-
-    def upper(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        ml, mh = itv.enclose_dense(bl, bh, centered=True)
-        return sym_eig_bounds(ml, mh)[1][:, -1]
-
-    return global_max(None, (lo, hi), upper_bound=upper,
+    return global_max(None, (lo, hi), upper_bound=FORMS["sym_eig_upper_centred"].bounder(itv),
                       evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
                       **opts)
 
 
 def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 200_000, max_time_s: float | None = None,
-                       seed: int = 0, processes: int = 1) -> InertiaEigs:
+                       seed: int = 0, processes: int = 1,
+                       record: bool = False) -> InertiaEigs:
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
-    Per box, :func:`sym_eig_bounds` of the centred enclosure of D; at a point the exact
-    eigenvalues.  D is :func:`reduced_inertia`, searched over the joints it depends on.
-    The two searches are independent and run in two worker processes when ``processes``
-    is at least 2 (the results do not depend on it).
+    Per box, :func:`sym_eig_bounds` of the centred enclosure of D (forms
+    ``sym_eig_lower_centred`` and ``sym_eig_upper_centred`` of
+    :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues.
+    D is :func:`reduced_inertia`, searched over the joints it depends on.  The two searches
+    are independent and run in two worker processes when ``processes`` is at least 2 (the
+    results do not depend on it).
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
@@ -172,6 +167,7 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
         rel_gap: relative gap of each of the two searches.
         max_boxes, max_time_s, seed: passed to :func:`global_max` / :func:`global_min`.
         processes: worker processes (1: both searches in this process).
+        record: keep each search's final cover (``sigma1.cover``, ``sigma2.cover``).
 
     Returns:
         :class:`InertiaEigs`.
@@ -179,7 +175,8 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     lo, hi = _check_box(box, robot.n, robot)
     f, variables = _matrix_problem(robot, "D")
     sub = (lo[variables], hi[variables])
-    opts = {"rel_gap": rel_gap, "max_boxes": max_boxes, "max_time_s": max_time_s, "seed": seed}
+    opts = {"rel_gap": rel_gap, "max_boxes": max_boxes, "max_time_s": max_time_s, "seed": seed,
+            "record": record}
     text = f.serialize()
     tasks = [("min", text, sub[0], sub[1], opts), ("max", text, sub[0], sub[1], opts)]
     if processes > 1:
@@ -193,7 +190,8 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     # global_min returns its proven lower bound in the field ``upper``
     lower, gap, status, method1 = min(r1.upper, r1.attained), r1.gap, r1.status, method
     floor = rotor_floor(robot)
-    if floor is not None and floor > lower:
+    raised = floor is not None and floor > lower
+    if raised:
         lower = min(floor, r1.attained)
         gap = (r1.attained - lower) / max(abs(r1.attained), 1e-300)
         status = "converged" if gap <= rel_gap else status
@@ -202,7 +200,8 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     s1 = ProvenMin(lower=lower, attained=r1.attained,
                    witness=_embed(r1.witness, variables, fill), gap=gap,
                    boxes_processed=r1.boxes_processed, time_s=r1.time_s, status=status,
-                   method=method1, variables=tuple(variables), quantity="min lambda_min(D)")
+                   method=method1, variables=tuple(variables), quantity="min lambda_min(D)",
+                   cover=r1.cover, rotor_floor=raised)
     s2 = _rebrand(r2, _embed(r2.witness, variables, fill), variables, "max lambda_max(D)",
                   method)
     return InertiaEigs(sigma1=s1, sigma2=s2)

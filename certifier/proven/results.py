@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robocert.certifier.globalopt import GlobalMaxResult
+from robocert.certifier.globalopt import Cover, GlobalMaxResult
 
 __all__ = ["ProvenResult", "ProvenMin", "ChristoffelMaxima", "GammaResult", "InertiaEigs",
            "BMatrix"]
@@ -51,6 +51,8 @@ class ChristoffelMaxima:
         boxes_processed, time_s: totals (time is wall time, s).
         method: description.
         box: the (lower, upper) joint box the maxima hold over.
+        covers: per searched symbol (i <= j), the final cover of the search whose bound
+            ``upper`` holds (when the searches recorded them), else None.
     """
 
     upper: np.ndarray
@@ -65,6 +67,7 @@ class ChristoffelMaxima:
     time_s: float
     method: str
     box: tuple[np.ndarray, np.ndarray]
+    covers: dict[tuple[int, int, int], Cover] | None = None
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,9 @@ class ProvenMin:
         boxes_processed, time_s, status, method: as :class:`GlobalMaxResult`.
         variables: indices (0-based) of the coordinates the search spanned.
         quantity: what was bounded, e.g. ``"min lambda_min(D)"``.
+        cover: the search's final cover (lower bounds per leaf) when recorded, else None.
+        rotor_floor: ``lower`` comes from :func:`~robocert.certifier.proven.rotor_floor`
+            (above what the cover proves), not from the cover.
     """
 
     lower: float
@@ -108,6 +114,8 @@ class ProvenMin:
     method: str
     variables: tuple[int, ...] = ()
     quantity: str = ""
+    cover: Cover | None = None
+    rotor_floor: bool = False
 
 
 @dataclass(frozen=True)
@@ -160,4 +168,4 @@ def _rebrand(res: GlobalMaxResult, witness: np.ndarray | None, variables: list[i
         attained=res.attained, upper=max(res.upper, res.attained), witness=witness,
         gap=res.gap, boxes_processed=res.boxes_processed, time_s=res.time_s,
         status=res.status, method=method or res.method, variables=tuple(variables),
-        quantity=quantity)
+        quantity=quantity, cover=res.cover)

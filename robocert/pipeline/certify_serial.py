@@ -6,7 +6,9 @@
 * ``certificate.json``: the certificate's ``to_dict()`` with the names of the plots and
   the ``source`` block of :mod:`robocert.provenance`;
 * ``report.md``: the same for a control engineer (:mod:`robocert.report.serial`);
-* PNG plots of every bound (:mod:`robocert.report.serial_figures`).
+* PNG plots of every bound (:mod:`robocert.report.serial_figures`);
+* ``proofs.npz`` and ``proofs.json``: the proof of every proven bound
+  (:mod:`robocert.certifier.proof_record`), which ``robocert check`` verifies.
 
 Settings, all optional, from the task's ``[certify]`` section: ``starts`` (IPOPT starts per
 problem, 12), ``seed`` (0), ``samples`` (4000), ``verify_samples`` (20000),
@@ -26,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from robocert.certifier.bounds import BoundOptions
+from robocert.certifier.proof_record import write_proofs
 from robocert.certifier.serial_certificate import SerialCertificate, certify_serial
 from robocert.dynamics.serial import SerialRobot
 from robocert.io import write_stage_json
@@ -101,6 +104,8 @@ def certify(robot: SerialRobot, task: Task, out: Path) -> SerialCertificate:
     cert.plots = plot_bounds(robot, cert, out) if plots_on else {}
     cert.source = source_block(task)
     write_stage_json(out / "certificate.json", cert.to_dict())
+    proofs = cert.proofs()
+    write_proofs(out, proofs, {name: cert.bounds[name].value for name in proofs})
     (out / "report.md").write_text(render_serial_report(cert, cert.plots))
     return cert
 
@@ -108,8 +113,9 @@ def certify(robot: SerialRobot, task: Task, out: Path) -> SerialCertificate:
 def run(robot: SerialRobot, task: Task, out: Path) -> dict[str, Any]:
     """Certify ``robot`` with the [certify] settings of ``task``; write into ``out``.
 
-    Writes ``certificate.json``, ``report.md`` and the PNG plots in ``out`` (a staging
-    folder) and returns the certificate dict (the content of ``certificate.json``).
+    Writes ``certificate.json``, ``proofs.npz``, ``proofs.json``, ``report.md`` and the
+    PNG plots in ``out`` (a staging folder) and returns the certificate dict (the content
+    of ``certificate.json``).
 
     Raises:
         TaskFileError: bad [certify] settings.

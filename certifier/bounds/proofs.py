@@ -1,0 +1,70 @@
+"""The proof of each serial bound, built from the argument its value came from.
+
+Each bound computation (:mod:`.inertia`, :mod:`.beta`, :mod:`.c4`, :mod:`.gamma`) picks the
+tightest proven candidate and keeps its proof (:class:`robocert.certifier.proof_record.BoundProof`)
+in ``BoundResult.proof``: the final cover of a branch and bound, or the method and inputs
+from which :mod:`.recompute` computes a closed form or expansion bound again.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from robocert.certifier.bounds.workspace import Workspace
+from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
+from robocert.certifier.proven import GammaResult
+
+__all__ = ["recompute_proof", "search_proof", "christoffel_proof", "RECOMPUTE_INPUTS"]
+
+#: The settings each recomputed candidate depends on (besides the robot and W): the seed
+#: of the expansions' off-grid check points, and the budget of the Lipschitz grid.
+RECOMPUTE_INPUTS = {
+    "lemma_3_5": (), "theorem_3_3": (),
+    "lemma_2_4_entrywise": ("seed",), "fourier_weyl": ("seed",),
+    "lipschitz_grid": ("seed", "grid_points"), "expansion_christoffel": ("seed",),
+    "frobenius_expansion": ("seed",),
+}
+
+
+def _box(ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
+    return np.array(ws.lower, dtype=float), np.array(ws.upper, dtype=float)
+
+
+def recompute_proof(quantity: str, candidate: str, sense: int, value: float, ws: Workspace,
+                    options: Any) -> BoundProof:
+    """The proof of a closed form or expansion candidate: its method and inputs."""
+    inputs = {key: getattr(options, key) for key in RECOMPUTE_INPUTS[candidate]}
+    return BoundProof(quantity, candidate, "recompute", sense, float(value), _box(ws),
+                      inputs=inputs)
+
+
+def search_proof(quantity: str, res: Any, form: str, sense: int, value: float,
+                 ws: Workspace) -> BoundProof:
+    """The proof of a branch-and-bound candidate (``res`` a recorded
+    :class:`~robocert.certifier.proven.ProvenResult` or
+    :class:`~robocert.certifier.proven.ProvenMin`): its cover, or the rotor floor that
+    raised sigma1 above it, or the structural zero of dg/dq."""
+    if getattr(res, "rotor_floor", False):
+        return BoundProof(quantity, "branch_and_bound", "rotor_floor", sense, float(value),
+                          _box(ws))
+    if res.cover is None:
+        if res.variables or res.upper != 0.0:
+            raise ValueError("a branch-and-bound result without its cover (record=True)")
+        return BoundProof(quantity, "branch_and_bound", "structural_zero", sense,
+                          float(value), _box(ws))
+    return BoundProof(quantity, "branch_and_bound", "cover", sense, float(value), _box(ws),
+                      covers={"search": CoverRecord(form, tuple(res.variables), res.cover)})
+
+
+def christoffel_proof(quantity: str, res: GammaResult, ws: Workspace) -> BoundProof:
+    """The proof of gamma by Theorem 2.1 with branch-and-bound Christoffel maxima."""
+    maxima = res.maxima
+    if maxima is None or maxima.covers is None:
+        raise ValueError("a gamma result without its covers (record=True)")
+    covers = {symbol_key(*key): CoverRecord("scalar_centred", maxima.variables[key], cover)
+              for key, cover in sorted(maxima.covers.items())}
+    return BoundProof(quantity, "branch_and_bound", "christoffel_covers", +1,
+                      float(res.upper), _box(ws), covers=covers,
+                      c_bar=np.array(maxima.upper, dtype=float))

@@ -1,0 +1,122 @@
+"""The enclosure forms that bound a box in the serial branch and bound searches, by name.
+
+A search (:mod:`robocert.certifier.proven.inertia_gravity`,
+:mod:`robocert.certifier.proven.christoffel`) takes its per-box bound from a form here, and
+a proof (:mod:`robocert.certifier.proof_record`) records the form's name; the checker
+(:mod:`robocert.certifier.proof_check`) looks the same form up and re-evaluates it on the
+recorded boxes through :func:`robocert.certifier.globalopt.box_upper_bounds`, the code the
+search used, so it gets bitwise the numbers the search got.
+
+Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower bound):
+
+* ``sym_eig_lower_centred`` (-1): lambda_min of a symmetric matrix function, the lower end
+  of :func:`~robocert.certifier.interval.sym_eig_bounds` of its centred enclosure;
+* ``sym_eig_upper_centred`` (+1): lambda_max, the upper end of the same;
+* ``sym_norm_upper_centred`` (+1): ||M||_2 of a symmetric matrix function, the smaller of
+  :func:`~robocert.certifier.interval.norm2_upper` and max(|lambda_lo|, |lambda_hi|) of
+  :func:`~robocert.certifier.interval.sym_eig_bounds`, on its centred enclosure;
+* ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
+  intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
+  with ``f`` and ``centered=True``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from robocert.certifier.globalopt import box_upper_bounds
+from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
+
+__all__ = ["EnclosureForm", "FORMS", "form"]
+
+#: A per-box bound: (lo, hi) of shape (n_boxes, n) -> (n_boxes,).
+Bounder = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _eig_lower(itv: IntervalFunction) -> Bounder:
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        ml, mh = itv.enclose_dense(bl, bh, centered=True)
+        return sym_eig_bounds(ml, mh)[0][:, 0]
+    return bound
+
+
+def _eig_upper(itv: IntervalFunction) -> Bounder:
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        ml, mh = itv.enclose_dense(bl, bh, centered=True)
+        return sym_eig_bounds(ml, mh)[1][:, -1]
+    return bound
+
+
+def _sym_norm_upper(itv: IntervalFunction) -> Bounder:
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        ml, mh = itv.enclose_dense(bl, bh, centered=True)
+        lam_lo, lam_hi = sym_eig_bounds(ml, mh)
+        eig = np.maximum(np.abs(lam_lo[:, 0]), np.abs(lam_hi[:, -1]))
+        return np.fmin(norm2_upper(ml, mh), eig)
+    return bound
+
+
+@dataclass(frozen=True)
+class EnclosureForm:
+    """One way of bounding a quantity on a box.
+
+    Attributes:
+        name: the key of :data:`FORMS` a proof records.
+        sense: +1 (upper bound of a maximised quantity) or -1 (lower bound of a
+            minimised one).
+        description: what the bound is, in words.
+        make: builds the per-box bound from the interval function of the quantity's
+            expression; None when the bound is the enclosure of that (scalar) function
+            itself.
+    """
+
+    name: str
+    sense: int
+    description: str
+    make: Callable[[IntervalFunction], Bounder] | None
+
+    def bounder(self, itv: IntervalFunction) -> Bounder:
+        """The per-box bound the search passes as ``upper_bound`` (a lower bound for
+        sense -1, as :func:`~robocert.certifier.globalopt.global_min` takes it)."""
+        if self.make is None:
+            raise ValueError(f"form {self.name} bounds f itself; pass f to global_max")
+        return self.make(itv)
+
+    def evaluate(self, itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """The bound on each box (rows of ``lo``, ``hi``), computed as the search did:
+        through :func:`~robocert.certifier.globalopt.box_upper_bounds`, negated twice
+        for a minimisation as :func:`~robocert.certifier.globalopt.global_min` does."""
+        if self.make is None:
+            return box_upper_bounds(lo, hi, f=itv, centered=True)
+        bound = self.make(itv)
+        if self.sense > 0:
+            return box_upper_bounds(lo, hi, upper_bound=bound)
+        return -box_upper_bounds(lo, hi, upper_bound=lambda a, b: -np.asarray(bound(a, b)))
+
+
+#: Every form by name.
+FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
+    EnclosureForm("sym_eig_lower_centred", -1,
+                  "lower end of sym_eig_bounds (Weyl, rotated and scaled Gershgorin, "
+                  "Ostrowski) of the centred interval enclosure of the matrix", _eig_lower),
+    EnclosureForm("sym_eig_upper_centred", +1,
+                  "upper end of sym_eig_bounds of the centred interval enclosure of the "
+                  "matrix", _eig_upper),
+    EnclosureForm("sym_norm_upper_centred", +1,
+                  "min of norm2_upper and max |sym_eig_bounds| of the centred interval "
+                  "enclosure of the symmetric matrix", _sym_norm_upper),
+    EnclosureForm("scalar_centred", +1,
+                  "centred (mean-value) interval enclosure intersected with the natural one",
+                  None),
+)}
+
+
+def form(name: str) -> EnclosureForm:
+    """The form ``name`` of :data:`FORMS` (KeyError names the known ones)."""
+    try:
+        return FORMS[name]
+    except KeyError:
+        raise KeyError(f"unknown enclosure form {name!r} (known: {', '.join(FORMS)})") from None
