@@ -1,4 +1,4 @@
-"""Serial-robot dynamics: robocert (generated C through FunctionBuffer) beside Pinocchio.
+"""Serial-robot dynamics: robocert (generated C called from Python) beside Pinocchio.
 
 Robots: the PUMA 560 (modified DH, ``puma560.toml``), the Franka Panda
 (``panda.urdf``, tip ``panda_hand_tcp``, fingers locked) and the UR5
@@ -7,15 +7,23 @@ PUMA's from its DH parameters, the others by Pinocchio's own URDF reader).
 
 Prints, per robot and quantity, the median time per call from Python of
 
-* robocert's public method (``robot.g(q)``: copy in, evaluate, copy out),
-* robocert's zero-copy buffer (write into the bound input array, evaluate),
+* robocert's public method (``robot.g(q)``: a new array per call),
+* robocert's zero-copy call (``robot.fast("g").call(q, out=buffer)``: reads q in
+  place, writes into the caller's array),
+* robocert's ``casadi.FunctionBuffer`` (``robot.fast("g").evaluate()`` on its bound
+  input arrays; the zero-copy path when the extension cannot be built),
 * Pinocchio (``computeGeneralizedGravity``, ``crba``, ``rnea``),
 
-the batched cost per configuration over 10 000 configurations
-(a C loop in the generated library, one thread and two), and the first build time (code generation
-plus compilation) with an empty cache. Ratios < 1 mean robocert is faster. Before
-timing, the largest relative difference to Pinocchio of g, D and the inverse
-dynamics at the timed configuration is printed.
+and their ratios to Pinocchio's call. The four are timed in interleaved rounds
+(each round times each of them once, in a shuffled order, over ``number`` calls) so that
+a change of the machine's load hits all of them alike; a time is the median
+over the rounds and a ratio is the median of the per-round ratios. Then the
+batched cost per configuration over 10 000 configurations (a C loop in the
+generated library, one thread and two) and the first build time (code generation
+plus compilation of g, D and inverse dynamics) with an empty cache, wall-clock and
+CPU (this process and the compiler). Ratios < 1
+mean robocert is faster. Before timing, the largest relative difference to
+Pinocchio of g, D and the inverse dynamics at the timed configuration is printed.
 
 Run: ``python benchmarks/serial_dynamics.py`` (named so that it does not shadow the
 ``dynamics`` package for the other scripts in this folder); ``--quick`` times far
@@ -25,6 +33,8 @@ fewer calls (a smoke run).
 from __future__ import annotations
 
 import os
+import random
+import resource
 import statistics
 import sys
 import tempfile
@@ -39,10 +49,27 @@ import pinocchio as pin
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "examples" / "robots"
+KINDS = ("method", "zero-copy", "buffer", "Pinocchio")
 
 
-def median_us(fn: Callable[[], Any], number: int = 20000, repeat: int = 7) -> float:
-    return statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+def interleaved(fns: dict[str, Callable[[], Any]], number: int, rounds: int
+                ) -> tuple[dict[str, float], dict[str, float]]:
+    """Median time per call (us) of each function, and median per-round ratio to the last one.
+
+    Each round times every function once over ``number`` calls, in an order
+    shuffled per round (seeded: same order for the same arguments).
+    """
+    order = random.Random(0)
+    names = list(fns)
+    ref = names[-1]
+    times: dict[str, list[float]] = {k: [] for k in names}
+    for _ in range(rounds):
+        for k in order.sample(names, len(names)):
+            times[k].append(timeit.timeit(fns[k], number=number) / number * 1e6)
+    medians = {k: statistics.median(v) for k, v in times.items()}
+    ratios = {k: statistics.median(a / b for a, b in zip(v, times[ref], strict=True))
+              for k, v in times.items()}
+    return medians, ratios
 
 
 def _panda_model() -> pin.Model:
@@ -51,9 +78,18 @@ def _panda_model() -> pin.Model:
     return pin.buildReducedModel(model, fingers, pin.neutral(model))
 
 
-def bench_robot(label: str, robot: Any, model: pin.Model, build: float, quick: bool) -> None:
+def cpu_seconds() -> float:
+    """CPU time of this process and its finished children (the compiler), s."""
+    own, children = (resource.getrusage(who) for who in (resource.RUSAGE_SELF,
+                                                          resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def bench_robot(label: str, robot: Any, model: pin.Model, build: tuple[float, float],
+                quick: bool) -> None:
     """Print the agreement, the per-call and the batched timings of one robot."""
-    number, repeat = (200, 3) if quick else (20000, 7)
+    number, rounds = (500, 9) if quick else (5000, 41)
+    repeat = 3 if quick else 7
     npts = 500 if quick else 10_000
     data = model.createData()
     n = robot.n
@@ -68,30 +104,37 @@ def bench_robot(label: str, robot: Any, model: pin.Model, build: float, quick: b
         (robot.D(q), dmat),
         (robot.inverse_dynamics(q, dq, ddq), pin.rnea(model, data, q, dq, ddq).copy()))]
     print(f"\n=== {label}: n = {n}, first build (symbolic model + C generation + compilation "
-          f"of g, D, ID) {build:.2f} s, largest relative difference to Pinocchio "
-          f"{max(diffs):.1e}")
+          f"of g, D, ID) {build[0]:.2f} s ({build[1]:.2f} s CPU), largest relative difference "
+          f"to Pinocchio {max(diffs):.1e}")
 
     rows = []
-    pairs = (
-        ("g", lambda: robot.g(q), robot.fast("g"), (q,),
-         lambda: pin.computeGeneralizedGravity(model, data, q)),
-        ("D", lambda: robot.D(q), robot.fast("D"), (q,), lambda: pin.crba(model, data, q)),
-        ("inverse dynamics", lambda: robot.inverse_dynamics(q, dq, ddq),
-         robot.fast("inverse_dynamics"), (q, dq, ddq),
-         lambda: pin.rnea(model, data, q, dq, ddq)),
+    g_call, d_call, id_call = (robot.fast(k).call for k in ("g", "D", "inverse_dynamics"))
+    g_out, d_out, id_out = np.empty(n), np.empty((n, n)), np.empty(n)
+    cases = (  # the same call in every column: one Python lambda around one call
+        ("g", "g", (q,), {"method": lambda: robot.g(q), "zero-copy": lambda: g_call(q, out=g_out),
+                          "Pinocchio": lambda: pin.computeGeneralizedGravity(model, data, q)}),
+        ("D", "D", (q,), {"method": lambda: robot.D(q), "zero-copy": lambda: d_call(q, out=d_out),
+                          "Pinocchio": lambda: pin.crba(model, data, q)}),
+        ("inverse dynamics", "inverse_dynamics", (q, dq, ddq),
+         {"method": lambda: robot.inverse_dynamics(q, dq, ddq),
+          "zero-copy": lambda: id_call(q, dq, ddq, out=id_out),
+          "Pinocchio": lambda: pin.rnea(model, data, q, dq, ddq)}),
     )
-    for name, method, fast, args, ref in pairs:
-        for buf, a in zip(fast._in, args, strict=True):
+    for name, fname, args, fns in cases:
+        fast = robot.fast(fname)
+        for buf, a in zip(fast.inputs, args, strict=True):
             buf[:] = a
-        ours = median_us(method, number, repeat)
-        zero_copy = median_us(fast._eval, number, repeat)
-        theirs = median_us(ref, number, repeat)
-        rows.append((name, ours, zero_copy, theirs))
-    print(f"{'per call from Python':<20} {'robocert [us]':>14} {'zero-copy [us]':>15} "
-          f"{'Pinocchio [us]':>15} {'ratio':>7} {'ratio0':>7}")
-    for name, ours, zero_copy, theirs in rows:
-        print(f"{name:<20} {ours:>14.3f} {zero_copy:>15.3f} {theirs:>15.3f} "
-              f"{ours / theirs:>7.2f} {zero_copy / theirs:>7.2f}")
+        fns = {k: fns[k] if k != "buffer" else fast.evaluate for k in KINDS}
+        medians, ratios = interleaved(fns, number, rounds)
+        rows.append((name, medians, ratios))
+    print(f"{'per call from Python':<20} " + " ".join(f"{k + ' [us]':>15}" for k in KINDS)
+          + " " + " ".join(f"{'ratio ' + k:>16}" for k in KINDS[:-1]))
+    for name, medians, ratios in rows:
+        print(f"{name:<20} " + " ".join(f"{medians[k]:>15.3f}" for k in KINDS) + " "
+              + " ".join(f"{ratios[k]:>16.2f}" for k in KINDS[:-1]))
+    fast = robot.fast("D")
+    print(f"(zero-copy through the {'CPython extension' if fast.is_extension else 'Python path'}"
+          f"; library compiled: {fast.is_compiled})")
 
     qs = rng.uniform(lower, upper, (npts, n))
     dqs, ddqs = rng.uniform(-1, 1, (npts, n)), rng.uniform(-1, 1, (npts, n))
@@ -134,11 +177,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ["ROBOCERT_CACHE"] = cache
         for label, load, reference in cases:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             robot = load()
             for name in ("g", "D", "inverse_dynamics"):
                 robot.fast(name)
-            build = time.perf_counter() - t0
+            build = (time.perf_counter() - t0, cpu_seconds() - c0)
             bench_robot(label, robot, reference(robot), build, quick)
 
 

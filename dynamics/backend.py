@@ -7,7 +7,11 @@ copies the numbers in and out on each call. When a C compiler is available the
 function is first turned into C (``Function.generate``), compiled into a shared
 library cached on disk under a hash of the generated source, and loaded with
 ``casadi.external``; without a compiler the CasADi virtual machine evaluates
-the same Function (same results, slower).
+the same Function (same results, slower). The library is also a CPython
+extension module (:mod:`robocert.dynamics.fastcall`, when ``Python.h`` and
+numpy's headers are present): :attr:`FastFunction.call` then reads float64
+arrays in place and allocates its outputs with the numpy C API, without the
+copies into and out of the ``FunctionBuffer``.
 
 Cached artefacts are checked before they are used (:func:`cached_artefact`):
 each one has a JSON record beside it (``<artefact>.json``) holding the SHA-256
@@ -38,6 +42,7 @@ import logging
 import os
 import shutil
 import subprocess
+import sysconfig
 import tempfile
 import threading
 import time
@@ -49,12 +54,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+import robocert.dynamics.fastcall as fastcall
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX: no lock between processes
     fcntl = None  # type: ignore[assignment]
 
 __all__ = ["FastFunction", "FastEvaluators", "compile_function", "compile_library",
+           "compile_extension",
            "cache_dir", "compiler_available", "cached_artefact", "verify_artefact",
            "record_path", "ArtefactUnavailable", "warn_once"]
 
@@ -63,6 +71,7 @@ _LOG = logging.getLogger(__name__)
 _WARNED: set[tuple[str, str]] = set()
 _RECORD_FORMAT = 1
 _VM = "evaluating with the CasADi virtual machine"
+_BUFFER = "a casadi.FunctionBuffer (slower)"
 
 
 def cache_dir() -> Path:
@@ -294,40 +303,98 @@ def compile_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",)
     (one warning line per reason), so callers always get a working Function
     with identical semantics.
     """
+    function, lib, _ = compile_extension(f, flags, extension=False)
+    return function, lib
+
+
+def compile_extension(f: ca.Function, flags: tuple[str, ...] = ("-O2",), extension: bool = True
+                      ) -> tuple[ca.Function, Path | None, str | None]:
+    """Like :func:`compile_library`; the library is also a CPython extension module.
+
+    With ``extension``, :func:`robocert.dynamics.fastcall.extension_source` is
+    compiled into the same library (one compilation), and its module name is
+    returned third. Without ``Python.h`` and numpy's headers, or when that
+    build fails, the library is built without it (one warning line per reason)
+    and the name is None.
+
+    Returns ``(function, library path or None, module name or None)``.
+    """
     cc = compiler_available()
     if cc is None:
         if os.environ.get("ROBOCERT_NO_CC", "") != "1":
             program = os.environ.get("CC", "cc")
             warn_once("no-compiler", program, f"no C compiler '{program}' found; {_VM}")
-        return f, None
+        return f, None, None
     with tempfile.TemporaryDirectory() as tmp:
         cname = f"{f.name()}.c"
         gen = ca.CodeGenerator(cname, {"with_header": False})
         gen.add(f)
         gen.generate(str(Path(tmp)) + os.sep)
         source = (Path(tmp) / cname).read_bytes() + _BATCH_C.replace("NAME", f.name()).encode()
-    source_sha256 = hashlib.sha256(source + " ".join(flags).encode() + cc.encode()).hexdigest()
+    headers = fastcall.python_headers() if extension else None
+    if extension and headers is None:
+        include = sysconfig.get_paths()["include"]
+        warn_once("no-python-headers", include,
+                  f"Python.h or numpy/arrayobject.h not found ({include}, {np.get_include()}); "
+                  f"calls from Python copy their arguments through {_BUFFER}")
+    ext_failure = None
+    if headers is not None:
+        module = fastcall.module_name(source + fastcall.abi_tag().encode())
+        ext_source = (fastcall.PREAMBLE.encode() + source
+                      + fastcall.extension_source(f, module).encode())
+        ext_flags = (*flags, *fastcall.extension_flags(headers))
+        try:
+            lib = _cached_library(f, cname, ext_source, ext_flags, cc, fastcall.abi_tag())
+        except ArtefactUnavailable as exc:
+            if exc.reason != "compile":  # the cache cannot hold any library
+                warn_once(exc.reason, exc.detail, f"{exc}; {_VM}")
+                return f, None, None
+            ext_failure = exc
+        else:
+            loaded = _load_checked(f, lib)
+            return (loaded, lib, module) if loaded is not None else (f, None, None)
+    try:
+        lib = _cached_library(f, cname, source, flags, cc, "")
+    except ArtefactUnavailable as exc:
+        warn_once(exc.reason, exc.detail, f"{exc}; {_VM}")
+        return f, None, None
+    if ext_failure is not None:  # only the extension part failed: say so once
+        warn_once("extension", ext_failure.detail, f"{ext_failure}; calls from Python copy "
+                  f"their arguments through {_BUFFER}")
+    loaded = _load_checked(f, lib)
+    return (loaded, lib, None) if loaded is not None else (f, None, None)
+
+
+def _cached_library(f: ca.Function, cname: str, source: bytes, flags: tuple[str, ...], cc: str,
+                    tag: str) -> Path:
+    """The shared library compiled from ``source`` (cached; see :func:`cached_artefact`).
+
+    ``tag`` names what else the build depends on (for an extension: the Python
+    and numpy builds); it enters the content hash.
+    """
+    source_sha256 = hashlib.sha256(source + " ".join(flags).encode() + cc.encode()
+                                   + tag.encode()).hexdigest()
     lib_name = f"{f.name()}_{source_sha256[:20]}.so"
 
     def build(folder: Path) -> list[str]:
         (folder / cname).write_bytes(source)
         return [cc, *flags, "-fPIC", "-shared", cname, "-o", lib_name, "-lm"]
 
-    try:
-        with _LOCK:
-            lib = cached_artefact(cache_dir() / lib_name, source_sha256, build)
-    except ArtefactUnavailable as exc:
-        warn_once(exc.reason, exc.detail, f"{exc}; {_VM}")
-        return f, None
+    with _LOCK:
+        return cached_artefact(cache_dir() / lib_name, source_sha256, build)
+
+
+def _load_checked(f: ca.Function, lib: Path) -> ca.Function | None:
+    """``lib`` loaded with ``casadi.external``, or None (one warning) when it does not fit."""
     try:
         loaded = ca.external(f.name(), str(lib))
     except RuntimeError as exc:
         warn_once("load", str(lib.parent), f"cannot load {lib} ({str(exc).strip()[:200]}); {_VM}")
-        return f, None
+        return None
     if not _same_signature(loaded, f):
         warn_once("load", str(lib.parent), f"{lib} does not match {f.name()}; {_VM}")
-        return f, None
-    return loaded, lib
+        return None
+    return loaded
 
 
 def _same_signature(a: ca.Function, b: ca.Function) -> bool:
@@ -353,22 +420,32 @@ class FastFunction:
     """Low-overhead numeric evaluation of a dense CasADi Function.
 
     Call it like the Function: ``y = ff(x1, x2)`` returns numpy arrays shaped
-    like the Function's outputs (vectors as 1-D arrays), a single array when
-    there is one output and a tuple otherwise. ``batch`` evaluates many points
-    at once through ``Function.map`` (leading axis = points).
+    like the Function's outputs (vectors as 1-D arrays, matrices C-ordered), a
+    single array when there is one output and a tuple otherwise;
+    ``ff(x1, x2, out=y)`` writes the single output into ``y`` instead (the
+    zero-copy call). :attr:`call` is the same callable without the Python
+    frame of ``__call__``: when the library is also a CPython extension
+    (:mod:`robocert.dynamics.fastcall`) it is the extension's built-in
+    function, which reads float64 arrays in place; otherwise it copies the
+    arguments into buffers bound to a ``casadi.FunctionBuffer``. Both paths
+    accept the same arguments and raise the same errors
+    (:meth:`robocert.dynamics.fastcall.CallSpec.convert`). ``batch`` evaluates
+    many points at once (leading axis = points).
 
     Args:
         f: the symbolic Function (dense inputs and outputs).
-        compiled: try to compile to C first (see :func:`compile_function`).
+        compiled: try to compile to C first (see :func:`compile_extension`).
         flags: C compiler flags.
+        owner: name of the model the Function belongs to, for messages.
     """
 
     def __init__(self, f: ca.Function, compiled: bool = True,
-                 flags: tuple[str, ...] = ("-O2",)) -> None:
+                 flags: tuple[str, ...] = ("-O2",), owner: str = "") -> None:
         self.symbolic = f
         f = _densified(f)
-        self.function, lib = compile_library(f, flags) if compiled else (f, None)
+        self.function, lib, module = compile_extension(f, flags) if compiled else (f, None, None)
         self.is_compiled = lib is not None
+        self.spec = fastcall.CallSpec.of(f, owner)
         self._batch_c = None
         if lib is not None:
             try:
@@ -392,9 +469,19 @@ class FastFunction:
             self._buf.set_res(i, memoryview(arr))
         self._out_views = [o.reshape(sh, order="F") for o, sh in zip(self._out, self._out_shapes,
                                                                        strict=True)]
-        self._in_matrix = [len(sh) == 2 for sh in self._in_shapes]
         self._single = len(self._out) == 1
         self._maps: dict[int, ca.Function] = {}
+        #: The evaluator ``call(*args, out=None)`` (see the class docstring).
+        self.call: Callable[..., Any] = self._call_buffered
+        self.is_extension = False
+        if module is not None and lib is not None:
+            try:
+                self.call = fastcall.load_extension(lib, module)(self.spec.convert)
+                self.is_extension = True
+            except ImportError as exc:
+                warn_once("extension-load", str(lib.parent),
+                          f"cannot import {lib} as an extension ({exc}); calls from Python "
+                          f"copy their arguments through {_BUFFER}")
 
     @staticmethod
     def _shape(shape: tuple[int, int]) -> tuple[int, ...]:
@@ -415,16 +502,26 @@ class FastFunction:
         """Views of the bound output buffers, shaped like the outputs (overwritten per call)."""
         return self._out_views
 
-    def __call__(self, *args: Any) -> Any:
-        ins = self._in
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.call(*args, **kwargs)
+
+    def _call_buffered(self, *args: Any, **kwargs: Any) -> Any:
+        """:attr:`call` without the extension: copy in, evaluate the buffer, copy out."""
+        spec, ins = self.spec, self._in
         if len(args) != len(ins):
-            raise TypeError(f"{self.name} takes {len(ins)} arguments, got {len(args)}")
+            spec.convert(-1, len(args))
+        for key in kwargs:
+            if key != "out":
+                spec.convert(-3, key)
+        out = kwargs.get("out")
+        if out is not None:
+            spec.check_out(out)
         for i, src in enumerate(args):
-            if self._in_matrix[i]:
-                ins[i][:] = np.asarray(src, dtype=float).ravel(order="F")
-            else:
-                ins[i][:] = src
+            ins[i][:] = spec.convert(i, src)
         self._eval()
+        if out is not None:
+            out[...] = self._out_views[0]
+            return out
         if self._single:
             return self._out_views[0].copy()
         return tuple(v.copy() for v in self._out_views)
@@ -491,11 +588,17 @@ class FastFunction:
 class FastEvaluators:
     """Mixin for models: ``fast(name)`` is a cached :class:`FastFunction` of ``sym.<name>``.
 
-    The model sets ``self.sym`` (named Functions) and ``self._compiled``.
+    The model sets ``self.sym`` (named Functions) and ``self._compiled``; a model
+    whose numeric evaluator of ``name`` should use another (equal) Function than
+    ``sym.<name>`` overrides :meth:`numeric_function`.
     """
 
     sym: Any
     _compiled: bool
+
+    def numeric_function(self, name: str) -> ca.Function:
+        """The Function that :meth:`fast` compiles for ``name`` (``sym.<name>`` here)."""
+        return getattr(self.sym, name)
 
     def fast(self, name: str, build: Callable[[], ca.Function] | None = None) -> FastFunction:
         """The compiled low-overhead evaluator of ``self.sym.<name>`` (built on first use).
@@ -503,9 +606,12 @@ class FastEvaluators:
         With ``build``, the Function is ``build()`` instead (called once; the
         evaluator is cached under ``name`` like the others).
         """
+        try:
+            return self.__dict__["_fast_cache"][name]  # type: ignore[no-any-return]
+        except KeyError:
+            pass
         cache: dict[str, FastFunction] = self.__dict__.setdefault("_fast_cache", {})
-        ff = cache.get(name)
-        if ff is None:
-            f = build() if build is not None else getattr(self.sym, name)
-            ff = cache[name] = FastFunction(f, compiled=self._compiled)
+        f = build() if build is not None else self.numeric_function(name)
+        ff = cache[name] = FastFunction(f, compiled=self._compiled,
+                                        owner=str(getattr(self, "name", "")))
         return ff

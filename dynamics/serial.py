@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 
 from robocert.dynamics.backend import FastEvaluators
+from robocert.dynamics.crba import composite_inertia_matrix, seen_from_first_link
 from robocert.dynamics.description import Link, SerialDescription
 from robocert.dynamics.joints import Placement, rot_x_snapped, rpy_from_matrix
 from robocert.dynamics.model import FunctionNamespace
@@ -328,41 +329,63 @@ class SerialRobot(FastEvaluators):
                            {"cse": True})
 
     # ------------------------------------------------------------------- numeric
-    def _square(self, a: np.ndarray) -> np.ndarray:
-        return a if self.n > 1 else a.reshape(1, 1)
+    def numeric_function(self, name: str) -> ca.Function:
+        """The Function compiled for :meth:`fast`: ``sym.<name>``, except for ``"D"``.
 
+        D is evaluated from its composite-rigid-body form
+        (:func:`robocert.dynamics.crba.composite_inertia_matrix`) with the chain seen
+        from link 1 (:func:`robocert.dynamics.crba.seen_from_first_link`), which equals
+        ``sym.D`` (the Lagrangian form of eq. 2.3, kept for the symbolic consumers)
+        to rounding, does not depend on q_1 at all, and costs less than half of its
+        operations.
+        """
+        if name != "D":
+            return getattr(self.sym, name)
+        q = self.symbols.q
+        # Seen from link 1 at q_1 = 0: D is the same and exactly independent of q_1.
+        rotations, origins, axes = chain_kinematics(seen_from_first_link(self.desc),
+                                                    ca.vertcat(ca.SX(0), q[1:]))
+        dmat = composite_inertia_matrix([l.revolute for l in self.desc.links], rotations,
+                                        origins, axes, self.parameters, PARAMS_PER_LINK)
+        return ca.Function("D", [q], [dmat], ["q"], ["D"], {"cse": True})
+
+    # The methods below call the evaluators' ``call`` directly (no Python frame of
+    # FastFunction.__call__): robot.g(q) then costs little more than the C call itself.
     def D(self, q: Any) -> np.ndarray:
         """Inertia matrix D(q), n x n (eq. 2.3)."""
-        return self._square(self.fast("D")(q))
+        d = self.fast("D").call(q)
+        return d if self.n > 1 else d.reshape(1, 1)
 
     def C(self, q: Any, dq: Any) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, qd), n x n (eq. 2.2)."""
-        return self._square(self.fast("C")(q, dq))
+        c = self.fast("C").call(q, dq)
+        return c if self.n > 1 else c.reshape(1, 1)
 
     def g(self, q: Any) -> np.ndarray:
         """Gravity vector g(q) = dV/dq, n."""
-        return np.atleast_1d(self.fast("g")(q))
+        return self.fast("g").call(q)  # type: ignore[no-any-return]
 
     def dg(self, q: Any) -> np.ndarray:
         """Hessian dg/dq of the potential energy, n x n symmetric (eq. 3.9)."""
-        return self._square(self.fast("dg")(q))
+        h = self.fast("dg").call(q)
+        return h if self.n > 1 else h.reshape(1, 1)
 
     def V(self, q: Any) -> float:
         """Potential energy V(q) (eq. 3.1)."""
-        return float(np.asarray(self.fast("V")(q)).item())
+        return float(self.fast("V").call(q)[0])
 
     def christoffel(self, q: Any) -> np.ndarray:
         """Christoffel symbols as an n x n x n array, ``X[i, j, k]`` = c_{ijk} (eq. 2.23)."""
         n = self.n
-        return np.asarray(self.fast("christoffel")(q)).reshape((n, n, n), order="F")
+        return self.fast("christoffel").call(q).reshape((n, n, n), order="F")
 
     def inverse_dynamics(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
         """tau = D qdd + C qd + g (eq. 1.1), without friction."""
-        return np.atleast_1d(self.fast("inverse_dynamics")(q, dq, ddq))
+        return self.fast("inverse_dynamics").call(q, dq, ddq)  # type: ignore[no-any-return]
 
     def forward_dynamics(self, q: Any, dq: Any, u: Any) -> np.ndarray:
         """qdd = D^{-1} (u - C qd - g), without friction."""
-        return np.atleast_1d(self.fast("forward_dynamics")(q, dq, u))
+        return self.fast("forward_dynamics").call(q, dq, u)  # type: ignore[no-any-return]
 
     def regressor(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
         """Y(q, qd, qdd) with tau = Y theta (property 1.4); theta is :attr:`parameters`."""
@@ -406,7 +429,7 @@ class SerialRobot(FastEvaluators):
 
     def friction(self, dq: Any) -> np.ndarray:
         """Viscous plus Coulomb friction torque F_v qd + F_c sign(qd)."""
-        return np.atleast_1d(self.fast("friction")(dq))
+        return self.fast("friction").call(dq)  # type: ignore[no-any-return]
 
     # -------------------------------------------------------------------- limits
     @property

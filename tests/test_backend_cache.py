@@ -31,6 +31,7 @@ from robocert.dynamics.backend import (
     record_path,
     verify_artefact,
 )
+from robocert.dynamics.fastcall import python_headers
 
 needs_cc = pytest.mark.skipif(compiler_available() is None, reason="needs a C compiler")
 
@@ -62,7 +63,8 @@ make = _NS["make"]
 X, Y = np.array(_NS["X"]), np.array(_NS["Y"])
 
 # Child: evaluates the named Functions through FastFunction (single call and C batch) and
-# records the SHA-256 of every file at the moment casadi.external loads it.
+# records the SHA-256 of every file at the moment casadi.external loads it or it is imported
+# as an extension module.
 CHILD = FUNCTIONS + '''
 import hashlib
 import json
@@ -74,6 +76,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+import robocert.dynamics.fastcall as fastcall
 from robocert.dynamics.backend import FastFunction
 
 loads = []
@@ -86,6 +89,15 @@ def external(name, path, *rest):
 
 
 casadi.external = external
+_load_extension = fastcall.load_extension
+
+
+def load_extension(path, module):
+    loads.append([str(path), hashlib.sha256(Path(path).read_bytes()).hexdigest()])
+    return _load_extension(path, module)
+
+
+fastcall.load_extension = load_extension
 go = os.environ.get("CACHE_TEST_GO")
 if go:  # start together with the other children
     Path(f"{go}.ready.{os.getpid()}").touch()
@@ -97,7 +109,8 @@ for kind in sys.argv[1:]:
     ff = FastFunction(make(kind))
     v, m = ff(x, y)
     bv, bm = ff.batch(np.stack([x, 2 * x]), np.stack([y, -y]))
-    results[kind] = {"compiled": ff.is_compiled, "v": v.tolist(), "m": m.tolist(),
+    results[kind] = {"compiled": ff.is_compiled, "extension": ff.is_extension,
+                     "v": v.tolist(), "m": m.tolist(),
                      "bv": bv.tolist(), "bm": bm.tolist()}
 print(json.dumps({"results": results, "loads": loads}))
 '''
@@ -129,6 +142,8 @@ def check_numbers(out: dict[str, Any], kind: str, compiled: bool) -> None:
     """The child's numbers equal the CasADi VM evaluation of the same Function."""
     res = out["results"][kind]
     assert res["compiled"] is compiled
+    # Compiled with Python.h at hand: the library is also the extension that calls it.
+    assert res["extension"] is (compiled and python_headers() is not None)
     f = make(kind)
     v, m = (np.asarray(a) for a in f(X, Y))
     np.testing.assert_allclose(np.asarray(res["v"]), v.ravel(), rtol=1e-13, atol=1e-14)
