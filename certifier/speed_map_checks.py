@@ -11,10 +11,7 @@ r(K), m(K) and restart block computed from them. A consumer of the file
 * checks a reference against the local bound ||qdot_d|| <= L(q'_d) / T_i, with the D'
   margin of each sample compared with the local radius and the loop's m with the map's
   m_max (:func:`map_reference_checks`, for
-  :func:`robocert.certifier.verification_setup.reference_checks`);
-* states the reference's speed for the condition of eq. 5.23 as r max ||qdot_d|| /
-  L(q_d), at most r / T_i exactly when the local bound holds
-  (:func:`map_equivalent_peak`).
+  :func:`robocert.certifier.verification_setup.reference_checks`).
 
 Numbers read from JSON are compared with their recomputation by :func:`same_number`
 (relative tolerance :data:`RECHECK_RTOL`; null stands for inf). Units: rad (m for
@@ -37,9 +34,9 @@ from robocert.dynamics.references import Reference, SampledReference
 from robocert.errors import CertificateError, StageFileError
 from robocert.provenance import StageDoc
 
-__all__ = ["certificate_speed_map", "map_equivalent_peak", "recheck_speed_map",
+__all__ = ["certificate_speed_map", "recheck_speed_map",
            "map_reference_checks", "same_number", "same_restart", "RECHECK_RTOL",
-           "MAP_SPEED_PLANNED", "MAP_SPEED_SAMPLED", "REFERENCE_IN_DOMAIN",
+           "REFERENCE_IN_DOMAIN",
            "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS"]
 
 #: name of the check that the flown reference's q' stays in D' (kind ``guarantee``)
@@ -69,44 +66,6 @@ def certificate_speed_map(cert: Mapping[str, Any] | None,
     except CertificateError as exc:
         raise StageFileError(path, "", "", str(exc).replace("domain certificate: ", "")
                              ) from None
-
-
-#: How the reference's speed is compared with a speed map in the condition of eq. 5.23.
-MAP_SPEED_PLANNED = ("the planner's proven bounds per stretch (plan.json speed_map) against "
-                     "the certificate's speed map, stated as r times the largest ratio "
-                     "||qdot_d|| / L(q_d) (Theorem 5.2K)")
-MAP_SPEED_SAMPLED = ("the reference sampled at 2001 instants (and its own samples) against the "
-                     "certificate's speed map, stated as r times the largest ratio "
-                     "||qdot_d|| / L(q_d) (Theorem 5.2K; attained)")
-
-
-def map_equivalent_peak(smap: SpeedMap, restarts: bool, r: float, reference: Reference,
-                         t_end: float, planned: dict[str, Any] | None) -> tuple[float, str]:
-    """r max ||qdot_d|| / L(q_d): at most r / T_i exactly when ||qdot_d|| <= L(q_d) / T_i,
-    which is the condition of Theorem 5.2K, so the condition of eq. 5.23 compares it.
-
-    With the plan's ``speed_map`` block (``planned``), each stretch's proven bound of
-    ||qdot|| against the radius it was planned for, never above the certificate's radius
-    R(K) of its cell; else the reference at its samples against L(q_d)."""
-    if planned is not None:
-        factor = float(planned["f_i"]) * (1.0 - float(planned["speed_margin"]))
-        worst = 0.0
-        for piece in planned["pieces"]:
-            cell = int(piece["cell"])
-            own = smap.radius(cell, restarts) if 0 <= cell < len(smap.cells) else 0.0
-            rad = min(float(piece["v_bound"]) / factor, own) if factor > 0.0 else 0.0
-            speed = float(piece["qdot_norm_max"])
-            worst = max(worst, math.inf if rad <= 0.0 else speed / rad)
-        return r * worst, MAP_SPEED_PLANNED
-    ts = np.linspace(0.0, t_end, 2001)
-    if isinstance(reference, SampledReference):
-        ts = np.concatenate([ts, reference.t[reference.t <= t_end]])
-    qd, dqd, _ = reference.at(ts)
-    bound = smap.local_bounds(qd, restarts)
-    speed = np.linalg.norm(dqd, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(speed > 0.0, speed / bound, 0.0)
-    return r * float(np.max(ratio)), MAP_SPEED_SAMPLED
 
 
 #: Relative tolerance of a stated number against its recomputation (JSON keeps floats
@@ -142,15 +101,19 @@ def recheck_speed_map(doc: StageDoc, glob: dict[str, Any], zeta1: float, e: floa
     :mod:`robocert.certifier.speed_map`) and refuse a file stating other values.
 
     The map's copy of the global numbers must be the certificate's (recomputed above).
-    For every cell: inside the actuated box of D'; a cell not proven gives no speed
+    For every cell: inside the actuated box of D'; a cell not proven has no radius of its own
     (r = r' = 0, no m, no valid restart); a proven cell has c1(K) >= its attained value
     and, the global c1 being proven, c1(K) <= c1 (M_K lies in the manifold part of D');
     c2(K) >= its attained value, and <= the global c2 when its box lies in the global
-    c2's box; its box of c2 is K x P grown by ``growth``, with r'(K) <= growth - e; and
+    c2's box; its passive range P_K (``passive``, else P) lies in P; its box of c2
+    contains K x P_K grown by ``growth`` (it is that box, or for an ``inherited`` cell
+    the box of the larger cell it comes from), with r'(K) <= growth - e; and
     r'(K), r(K) (eqs. 5.16, 5.19), m(K) (eq. 5.24) and the restart block
     (:func:`restart_radii` with the growth and the map's T_i) are recomputed from c1(K),
     c2(K), zeta1 and e. A proven cell without c1 (the enclosure of phi excludes 0 on
     it) states r = r' = inf, m = 1; that claim, like c1 itself, rests on the digest.
+    The cells together must cover the actuated box of D' (checked exactly from their
+    faces): the proof of Theorem 5.2K needs a cell holding every start.
     """
     sm = doc.section("speed_map")
     for key, want in (("zeta1", zeta1), ("e", e), ("Ti", glob["Ti"])):
@@ -176,11 +139,62 @@ def recheck_speed_map(doc: StageDoc, glob: dict[str, Any], zeta1: float, e: floa
     if not isinstance(cells, list) or not cells:
         raise sm.fail("cells", "expected a non-empty list of cells")
     g_c1, g_c2 = glob["c1"], glob["c2"]
+    boxes = []
     for i, raw in enumerate(cells):
         if not isinstance(raw, dict):
             raise sm.fail(f"cells[{i}]", "expected an object")
         cell = StageDoc(raw, doc.path, f"speed_map.cells[{i}]")
         _recheck_cell(cell, n, zeta1, e, glob, lower, upper, c2_lower, c2_upper, g_c1, g_c2)
+        boxes.append((cell.vector("lower", n), cell.vector("upper", n)))
+    covered = _covered(np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes]),
+                       lower[:n], upper[:n])
+    if covered is None:
+        raise sm.fail("cells", f"cut the actuated box of D' into more than "
+                               f"{COVER_CHECK_MAX} pieces, too many to check that they "
+                               "cover it; certify with fewer cells")
+    if not covered:
+        raise sm.fail("cells", "do not cover the actuated box of D' (Theorem 5.2K needs a "
+                               "cell holding every start); certify again")
+
+
+def _passive(cell: StageDoc, n: int, lower: np.ndarray, upper: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """P_K of a cell (its ``passive`` box, else P), refused unless inside P. That it holds
+    the manifold over the cell rests, like c1, on the digest."""
+    if not cell.has("passive"):
+        return lower[n:], upper[n:]
+    p_lo = cell.vector("passive.lower", lower.size - n)
+    p_hi = cell.vector("passive.upper", lower.size - n)
+    if not (np.all(p_lo <= p_hi) and np.all(p_lo >= lower[n:]) and np.all(p_hi <= upper[n:])):
+        raise cell.fail("passive", "is not a box inside the passive range of D'; certify "
+                                   "again")
+    return p_lo, p_hi
+
+
+#: Most elementary boxes of the check that the cells cover the actuated box of D'.
+COVER_CHECK_MAX = 4_000_000
+
+
+def _covered(lo: np.ndarray, hi: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray
+             ) -> bool | None:
+    """Whether the boxes [lo_k, hi_k] (rows) cover the box [a_lo, a_hi] exactly (None:
+    more than :data:`COVER_CHECK_MAX` elementary boxes to check).
+
+    The faces of the boxes and of A cut A into elementary boxes, each inside or outside
+    every given box (no face crosses one); A is covered when every elementary box lies in
+    some given box. Exact in floating point: only comparisons of the stated numbers."""
+    cuts = [np.unique(np.clip(np.concatenate([lo[:, k], hi[:, k], [a_lo[k], a_hi[k]]]),
+                              a_lo[k], a_hi[k])) for k in range(a_lo.size)]
+    shape = tuple(len(c) - 1 for c in cuts)
+    if math.prod(shape) > COVER_CHECK_MAX:
+        return None
+    hit = np.zeros(shape, dtype=bool)
+    for b_lo, b_hi in zip(lo, hi, strict=True):
+        idx = tuple(slice(int(np.searchsorted(c, max(b_lo[k], a_lo[k]))),
+                          int(np.searchsorted(c, min(b_hi[k], a_hi[k]))))
+                    for k, c in enumerate(cuts))
+        hit[idx] = True
+    return bool(hit.all())
 
 
 def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str, Any],
@@ -201,8 +215,8 @@ def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str
                                  "the file was edited; certify again")
 
     if not proven:
-        expect("r", 0.0, "a cell not proven (no speed)")
-        expect("r_prime", 0.0, "a cell not proven (no speed)")
+        expect("r", 0.0, "a cell not proven (no radius of its own)")
+        expect("r_prime", 0.0, "a cell not proven (no radius of its own)")
         if m_stated is not None or restart.lookup("valid", False) is not False:
             raise cell.fail("restart.valid", "a cell not proven has no m and no valid "
                                              "restart block; certify again")
@@ -230,13 +244,15 @@ def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str
                               "manifold in the cell too (speed_map.py caps c1(K) by it); "
                               "certify again")
     growth = cell.number("growth", positive=True)
-    box_lo = np.concatenate([lo, lower[n:]]) - growth
-    box_hi = np.concatenate([hi, upper[n:]]) + growth
-    if not (np.allclose(cell.vector("c2_box.lower", lower.size), box_lo, rtol=0, atol=1e-12)
-            and np.allclose(cell.vector("c2_box.upper", lower.size), box_hi, rtol=0,
-                            atol=1e-12)):
-        raise cell.fail("c2_box", "is not the cell x P grown by its growth; certify again")
-    inside = bool(np.all(box_lo >= c2_lower) and np.all(box_hi <= c2_upper))
+    p_lo, p_hi = _passive(cell, n, lower, upper)
+    box_lo = np.concatenate([lo, p_lo]) - growth
+    box_hi = np.concatenate([hi, p_hi]) + growth
+    c2_lo = cell.vector("c2_box.lower", lower.size)
+    c2_hi = cell.vector("c2_box.upper", lower.size)
+    if not (np.all(c2_lo <= box_lo + 1e-12) and np.all(c2_hi >= box_hi - 1e-12)):
+        raise cell.fail("c2_box", "does not contain the cell x P_K grown by its growth; "
+                                  "certify again")
+    inside = bool(np.all(c2_lo >= c2_lower) and np.all(c2_hi <= c2_upper))
     if inside and glob["proven"] and c2 > g_c2 * (1.0 + RECHECK_RTOL):
         raise cell.fail("c2", f"{c2!r} exceeds the global c2 = {g_c2!r} over a box inside "
                               "the global c2's box; certify again")

@@ -64,20 +64,27 @@ class SpeedCell:
 
     Attributes:
         lower, upper: the box K of the actuated coordinates q (rad / m), shape (n,).
-        c1: proven bound of ||psi_q'^{-1}|| on the manifold in K x P (P: the passive
-            range of D'), None when not proven.
+        c1: proven bound of ||psi_q'^{-1}|| on the manifold in K x P_K (``passive``),
+            which is the manifold in K x P (P: the passive range of D'), None when not
+            proven.
         c1_attained: the largest ||psi_q'^{-1}|| reached there (a lower bound).
         c2: proven ||B|| with the b_ij over ``c2_box``, None when not proven.
         c2_attained: ||B|| of the b_ij reached.
-        c2_box: K x P grown by ``growth`` in every coordinate (rad / m).
+        c2_box: K x P_K grown by ``growth`` in every coordinate (rad / m), or a box
+            containing it (``inherited``).
         growth: r'_0(K) + e, with r'_0(K) >= r'(K) (rad / m).
         r_prime, r: r'(K), r(K) of eqs. 5.16 and 5.19 with c1(K), c2(K); r = 0 when the
-            cell is not proven (it then gives no speed).
+            cell is not proven (R(K) is then the global radius).
         m: iterations of eq. 5.24 with c1(K), r(K) (None when not proven).
         restart: :func:`robocert.certifier.realtime_radii.restart_radii` with c1(K), c2(K)
             (``valid`` false when not proven or the argument fails).
         proven: c1(K) and c2(K) both proven.
         status: how the proofs ended.
+        passive: P_K, a box of the passive coordinates inside P proven to hold the
+            passive part of every manifold point over K (None: P itself).
+        inherited: the constants are those of a larger cell holding K (an adaptive map's
+            half not yet certified at its size); ``c2_box`` is then that cell's, which
+            contains K x P_K grown by ``growth``, and ``c1_attained`` is K's own.
     """
 
     lower: np.ndarray
@@ -94,6 +101,8 @@ class SpeedCell:
     restart: dict[str, Any]
     proven: bool
     status: str
+    passive: Box | None = None
+    inherited: bool = False
 
     def radius(self, restarts: bool = False) -> float:
         """r(K), or r*(K) with ``restarts`` (0 when not proven or the restart argument
@@ -121,6 +130,10 @@ class SpeedCell:
                     "c2_box": {"lower": self.c2_box.lower, "upper": self.c2_box.upper},
                     "growth": self.growth, "r_prime": self.r_prime, "r": self.r, "m": self.m,
                     "restart": self.restart, "proven": self.proven, "status": self.status})
+        if self.passive is not None:
+            out["passive"] = {"lower": self.passive.lower, "upper": self.passive.upper}
+        if self.inherited:
+            out["inherited"] = True
         return to_jsonable(out)
 
     @classmethod
@@ -136,6 +149,11 @@ class SpeedCell:
             raise _fail(f"{where}.m", f"expected an integer or null, got {type(m).__name__}")
         proven = _typed(d, "proven", bool, where)
         c1, c2 = _num(d, "c1", where, null=None), _num(d, "c2", where, null=None)
+        passive = None
+        if "passive" in d:
+            pb = _typed(d, "passive", dict, where)
+            passive = Box(_vec(pb, "lower", f"{where}.passive"),
+                          _vec(pb, "upper", f"{where}.passive"))
         return cls(lower=_vec(d, "lower", where), upper=_vec(d, "upper", where), c1=c1,
                    c1_attained=_num(d, "c1_attained", where), c2=c2,
                    c2_attained=_num(d, "c2_attained", where),
@@ -144,7 +162,9 @@ class SpeedCell:
                    growth=_num(d, "growth", where), r_prime=_num(d, "r_prime", where),
                    r=_num(d, "r", where), m=m,
                    restart=_restart(_typed(d, "restart", dict, where)), proven=proven,
-                   status=_typed(d, "status", str, where))
+                   status=_typed(d, "status", str, where), passive=passive,
+                   inherited=_typed(d, "inherited", bool, where) if "inherited" in d
+                   else False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,6 +187,11 @@ class SpeedMap:
         rel_gap: relative gap at which each cell's proof of c1 stopped.
         revolute: which coordinates of q' are angles (file units degrees), or None.
         time_s: wall time of the map (s).
+        notes: remarks on cells not proven.
+        refinement: for an adaptive map, how it was refined (JSON-ready: the refiner's
+            ``rule``, the ``start`` grid, the ``budget`` and number of cell ``proofs``,
+            the ``rounds`` with what the refiner measured, and why it ``stopped``);
+            None for a grid. A record, not a proof: every cell is proven on its own.
 
     Two maps are equal when their :meth:`to_dict` are.
     """
@@ -189,6 +214,7 @@ class SpeedMap:
     revolute: np.ndarray | None = None
     time_s: float = 0.0
     notes: tuple[str, ...] = field(default_factory=tuple)
+    refinement: dict[str, Any] | None = None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SpeedMap):
@@ -291,8 +317,10 @@ class SpeedMap:
         return self.local_bound(x, restarts) / self.Ti
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``speed_map`` block of certificate.json (JSON-ready)."""
+        """The ``speed_map`` block of certificate.json (JSON-ready; ``refinement`` only
+        for an adaptive map)."""
         rev = None if self.revolute is None else self.revolute[:self.n]
+        extra = {} if self.refinement is None else {"refinement": self.refinement}
         return to_jsonable({
             "robot": self.robot,
             "cells_spec": list(self.cells_spec) if isinstance(self.cells_spec, tuple)
@@ -306,7 +334,7 @@ class SpeedMap:
                        "c1": self.global_c1, "c2": self.global_c2,
                        "proven": self.global_proven},
             "cells": [c.to_dict(rev) for c in self.cells],
-            "time_s": self.time_s, "notes": list(self.notes),
+            "time_s": self.time_s, "notes": list(self.notes), **extra,
         })
 
     @classmethod
@@ -347,4 +375,5 @@ class SpeedMap:
             cells=tuple(SpeedCell.from_dict(c, f"{where}.cells[{i}]")
                         for i, c in enumerate(cells)),
             rel_gap=_num(d, "rel_gap", where), revolute=revolute,
-            time_s=_num(d, "time_s", where), notes=tuple(notes))
+            time_s=_num(d, "time_s", where), notes=tuple(notes),
+            refinement=_typed(d, "refinement", dict, where) if "refinement" in d else None)

@@ -74,7 +74,7 @@ from robocert.planner.torque_bound import (
 )
 
 __all__ = ["Dense", "ManifoldBounds", "Verification", "Failure", "Plan", "sigma_along",
-           "closed_chain_state", "dense_samples", "verify", "plan_path"]
+           "closed_chain_state", "dense_samples", "verify", "plan_path", "solver_targets"]
 
 _TIGHTEN = 1e-3
 #: Relative reduction of the acceleration and torque limits handed to toppra on the
@@ -328,6 +328,12 @@ def _tighten(targets: Limits, failures: list[Failure]) -> Limits:
     return Limits(**vals)
 
 
+def solver_targets(limits: Limits) -> Limits:
+    """The limits toppra is first given for ``limits``: the acceleration and torque
+    bounds lowered by the solver's margin (the verification checks ``limits``)."""
+    return limits.scaled(acceleration=1.0 - _SOLVER_MARGIN, torque=1.0 - _SOLVER_MARGIN)
+
+
 def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_time",
               duration: float | None = None, profile: str = "scaled",
               domain: tuple[np.ndarray, np.ndarray] | None = None, n_grid: int = 1000,
@@ -368,7 +374,7 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
                             constraint="profile")
     s = path_grid(path, n_grid)
     data = path_data(path, s)
-    targets = limits.scaled(acceleration=1.0 - _SOLVER_MARGIN, torque=1.0 - _SOLVER_MARGIN)
+    targets = solver_targets(limits)
     failures: list[Failure] = []
     for attempt in range(max_replans + 1):
         if mode == "duration" and profile == "uniform":

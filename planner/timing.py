@@ -54,8 +54,8 @@ from robocert.planner.speed_limit import SpeedLimit, interval_boxes
 
 __all__ = ["Limits", "PathData", "Timing", "limits_from_robot", "path_grid", "path_data",
            "parameterize", "actuated_links", "check_duration", "uniform_timing",
-           "velocity_xbound", "interval_speed_bounds", "second_order_terms",
-           "quiet_toppra"]
+           "velocity_xbound", "interval_speed_bounds", "interval_speed_caps",
+           "second_order_terms", "quiet_toppra"]
 
 
 
@@ -192,6 +192,18 @@ def interval_speed_bounds(data: PathData, speed_limit: SpeedLimit
     return speed_limit.box_bounds(low, up)
 
 
+def interval_speed_caps(data: PathData, speed_limit: SpeedLimit
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x_i, v_i, cell_i): the largest x = sdot^2 that keeps ||qdot|| <= v_i on grid
+    interval i (v_i^2 over a bound of ||q_s||^2 there; 0 where v_i = 0), with v_i and
+    its cell from :func:`interval_speed_bounds`."""
+    v_int, cell = interval_speed_bounds(data, speed_limit)
+    n_int = _interval_max_2norm(data.qs, data.qss, data.s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_int = np.where(v_int > 0.0, v_int ** 2 / n_int ** 2, 0.0)
+    return x_int, v_int, cell
+
+
 def velocity_xbound(data: PathData, limits: Limits) -> np.ndarray:
     """Upper bounds of x = sdot^2 at grid points that keep both velocity limits (and the
     speed map's bound, when there is one) between them."""
@@ -201,9 +213,7 @@ def velocity_xbound(data: PathData, limits: Limits) -> np.ndarray:
             nmax = _adjacent_max(_interval_max_2norm(data.qs, data.qss, data.s))
             xmax = np.minimum(xmax, limits.v_norm ** 2 / nmax ** 2)
         if limits.speed_limit is not None:
-            v_int, _ = interval_speed_bounds(data, limits.speed_limit)
-            n_int = _interval_max_2norm(data.qs, data.qss, data.s)
-            x_int = np.where(v_int > 0.0, v_int ** 2 / n_int ** 2, 0.0)
+            x_int, _, _ = interval_speed_caps(data, limits.speed_limit)
             xmax = np.minimum(xmax, _adjacent_min(x_int))
         fin = np.isfinite(limits.velocity)
         if fin.any():
@@ -292,8 +302,12 @@ class Timing:
 
 
 def parameterize(robot: Any, path: JointPath, data: PathData, limits: Limits,
-                 sd_start: float = 0.0, sd_end: float = 0.0) -> Timing:
-    """Minimum-time timing of ``path`` on the grid ``data.s`` under ``limits`` (toppra).
+                 sd_start: float = 0.0, sd_end: float = 0.0,
+                 x_max: np.ndarray | None = None) -> Timing:
+    """Minimum-time timing of ``path`` on the grid ``data.s`` under ``limits`` (toppra),
+    with x = sdot^2 also at most ``x_max`` at the grid points when given (a bound that
+    holds at the grid points only, for estimates such as
+    :mod:`robocert.planner.speed_map_refine`'s).
 
     Raises:
         PlanningError: toppra finds no parameterisation (e.g. a torque limit
@@ -301,6 +315,8 @@ def parameterize(robot: Any, path: JointPath, data: PathData, limits: Limits,
     """
     cons: list[LinearConstraint] = []
     xb = velocity_xbound(data, limits)
+    if x_max is not None:
+        xb = np.minimum(xb, x_max)
     if np.isfinite(xb).any():
         cons.append(_ArrayConstraint(path.dof, xbound=np.where(np.isfinite(xb), xb, 1e12)))
     rows_a, rows_b, rows_c, bound = [], [], [], []

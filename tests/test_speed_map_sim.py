@@ -106,6 +106,18 @@ def test_map_plan_flies_within_the_guarantee(folder: dict[str, Any]) -> None:
     k = int(np.argmax(speeds / bounds))
     assert sim["checks"][POST_RUN_SPEED]["value"] == pytest.approx(speeds[k], rel=1e-12)
     assert sim["checks"][POST_RUN_SPEED]["limit"] == pytest.approx(bounds[k], rel=1e-12)
+    # the controller's condition read the map stretch by stretch (recomputed here)
+    values = sim["guarantee"]["values"]
+    assert values["qdot_peak"] == pytest.approx(plan_json["qdot_norm_max"], rel=1e-12)
+    sm, glob = plan_json["speed_map"], float(cert["restart"]["r"])
+    factor = sm["f_i"] * (1.0 - sm["speed_margin"])
+    radii = [min(p["v_bound"] / factor, _radius(cert["speed_map"]["cells"][p["cell"]], glob))
+             for p in sm["pieces"]]
+    k = int(np.argmax([p["qdot_norm_max"] / r for p, r in zip(sm["pieces"], radii, strict=True)]))
+    assert values["qdot_tightest"] == pytest.approx(sm["pieces"][k]["qdot_norm_max"], rel=1e-12)
+    assert values["qdot_limit_tightest"] == pytest.approx(radii[k] / T_I, rel=1e-12)
+    assert values["cell_tightest"] == sm["pieces"][k]["cell"]
+    assert values["m_required"] <= _m_max(cert)
 
 
 def test_map_plan_records_its_smallest_bound(folder: dict[str, Any]) -> None:
@@ -176,3 +188,25 @@ def test_m_below_m_max_flagged(folder: dict[str, Any]) -> None:
     assert check.holds is False and check.value == m_max - 1 and check.limit == m_max
     assert reference_checks(robot, ref, t_end, F_S, cert, T_I,
                             m=m_max)[SPEED_MAP_ITERATIONS].holds is True
+
+
+def test_cells_that_miss_part_of_the_box_or_leave_p_refused(folder: dict[str, Any]) -> None:
+    """The cells must cover the actuated box of D' (Theorem 5.2K needs a cell holding
+    every start), and each P_K must lie in P."""
+    forged = copy.deepcopy(folder["cert"])
+    del forged["speed_map"]["cells"][4]
+    with pytest.raises(StageFileError, match=r"'speed_map\.cells'.*do not cover"):
+        recheck_domain_certificate(forged)
+    forged = copy.deepcopy(folder["cert"])
+    k = _proven_cell(forged)
+    forged["speed_map"]["cells"][k]["passive"]["upper"][0] += 1.0
+    with pytest.raises(StageFileError, match=rf"'speed_map\.cells\[{k}\]\.passive'.*inside"):
+        recheck_domain_certificate(forged)
+    # a wider P_K inside P: the box of c2 no longer contains P_K grown by the growth
+    forged = copy.deepcopy(folder["cert"])
+    p_hi = forged["domain"]["upper"][2:]
+    k, j = next((i, j) for i, c in enumerate(forged["speed_map"]["cells"]) if c["proven"]
+                for j in range(2) if c["passive"]["upper"][j] + 0.1 < p_hi[j])
+    forged["speed_map"]["cells"][k]["passive"]["upper"][j] += 0.1
+    with pytest.raises(StageFileError, match=rf"'speed_map\.cells\[{k}\]\.c2_box'.*contain"):
+        recheck_domain_certificate(forged)

@@ -3,8 +3,10 @@
 Reads the task's ``[domain]`` section, computes the certificate
 (:func:`robocert.certifier.domain.certify_domain`) and, when ``[domain] cells`` asks for
 one, the certified speed map (:func:`robocert.certifier.speed_map.certify_speed_map`,
-written under the ``speed_map`` key), and writes certificate.json (with the task and its
-``source`` block), report.md (:mod:`robocert.report.domain`) and domain_manifold.png
+written under the ``speed_map`` key; an adaptive one is refined for the task's [plan]
+path, :func:`robocert.planner.speed_map_refine.task_refinement`), and writes
+certificate.json (with the task and its ``source`` block), report.md
+(:mod:`robocert.report.domain`) and domain_manifold.png
 (:mod:`robocert.report.domain_figures`).
 """
 
@@ -20,6 +22,7 @@ from robocert.certifier.domain import DomainCertificate, DomainSpec, certify_dom
 from robocert.certifier.manifold import sample_manifold
 from robocert.certifier.speed_map import certify_speed_map
 from robocert.io import read_json, write_stage_json
+from robocert.planner.speed_map_refine import task_refinement
 from robocert.provenance import source_block
 from robocert.report.domain import report
 from robocert.report.domain_figures import plot_manifold
@@ -63,7 +66,9 @@ def run(robot: Any, task: Any, out: Path) -> dict[str, Any]:
     spec = DomainSpec.from_task(task, robot)
     cert = certify_domain(robot, spec)
     if spec.cells is not None:
-        smap = certify_speed_map(robot, spec, cert=cert, workers=spec.workers)
+        # an adaptive map is refined where the task's [plan] path needs it (if any)
+        refine = task_refinement(robot, task) if spec.cells == "adaptive" else None
+        smap = certify_speed_map(robot, spec, cert=cert, workers=spec.workers, refine=refine)
         cert = dataclasses.replace(cert, speed_map=smap)
     data = write_outputs(robot, task, cert, spec, out)
     if not cert.proven:

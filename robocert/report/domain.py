@@ -161,7 +161,7 @@ def _speed_map_context(cert: DomainCertificate) -> dict[str, Any]:
                      "r": _num(c.r) if c.proven else "0", "m": c.m if c.m is not None else "-",
                      "rs": _num(rs), "ms": c.restart.get("m", "-") if rs is not None else "-",
                      "speed": _num(smap.radius(k, smap.realtime_restarts) / smap.Ti),
-                     "proven": "yes" if c.proven else "NO"})
+                     "proven": "inherited" if c.inherited else ("yes" if c.proven else "NO")})
     radii_ = [smap.radius(k) for k in range(len(smap.cells))]
     rs_ = [smap.radius(k, True) for k in range(len(smap.cells))]
     spec = smap.cells_spec
