@@ -159,12 +159,19 @@ class _BoxStore:
 def _enclose_boxes(lo: np.ndarray, hi: np.ndarray, f_itv: IntervalFunction | None,
                    upper_bound: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
                    g_itv: IntervalFunction | None, centered: bool,
-                   scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The proven upper bound of f on each box (rows of lo, hi) and the coordinate widths
-    to bisect by (the smear of the centred form where it is usable, else the widths scaled
-    by ``scale``); -inf where the constraints exclude the box."""
+                   scale: np.ndarray,
+                   split_score: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The proven upper bound of f on each box (rows of lo, hi) and the coordinate scores
+    to bisect by (``split_score`` where given and finite, else the smear of the centred
+    form where it is usable, else the widths scaled by ``scale``); -inf where the
+    constraints exclude the box."""
     ub = np.full(lo.shape[0], np.inf)
     split = (hi - lo) / scale
+    if split_score is not None:
+        score = np.asarray(split_score(lo, hi), dtype=float).reshape(lo.shape)
+        usable = np.isfinite(score).all(axis=1) & (score.max(axis=1) > 0)
+        split = np.where(usable[:, None], score, split)
     if f_itv is not None:
         if centered:
             _, h, smear = f_itv.enclose_centered_smear(lo, hi)
@@ -230,6 +237,7 @@ def global_max(
     feas_tol: float = 1e-9,
     local_every: int = 10,
     record: bool = False,
+    split_score: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> GlobalMaxResult:
     """Proven upper bound and attained value of ``max f(x)`` over a box (and ``g(x) = 0``).
 
@@ -255,6 +263,10 @@ def global_max(
         local_every: run an IPOPT solve from the best live box every this many batches.
         record: keep the final :class:`Cover` (every leaf box and its bound) in the
             result's ``cover``, the proof of ``upper``.
+        split_score: optional ``split_score(lo, hi) -> (n_boxes, n)``: each box is bisected
+            next along its coordinate of largest score (default: the smear of the centred
+            form of f, else the widths scaled by the box).  It steers the search only; the
+            bound and its proof do not depend on it.
 
     Returns:
         :class:`GlobalMaxResult`.
@@ -320,7 +332,8 @@ def global_max(
     scale = np.where(upper_box > lower, upper_box - lower, 1.0)
 
     def bound(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return _enclose_boxes(lo, hi, f_itv, upper_bound, g_itv, centered, scale)
+        return _enclose_boxes(lo, hi, f_itv, upper_bound, g_itv, centered, scale,
+                              split_score)
 
     leaves: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # discarded boxes
     store = _BoxStore(n)

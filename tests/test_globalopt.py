@@ -125,3 +125,37 @@ def test_bad_arguments_raise():
         global_max(None, (np.zeros(2), np.ones(2)))
     with pytest.raises(IntervalError, match="must map R\\^3 to a scalar"):
         global_max(f, (np.zeros(3), np.ones(3)))
+
+
+def test_split_score_steers_the_search_and_keeps_the_proof():
+    """f = sin(3 x0) + 0.01 cos(x1) over [-2, 2]^2 with a natural-enclosure bounder: a
+    score favouring x0 (the coordinate f varies most along) reaches the 1e-4 gap with
+    fewer boxes than bisecting the widest coordinate; both bounds hold against a dense
+    grid (max 1.01), and the recorded cover tiles the box with each leaf's bound
+    re-evaluated bitwise."""
+    from robocert.certifier.globalopt import box_upper_bounds
+    from robocert.certifier.proof_check import tiling_defect
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.sin(3 * x[0]) + 0.01 * ca.cos(x[1])])
+    itv = IntervalFunction(f)
+
+    def natural(lo, hi):
+        return itv.enclose(lo, hi)[1][:, 0]
+
+    def score(lo, hi):
+        return (hi - lo) * np.array([3.0, 0.01])
+
+    box = (-2.0 * np.ones(2), 2.0 * np.ones(2))
+    kw = dict(upper_bound=natural, evaluate=lambda z: float(f(z)), rel_gap=1e-4,
+              n_starts=1, local_every=10**9, record=True)
+    plain = global_max(None, box, **kw)
+    steered = global_max(None, box, split_score=score, **kw)
+    for res in (plain, steered):
+        assert res.status == "converged"
+        assert 1.01 <= res.upper <= 1.01 * (1 + 1e-4) + 1e-12
+    assert steered.boxes_processed < 0.8 * plain.boxes_processed
+    cover = steered.cover
+    assert tiling_defect(cover.root_lo, cover.root_hi, cover.lo, cover.hi, (0, 1)) is None
+    np.testing.assert_array_equal(box_upper_bounds(cover.lo, cover.hi, upper_bound=natural),
+                                  cover.bound)

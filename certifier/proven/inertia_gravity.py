@@ -5,6 +5,7 @@ thesis.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from fractions import Fraction
 from itertools import combinations
@@ -21,7 +22,20 @@ from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point,
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
 from robocert.dynamics.serial import PARAMS_PER_LINK
 
-__all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor"]
+__all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear"]
+
+
+def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The split score of a matrix search: per box and coordinate k, ``w_k sum_ij
+    max |d M_ij / d x_k|`` over the box (the interval Jacobian), so the search bisects
+    the coordinate the matrix varies most along on the box, not the widest one (the
+    proximal joints of an arm move every entry, the distal ones few).  It steers the
+    search only (:func:`~robocert.certifier.globalopt.global_max`)."""
+    def score(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        jl, jh = itv.jacobian.enclose(lo, hi)
+        mag = np.maximum(np.abs(jl), np.abs(jh)).reshape(lo.shape[0], lo.shape[1], -1)
+        return mag.sum(axis=2) * (hi - lo)
+    return score
 
 
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
@@ -34,7 +48,7 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     dg/dq is bounded by the smaller of :func:`norm2_upper` and max(|lambda_lo|,
     |lambda_hi|) of :func:`sym_eig_bounds` (form ``sym_norm_upper_centred`` of
     :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues are
-    used.
+    used.  Boxes are bisected along the coordinate of largest :func:`jacobian_smear`.
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
@@ -53,7 +67,8 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                             boxes_processed=0, time_s=0.0, status="converged",
                             method="dg/dq is a structural zero (gravity does no work)",
                             variables=(), quantity="max ||dg/dq||_2")
-    upper_bound = FORMS["sym_norm_upper_centred"].bounder(IntervalFunction(f))
+    itv = IntervalFunction(f)
+    upper_bound = FORMS["sym_norm_upper_centred"].bounder(itv)
 
     def evaluate(x: np.ndarray) -> float:
         return float(np.abs(np.linalg.eigvalsh(np.asarray(f(x)))).max())
@@ -61,7 +76,7 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     res = global_max(None, (lo[variables], hi[variables]), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size,
-                     record=record)
+                     record=record, split_score=jacobian_smear(itv))
     return _rebrand(res, _embed(res.witness, variables, _fill_point(lo, hi)), variables,
                     "max ||dg/dq||_2",
                     "branch and bound over the joints dg/dq depends on (centred enclosure of "
@@ -142,10 +157,10 @@ def _eig_search(task: tuple[str, str, np.ndarray, np.ndarray, dict[str, Any]]
         return global_min(None, (lo, hi),
                           upper_bound=FORMS["sym_eig_lower_centred"].bounder(itv),
                           evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[0]),
-                          **opts)
+                          split_score=jacobian_smear(itv), **opts)
     return global_max(None, (lo, hi), upper_bound=FORMS["sym_eig_upper_centred"].bounder(itv),
                       evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
-                      **opts)
+                      split_score=jacobian_smear(itv), **opts)
 
 
 def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
@@ -157,6 +172,7 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     Per box, :func:`sym_eig_bounds` of the centred enclosure of D (forms
     ``sym_eig_lower_centred`` and ``sym_eig_upper_centred`` of
     :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues.
+    Boxes are bisected along the coordinate of largest :func:`jacobian_smear`.
     D is :func:`reduced_inertia`, searched over the joints it depends on.  The two searches
     are independent and run in two worker processes when ``processes`` is at least 2 (the
     results do not depend on it).
