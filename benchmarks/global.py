@@ -50,7 +50,8 @@ from robocert.certifier.proven import (
     prove_inertia_eigs,
     serial_box,
 )
-from robocert.certifier.proven.reduction import _variables, reduced_christoffel, reduced_inertia
+from robocert.certifier.proven.closed_chain import b_entry_squares
+from robocert.certifier.proven.reduction import reduced_christoffel, reduced_inertia
 from robocert.dynamics import load_robot
 from robocert.dynamics.rpdr import rpdr_params_from_robot, rpdr_sigma_analytic
 
@@ -215,21 +216,11 @@ def scip_c2(robot: Any, seconds: float) -> Anchor:
     """b_ij^2 = max ||d[psi_q']_ij / dq'||^2 per entry over D' (the coordinates it depends
     on, as :func:`prove_b`), c2 = ||B||."""
     nf = robot.n_full
-    qf = ca.SX.sym("qf", nf)
-    jac = robot.sym.psi_jac(qf)
     entries, builds = [], []
-    for i in range(nf):
-        for j in range(nf):
-            grad = ca.gradient(jac[i, j], qf)
-            if grad.is_zero():
-                continue
-            sq = ca.sumsqr(grad)
-            var = _variables(sq, qf)
-            f = ca.Function(f"b_{i + 1}_{j + 1}_sq", [ca.vertcat(*[qf[v] for v in var])],
-                            [sq], {"cse": True})
-            entries.append((i, j))
-            builds.append(lambda m, f=f, var=var: sm.max_scalar(m, f, D_PRIME[0][var],
-                                                                 D_PRIME[1][var]))
+    for i, j, var, f in b_entry_squares(robot):
+        entries.append((i, j))
+        builds.append(lambda m, f=f, var=var: sm.max_scalar(m, f, D_PRIME[0][var],
+                                                             D_PRIME[1][var]))
     results, status, t = _solve_all(builds, seconds, REL_GAP)
     att, up = np.zeros((nf, nf)), np.zeros((nf, nf))
     for (i, j), r in zip(entries, results, strict=True):

@@ -42,7 +42,6 @@ overrides (and then the run is marked as outside the guarantee).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -55,9 +54,17 @@ from robocert.certifier.gains import (
     check_tomei,
     gain_matrix,
 )
+from robocert.certifier.guarantee import (
+    NOT_EXACT_MODEL,
+    Guarantee,
+    Unmodelled,
+    enforce,
+    map_condition,
+    without_exact_model,
+)
 from robocert.certifier.verification_map import MapSpeedAlong
 from robocert.dynamics.signals import Signals
-from robocert.errors import CertificateError, ControllerGainError, ModelError
+from robocert.errors import ControllerGainError, ModelError
 
 __all__ = [
     "Guarantee",
@@ -75,69 +82,6 @@ __all__ = [
 ]
 
 
-@dataclass
-class Guarantee:
-    """Outcome of a controller's certified condition.
-
-    Attributes:
-        condition: the condition in words and maths.
-        holds: True / False, or None when the controller has no certified condition,
-            the numbers it needs are unavailable, or the condition does not apply to the
-            simulated loop (a plant term the law does not model; the note names it).
-        values: the numbers compared.
-        note: what the condition buys, or why it was not checked.
-        proven: False when the bounds the condition uses are not proven (then ``holds``
-            is never True: a passed comparison with unproven numbers certifies nothing).
-    """
-
-    condition: str
-    holds: bool | None
-    values: dict[str, Any] = field(default_factory=dict)
-    note: str = ""
-    proven: bool = True
-
-    def to_dict(self) -> dict[str, Any]:
-        """The guarantee as a dict (the ``guarantee`` block of simulation.json)."""
-        return {"condition": self.condition, "holds": self.holds, "values": self.values,
-                "note": self.note, "proven": self.proven}
-
-    @classmethod
-    def from_dict(cls, data: Any, where: str = "guarantee") -> Guarantee:
-        """Rebuild a guarantee from :meth:`to_dict`.
-
-        Raises:
-            CertificateError: a key is missing or has the wrong type (names the field).
-        """
-        if not isinstance(data, dict):
-            raise CertificateError(f"{where}: expected a table, got {type(data).__name__}")
-        for key, types, what in (("condition", str, "a string"),
-                                 ("holds", (bool, type(None)), "true, false or null"),
-                                 ("values", dict, "a table"), ("note", str, "a string"),
-                                 ("proven", bool, "true or false")):
-            if key not in data:
-                raise CertificateError(f"{where}: missing field '{key}'")
-            if not isinstance(data[key], types):
-                raise CertificateError(f"{where}: field '{key}' must be {what}, got "
-                                       f"{data[key]!r}")
-        return cls(data["condition"], data["holds"], dict(data["values"]), data["note"],
-                   data["proven"])
-
-
-def enforce(guarantee: Guarantee, override: bool = False) -> Guarantee:
-    """Raise when the condition fails and there is no override; returns the guarantee.
-
-    Raises:
-        ControllerGainError: ``guarantee.holds`` is False and ``override`` is False.
-    """
-    if guarantee.holds is False and not override:
-        raise ControllerGainError(guarantee.condition, guarantee.values,
-                                  f"gains violate {guarantee.condition}: "
-                                  + ", ".join(f"{k}={v}" for k, v in guarantee.values.items())
-                                  + " (refused; set override = true to run outside the "
-                                    "guarantee)")
-    return guarantee
-
-
 def _positive_definite(k: Any, n: int, name: str) -> np.ndarray:
     mat = gain_matrix(k, n, name)
     lam = float(np.linalg.eigvalsh(mat)[0])
@@ -151,53 +95,6 @@ def _positive(val: Any, name: str) -> float:
     if not (np.isfinite(val) and val > 0.0):
         raise ControllerGainError(f"{name} > 0", {name: val})
     return val
-
-
-@dataclass(frozen=True)
-class Unmodelled:
-    """What a simulated loop has beyond a law's model D(q), C(q, qdot), g(q): friction, a
-    torque limit, sensor effects (built by
-    :func:`robocert.certifier.verification_setup.unmodelled_terms`).
-
-    Attributes:
-        terms: each term in words, naming the joints and the numbers with their units.
-        values: the numbers by name (added to the guarantee's ``values``).
-    """
-
-    terms: tuple[str, ...] = ()
-    values: dict[str, Any] = field(default_factory=dict)
-
-
-#: How the note of a guarantee starts when its exact-model condition does not apply.
-NOT_EXACT_MODEL = "not certified: the exact-model condition does not apply"
-
-
-def _without_exact_model(guarantee: Guarantee, unmodelled: Unmodelled | None,
-                         compared: str) -> Guarantee:
-    """``guarantee`` when the loop is the law's model (``unmodelled`` None or empty); else
-    not certified (``holds`` None, or False when the comparison fails, which no plant
-    term rescues), the note naming the terms the law leaves out and saying how the
-    comparison (``compared``) came out, for information."""
-    if unmodelled is None or not unmodelled.terms:
-        return guarantee
-    found = {True: "holds", False: "fails", None: "certifies nothing"}[guarantee.holds]
-    note = (f"{NOT_EXACT_MODEL}: the simulated loop has {'; '.join(unmodelled.terms)}, which "
-            "the law does not model, so the error does not obey e'' + Kd e' + Kp e = 0. "
-            f"{compared} {found}, for information")
-    return Guarantee(guarantee.condition, False if guarantee.holds is False else None,
-                     {**guarantee.values, **unmodelled.values}, note, guarantee.proven)
-
-
-def _map_condition(along: MapSpeedAlong, T_i: float, m: int, values: dict[str, Any]) -> bool:
-    """Eqs. 5.23-5.24 against a speed map (Theorem 5.2K): the tightest piece's speed <= its
-    radius / T_i and m >= the largest m(K) of the cells holding the reference; the numbers
-    go into ``values`` (rad/s, and the cell's index)."""
-    limit = along.radius / T_i
-    values.update({"m_required": along.m_required, "qdot_peak": along.peak,
-                   "qdot_tightest": along.speed, "qdot_limit_tightest": limit,
-                   "cell_tightest": along.cell})
-    ok_m = along.m_required is not None and m >= along.m_required
-    return bool(ok_m and along.speed <= limit * (1 + 1e-12))
 
 
 class Controller(ABC):
@@ -420,11 +317,11 @@ class InverseDynamics(Controller):
                 True, {"lambda_min(Kp)": float(np.linalg.eigvalsh(self.Kp)[0]),
                        "lambda_min(Kd)": float(np.linalg.eigvalsh(self.Kd)[0])},
                 "linear error dynamics e'' + Kd e' + Kp e = 0, exponentially stable")
-            return _without_exact_model(guarantee, unmodelled, "Kp, Kd positive definite")
+            return without_exact_model(guarantee, unmodelled, "Kp, Kd positive definite")
         guarantee = self._theorem_5_2(T_i, m, domain, qdot_peak, qdot_source, speed_along)
         compared = "The comparison of Theorem 5.2" + (
             f" ({guarantee.note})" if guarantee.note else "")
-        return _without_exact_model(guarantee, unmodelled, compared)
+        return without_exact_model(guarantee, unmodelled, compared)
 
     def _theorem_5_2(self, T_i: float | None, m: int | None, domain: dict[str, Any] | None,
                      qdot_peak: float | None, qdot_source: str,
@@ -439,7 +336,7 @@ class InverseDynamics(Controller):
         ti_max, m_cert, r, restarts = realtime_constants(domain)
         values: dict[str, Any] = {"T_i": float(T_i), "m": int(m)}
         if along is not None:
-            holds = _map_condition(along, float(T_i), int(m), values)
+            holds = map_condition(along, float(T_i), int(m), values)
             radii = "r*(K), m*(K)" if restarts else "r(K), m(K)"
             cond = (f"with the certificate's speed map ({radii}; Theorem 5.2K): m >= the "
                     "largest m(K) of the cells holding the reference (eq. 5.24) and "

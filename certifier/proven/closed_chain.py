@@ -17,7 +17,7 @@ from robocert.certifier.proven.reduction import _embed, _fill_point, _variables
 from robocert.certifier.proven.results import _TINY, BMatrix, ProvenResult, _rebrand
 from robocert.errors import IntervalError
 
-__all__ = ["prove_c1", "prove_b"]
+__all__ = ["prove_c1", "prove_b", "b_entry_squares"]
 
 
 def _inverse_norm(robot: Any) -> Callable[[np.ndarray], float]:
@@ -66,6 +66,29 @@ def prove_c1(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 0.01,
                     res.method + "; inv_norm2_upper of the enclosure of psi_q' per box")
 
 
+def b_entry_squares(robot: Any, on_manifold: bool = False
+                    ) -> list[tuple[int, int, list[int], ca.Function]]:
+    """``(i, j, variables, f)`` for every entry of psi_q' with a non-zero gradient:
+    f = ||d[psi_q']_ij / dq'||^2 as a function of q'[variables] (all of q' with
+    ``on_manifold``, else only the coordinates the entry depends on), the squared b_ij of
+    eq. 5.18 before its maximum is taken."""
+    nf = robot.n_full
+    qf = ca.SX.sym("qf", nf)
+    jac = robot.sym.psi_jac(qf)
+    out = []
+    for i in range(nf):
+        for j in range(nf):
+            grad = ca.gradient(jac[i, j], qf)
+            if grad.is_zero():
+                continue
+            sq = ca.sumsqr(grad)
+            var = list(range(nf)) if on_manifold else _variables(sq, qf)
+            x = qf if on_manifold else ca.vertcat(*[qf[v] for v in var])
+            out.append((i, j, var, ca.Function(f"b_{i + 1}_{j + 1}_sq", [x], [sq],
+                                               {"cse": True})))
+    return out
+
+
 def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
             on_manifold: bool = False, max_boxes: int = 100_000, seed: int = 0,
             n_starts: int = 4) -> BMatrix:
@@ -96,37 +119,27 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
     hi = np.asarray(box_full[1], dtype=float).ravel()
     if lo.size != nf or hi.size != nf:
         raise IntervalError(f"box_full must have {nf} entries per end, got {lo.size}, {hi.size}")
-    qf = ca.SX.sym("qf", nf)
-    jac = robot.sym.psi_jac(qf)
     fill = _fill_point(lo, hi)
     b_up = np.zeros((nf, nf))
     b_att = np.zeros((nf, nf))
     witness: dict[tuple[int, int], np.ndarray] = {}
     status: dict[tuple[int, int], str] = {}
     boxes = 0
-    for i in range(nf):
-        for j in range(nf):
-            grad = ca.gradient(jac[i, j], qf)
-            if grad.is_zero():
-                continue
-            sq = ca.sumsqr(grad)
-            var = list(range(nf)) if on_manifold else _variables(sq, qf)
-            x = qf if on_manifold else ca.vertcat(*[qf[v] for v in var])
-            f = ca.Function(f"b_{i + 1}_{j + 1}_sq", [x], [sq], {"cse": True})
-            res = global_max(f, (lo[var], hi[var]),
-                             constraints=robot.sym.phi if on_manifold else None,
-                             rel_gap=rel_gap, max_boxes=max_boxes, seed=seed,
-                             n_starts=n_starts, feas_tol=1e-8)
-            boxes += res.boxes_processed
-            status[(i, j)] = res.status
-            if res.witness is not None:
-                b_att[i, j] = np.sqrt(max(res.attained, 0.0))
-                witness[(i, j)] = _embed(res.witness, var, fill)
-            elif res.status == "infeasible":
-                continue  # the enclosure of phi excludes 0 on every box: nothing to bound
-            # without a witness the bound of the boxes left is still proven (b_att stays 0)
-            up = np.sqrt(max(res.upper, res.attained, 0.0))
-            b_up[i, j] = max(float(np.nextafter(up, np.inf)), b_att[i, j])
+    for i, j, var, f in b_entry_squares(robot, on_manifold):
+        res = global_max(f, (lo[var], hi[var]),
+                         constraints=robot.sym.phi if on_manifold else None,
+                         rel_gap=rel_gap, max_boxes=max_boxes, seed=seed,
+                         n_starts=n_starts, feas_tol=1e-8)
+        boxes += res.boxes_processed
+        status[(i, j)] = res.status
+        if res.witness is not None:
+            b_att[i, j] = np.sqrt(max(res.attained, 0.0))
+            witness[(i, j)] = _embed(res.witness, var, fill)
+        elif res.status == "infeasible":
+            continue  # the enclosure of phi excludes 0 on every box: nothing to bound
+        # without a witness the bound of the boxes left is still proven (b_att stays 0)
+        up = np.sqrt(max(res.upper, res.attained, 0.0))
+        b_up[i, j] = max(float(np.nextafter(up, np.inf)), b_att[i, j])
     c2_up = float(norm2_upper_nonneg(b_up[None])[0])
     c2_att = float(np.linalg.norm(b_att, 2))
     c2_up = max(c2_up, c2_att)
