@@ -15,6 +15,7 @@ import signal
 from pathlib import Path
 from typing import Any
 
+import dask
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -174,6 +175,18 @@ def _direct(tmp_path: Path, kp: float, mass: float) -> dict[str, Any]:
     return dict(read_stage_json(folder / "out" / "simulation.json"))
 
 
+def _page_faults_of_temporaries() -> int:
+    """Minor page faults of 100 numpy temporaries of 1.6 MB (390 pages each) made and freed."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    total = 0.0
+    for _ in range(100):
+        total += float(np.ones(200_000).sum())
+    assert total == 100 * 200_000
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
 def test_the_local_cluster(client: Any) -> None:
     info = client.scheduler_info()
     workers = info["workers"].values()
@@ -181,6 +194,11 @@ def test_the_local_cluster(client: Any) -> None:
     assert all(w["nthreads"] == 1 for w in workers)
     pids = client.run(os.getpid)
     assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+    assert not any(client.run(dask.config.get, "distributed.worker.profile.enabled").values())
+    # glibc's allocator as in one process: freed temporaries are reused, not mapped again
+    # (MALLOC_TRIM_THRESHOLD_ set, each would be: >= 100 * 390 faults)
+    client.run(_page_faults_of_temporaries)  # the allocator settles on the first pass
+    assert all(n < 100 * 390 // 4 for n in client.run(_page_faults_of_temporaries).values())
 
 
 def test_sweep_on_a_local_cluster(tmp_path: Path, client: Any) -> None:

@@ -76,7 +76,7 @@ from robocert.report.sweep import (
 from robocert.tasks import load_task
 
 __all__ = ["SweepResult", "run_sweep", "run_variant", "sweep_client", "variant_numbers",
-           "sweep_columns", "TABLE", "RESULT", "VARIANTS", "DEFINITION"]
+           "sweep_columns", "TABLE", "RESULT", "VARIANTS", "DEFINITION", "CLUSTER_CONFIG"]
 
 #: The table of results, one row per variant.
 TABLE = "sweep.parquet"
@@ -88,6 +88,30 @@ VARIANTS = "variants"
 DEFINITION = "sweep.json"
 #: Format tag of result.json.
 RESULT_FORMAT = "robocert-sweep-result/1"
+
+#: Dask settings of the embedded LocalCluster (an existing cluster keeps its own).
+CLUSTER_CONFIG: dict[str, Any] = {
+    # A dead worker comes back as a failed future at once, so that `retries` counts
+    # every attempt.
+    "distributed.scheduler.allowed-failures": 0,
+    # Worker processes may start processes of their own.
+    "distributed.worker.daemon": False,
+    # The C library's allocator as in one process. Dask starts its workers with
+    # MALLOC_TRIM_THRESHOLD_=65536, and setting it also freezes glibc's mmap threshold at
+    # 128 KiB (mallopt(3)), so every large numpy temporary of the interval proofs is mapped
+    # and unmapped again: 15 to 25 times the page faults of one process per RPDR domain
+    # certificate and 0.3 to 0.5 s more system time (benchmarks/sweep.py). A value already
+    # in the environment is kept (set by the user, or by an earlier Dask cluster of the
+    # same process, whose nannies write their settings into os.environ).
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # No sampling profiler (a thread walking the task's stack every 10 ms) and slower
+    # monitors: an idle cluster of 2 workers (client, scheduler and nannies included) takes
+    # some 11 % of one core with the defaults, 1.6 % with these.
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 #: Columns of each stage (certify: by robot kind) and their Arrow types.
 _STAGE_COLUMNS: dict[str, list[tuple[str, str]]] = {
@@ -320,7 +344,8 @@ def sweep_client(scheduler: Any = None, n_workers: int | None = None) -> Iterato
     """A Dask client: on ``scheduler`` (address or Client), else on a new LocalCluster.
 
     The LocalCluster has ``n_workers`` (default: one per core) worker processes of one
-    thread each, listens on 127.0.0.1 only and has no dashboard.
+    thread each (and, by Dask's default, one BLAS/OpenMP thread), listens on 127.0.0.1
+    only, has no dashboard and runs with :data:`CLUSTER_CONFIG`.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -333,10 +358,7 @@ def sweep_client(scheduler: Any = None, n_workers: int | None = None) -> Iterato
             yield client
         return
     n = n_workers or os.cpu_count() or 1
-    # A dead worker comes back as a failed future at once, so that `retries` counts
-    # every attempt; worker processes may start processes of their own.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                          "distributed.worker.daemon": False}), \
+    with dask.config.set(CLUSTER_CONFIG), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address=None,
                          scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster, \
@@ -404,9 +426,10 @@ def run_sweep(task_path: str | Path, vary: list[str], out_dir: str | Path, *,
             rows[variant.id] = found
             skipped.append(variant.id)
     parquet = root / TABLE
-    _write_table(parquet, _table(plan, rows))
     ran: list[str] = []
-    if todo:
+    if not todo:
+        _write_table(parquet, _table(plan, rows))
+    else:
         from distributed import as_completed
 
         with sweep_client(scheduler, n_workers) as client:
@@ -419,6 +442,7 @@ def run_sweep(task_path: str | Path, vary: list[str], out_dir: str | Path, *,
 
             pending: dict[str, tuple[Variant, Path, int]] = {}
             queue = as_completed([submit(v, d, 1) for v, d in todo])
+            _write_table(parquet, _table(plan, rows))  # the reused rows, while the others run
             for fut in queue:
                 variant, vdir, attempt = pending.pop(fut.key)
                 try:
