@@ -13,7 +13,8 @@ as in a controller (section 5.5 of the Gunawardana thesis).
 The spatial Delta (examples/robots/delta.toml, n = 3, n' = 9) gets the same tiers
 except "numpy (cf)"; its closed form (the three-sphere intersection,
 robocert.dynamics.delta) is timed on its own below the table. Its path moves all
-three shoulders around (25, 35, 45) deg.
+three shoulders around (25, 35, 45) deg; the C loop of its iteration (5.3) is checked
+against the target of 1 us per solve.
 
 Run: python -m benchmarks.sigma [--m 8] [--solves 2000] [--repeats 7]
 (or python benchmarks/sigma.py) from the repository root.
@@ -42,6 +43,8 @@ ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
 RPDR = ROBOTS / "rpdr.toml"
 DELTA = ROBOTS / "delta.toml"
 COLUMNS = ["numpy", "numpy (cf)", "CasADi call", "C via Python", "C loop"]
+#: Target time of one Delta solve by the iteration (5.3) in the C loop (s).
+DELTA_TARGET_S = 1e-6
 
 
 def _median_per_solve(run, qs: np.ndarray, start: np.ndarray, repeats: int) -> float:
@@ -160,6 +163,12 @@ def main() -> None:
     print()
     _print(f"Delta sigma solve, m = {m} steps, warm-started, median of {args.repeats} runs "
            "(microseconds per solve)", rows, [c for c in COLUMNS if c != "numpy (cf)"])
+    loop = rows[0][1]["C loop"]
+    if np.isfinite(loop):
+        verdict = "met" if loop <= DELTA_TARGET_S else "NOT met"
+        print(f"Delta iteration (5.3) in the C loop: {loop * 1e6:.3f} us per solve "
+              f"({args.c_calls} calls per run; target <= {DELTA_TARGET_S * 1e6:g} us: "
+              f"{verdict})")
     params, mode = delta_params_from_robot(delta), MODES[delta.assembly_mode]
 
     def closed_form(path, _qf):

@@ -18,7 +18,9 @@ is n-dimensional whatever n' is.  This module samples and bounds it through q on
   above the best sampled value and enclosing p on the halves by contraction.
 
 The result covers the branch of the reference over the box of q (optionally only its part
-inside a box of the passive coordinates), not other assembly branches.  Its cost grows
+inside a box of the passive coordinates); that a box D' holds no other solution of
+phi = 0 is proven separately, on the uncut cover, by
+:func:`robocert.certifier.branch_exclusion.prove_single_branch`.  Its cost grows
 with n, not n': a 9-coordinate Delta robot needs 3-D grids only.  The b_ij of eq. 5.18 and
 c2 over the same cells are :mod:`robocert.certifier.actuated_b`.
 
@@ -41,7 +43,8 @@ from robocert.certifier.manifold import inverse_norms
 from robocert.dynamics.sigma import newton_batch, newton_continuation
 
 __all__ = ["BranchSample", "BranchCover", "C1Bound", "sample_branch", "cover_branch",
-           "refine", "prove_c1_actuated", "inverse_norm_upper", "PsiEnclosure"]
+           "restrict_cover", "refine", "prove_c1_actuated", "inverse_norm_upper",
+           "PsiEnclosure"]
 
 
 # ------------------------------------------------------------------------------ samples
@@ -265,16 +268,29 @@ def cover_branch(robot: Any, lower: Any, upper: Any, cell_width: float,
         lo, hi = np.vstack([lo1, lo2]), np.vstack([hi1, hi2])
     parts = [np.vstack([d[k] for d in done]) for k in range(6)]
     cover = BranchCover(*parts, n_failed=failed)
-    return _cut(cover, passive_lower, passive_upper), sample
+    return restrict_cover(cover, passive_lower, passive_upper, encloser), sample
 
 
-def _cut(cover: BranchCover, p_lower: Any, p_upper: Any) -> BranchCover:
-    """The cover restricted to a box of the passive coordinates (cells missing it dropped)."""
+def restrict_cover(cover: BranchCover, p_lower: Any, p_upper: Any,
+                   encloser: PassiveEnclosure | None = None) -> BranchCover:
+    """The cover restricted to a box of the passive coordinates (the cover itself when no
+    box is given).
+
+    A cell is dropped when its P misses the box or, given ``encloser``, when the Krawczyk
+    contraction of X x (P ∩ box) is empty: every zero of phi in X x (P ∩ box) stays in the
+    contraction, so the cell's branch then has no point inside the box.
+    """
     if p_lower is None or p_upper is None:
         return cover
     bl = np.asarray(p_lower, dtype=float)
     bh = np.asarray(p_upper, dtype=float)
-    keep = (np.maximum(cover.p_lower, bl) <= np.minimum(cover.p_upper, bh)).all(axis=1)
+    cut_lo, cut_hi = np.maximum(cover.p_lower, bl), np.minimum(cover.p_upper, bh)
+    keep = (cut_lo <= cut_hi).all(axis=1)
+    partial = np.flatnonzero(keep & ~((cover.p_lower >= bl) & (cover.p_upper <= bh)).all(axis=1))
+    if encloser is not None and partial.size:
+        *_, empty, _ = encloser.contract(cover.x_lower[partial], cover.x_upper[partial],
+                                         cut_lo[partial], cut_hi[partial], max_iter=3)
+        keep[partial[empty]] = False
     out = cover.rows(keep)
     out.box_lower, out.box_upper = bl, bh
     out.n_outside = cover.n_outside + int((~keep).sum())
@@ -353,7 +369,7 @@ def refine(robot: Any, cover: BranchCover, rows: np.ndarray, encloser: PassiveEn
     half = BranchCover(xl[keep], xh[keep], pl[keep], ph[keep], cover.unique_lower[src[keep]],
                        cover.unique_upper[src[keep]], n_failed=cover.n_failed,
                        n_outside=cover.n_outside)
-    half = _cut(half, cover.box_lower, cover.box_upper)
+    half = restrict_cover(half, cover.box_lower, cover.box_upper, encloser)
     qc = 0.5 * (half.x_lower + half.x_upper)
     qf, ok = _solve_points(robot, qc, 0.5 * (half.p_lower + half.p_upper))
     ok &= np.all((qf[:, n:] >= half.unique_lower) & (qf[:, n:] <= half.unique_upper), axis=1)
@@ -365,7 +381,8 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
                       cell_width: float | None = None, reference: Any = None,
                       passive_lower: Any = None, passive_upper: Any = None,
                       max_boxes: int = 200_000, max_time_s: float | None = None,
-                      batch: int = 256) -> C1Bound:
+                      batch: int = 256, initial: tuple[BranchCover, BranchSample] | None = None,
+                      encloser: PassiveEnclosure | None = None) -> C1Bound:
     """Proven c1 >= max ||psi_q'(sigma(q))^{-1}||_2 over the actuated box (Definition 5.1).
 
     Best-first branch and bound over the cells of :func:`cover_branch`: the cells with the
@@ -383,6 +400,9 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
         passive_lower, passive_upper: optional passive box (only the branch inside it).
         max_boxes, max_time_s: budget (cells bounded, wall time in s).
         batch: cells bisected per step.
+        initial: the cover and the samples to start from, as :func:`cover_branch` gives
+            them for these arguments (computed when not given).
+        encloser: a :class:`PassiveEnclosure` of the robot (built when not given).
 
     Returns:
         :class:`C1Bound`.
@@ -392,10 +412,10 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     width = float(np.max(upper - lower)) / 8.0 if cell_width is None else cell_width
-    encloser = PassiveEnclosure(robot)
+    encloser = encloser or PassiveEnclosure(robot)
     psi = PsiEnclosure(robot)
-    cover, sample = cover_branch(robot, lower, upper, width, reference, passive_lower,
-                                 passive_upper, encloser=encloser)
+    cover, sample = initial or cover_branch(robot, lower, upper, width, reference,
+                                            passive_lower, passive_upper, encloser=encloser)
     keep = _inside(sample.q_full[:, n:], passive_lower, passive_upper)
     inv = np.where(keep, sample.inv_norm, -np.inf)
     best = int(np.argmax(inv))

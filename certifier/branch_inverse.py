@@ -17,7 +17,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.interval import IntervalFunction, inv_norm2_upper, norm2_upper
+from robocert.certifier.interval import (
+    IntervalFunction,
+    inv_norm2_upper,
+    norm2_upper,
+    norm2_upper_nonneg,
+)
 from robocert.certifier.interval.rounding import _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul, _sub
 from robocert.certifier.krawczyk import (
@@ -40,10 +45,36 @@ class PsiEnclosure:
         self.n_full = nf
         qf = ca.SX.sym("qf", nf)
         a = ca.densify(robot.sym.psi_jac(qf))
-        da = ca.densify(ca.jacobian(ca.vec(a), qf))  # rows i + j n', columns k
+        # rows i + j n', columns k; kept sparse (most entries of psi_q' are constant), so
+        # that the centred form differentiates the structural nonzeros only
+        da = ca.jacobian(ca.vec(a), qf)
         self.psi = IntervalFunction(ca.Function("psi_jac_interval", [qf], [a], {"cse": True}))
         self.dpsi_f = ca.Function("dpsi_jac", [qf], [da], {"cse": True})
         self.dpsi = IntervalFunction(self.dpsi_f)
+        # Hessians of the entries of psi_q' that are not affine in q'
+        self.curved = [(i, j) for j in range(nf) for i in range(nf)
+                       if ca.depends_on(ca.gradient(a[i, j], qf), qf)]
+        hess = [ca.densify(ca.hessian(a[i, j], qf)[0]) for i, j in self.curved]
+        self.d2psi = (IntervalFunction(ca.Function("d2psi_jac", [qf], [ca.vertcat(*hess)],
+                                                   {"cse": True})) if hess else None)
+
+    def hessian_norm_upper(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Proven ``max ||d^2 [psi_q']_ij / dq'^2||_2`` on each box of q' (natural
+        enclosure; the norm of its entrywise magnitude, Lemma 2.4, by
+        :func:`robocert.certifier.interval.norm2_upper_nonneg`), (n_boxes, n', n'); 0 for
+        the entries affine in q'."""
+        nf = self.n_full
+        lo = np.atleast_2d(lo)
+        out = np.zeros((lo.shape[0], nf, nf))
+        if self.d2psi is None:
+            return out
+        hl, hh = self.d2psi.enclose_dense(lo, np.atleast_2d(hi))     # (nb, E n', n')
+        e = len(self.curved)
+        mag = np.maximum(np.abs(hl), np.abs(hh)).reshape(-1, nf, nf)
+        bound = norm2_upper_nonneg(mag).reshape(-1, e)
+        rows, cols = zip(*self.curved, strict=True)
+        out[:, list(rows), list(cols)] = np.where(np.isfinite(bound), bound, np.inf)
+        return out
 
     def derivative(self, lo: np.ndarray, hi: np.ndarray, centered: bool = True
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +90,7 @@ class PsiEnclosure:
         """d[psi_q']_ij / dq'_k at points (N, n'), shape (N, k, i, j) (floats)."""
         nf = self.n_full
         pts = np.atleast_2d(points)
-        vals = np.asarray(self.dpsi_f.map(len(pts))(pts.T)).T  # (N * k, n'^2) blocks
+        vals = np.asarray(self.dpsi_f.map(len(pts))(pts.T)).T  # dense (N * k, n'^2) blocks
         vals = vals.reshape(len(pts), nf, nf * nf)          # [b, k, r]
         return vals.reshape(len(pts), nf, nf, nf).transpose(0, 1, 3, 2)
 

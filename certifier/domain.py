@@ -32,6 +32,15 @@ the procedure of section 5.5:
 * T_i <= r / ||qdot||_max (eq. 5.23) or ||qdot||_max = r / T_i, and the smallest
   integer m >= ln(e (1 - zeta1) / (c1 r)) / ln(zeta1) (eq. 5.24; at least 1), step 5.5.
 
+Actuated cover (``cover = "actuated"``: robots such as the Delta, whose q' is too large
+for a grid over it). The manifold in D' is covered by cells of the actuated coordinates
+with Krawczyk enclosures of the passive ones; c1 and the b_ij are bounded over the cells
+(:mod:`robocert.certifier.actuated_domain`), and
+:mod:`robocert.certifier.branch_exclusion` proves that D' holds no solution of phi = 0
+outside them. Both are proven when that proof succeeds; otherwise they are upper bounds
+on the followed branch, not proven, with the reason in their status
+(:data:`BRANCH_ONLY`).
+
 Restarts from the previous iterate. Theorem 5.2 starts every initiation from the exact
 q'_* = sigma(q_prev); a real-time loop starts from the previous iterate, which is only
 within e of it (and off the manifold by as much). :func:`restart_radii` carries the
@@ -98,6 +107,7 @@ from robocert.budget import (
     number_text,
 )
 from robocert.certifier.actuated_domain import (
+    BRANCH_ONLY,
     actuated_b_matrix,
     actuated_c1,
     branch_manifold_sample,
@@ -139,6 +149,7 @@ __all__ = [
     "certified_rate",
     "realtime_constants",
     "DOMAIN_KEYS",
+    "BRANCH_ONLY",
     "box_fields",
     "covering_solves",
 ]
@@ -149,6 +160,9 @@ SINGULAR_RTOL = 1e-7
 FEASIBLE_TOL = 1e-8
 #: Relative gap of each squared b_ij in the branch and bound (b_ij then has about half).
 B_REL_GAP = 1e-4
+#: Actuated cover: most cells bisected for the b_ij within r'_0 + e of the manifold, after
+#: those of the b_ij over D' (the growth, not the cells, sets most of that gap).
+GROWN_CELLS = 80_000
 
 
 def _rel_gap(value: float, attained: float) -> float:
@@ -333,31 +347,26 @@ def _b_matrix(robot: Any, funcs: dict[tuple[int, int], ca.Function], box: Box,
     return b_up, b_att, False, status
 
 
-def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str) -> DomainBound:
+#: How the b_ij of the actuated cover are obtained (method of c2).
+_ACTUATED_B = ("robocert.certifier.actuated_b.prove_b_actuated over the cells of the "
+               "actuated cover (no other branch in D': "
+               "robocert.certifier.branch_exclusion.prove_single_branch)")
+
+
+def _norm_bound(b: np.ndarray, b_att: np.ndarray, proven: bool, status: str,
+                actuated: bool = False) -> DomainBound:
     att = float(np.linalg.norm(b_att, 2))
     if proven:
         upper = max(float(norm2_upper_nonneg(b[None, :, :])[0]), att)
+        source = _ACTUATED_B if actuated else "robocert.certifier.proven.prove_b"
         return DomainBound(upper, att, None, True, upper, status, _rel_gap(upper, att),
                            "||B|| (Lemma 2.4, norm2_upper_nonneg) of the b_ij proven by "
-                           "robocert.certifier.proven.prove_b; attained: ||B|| of the b_ij reached")
+                           f"{source}; attained: ||B|| of the b_ij reached")
     value = float(np.linalg.norm(b, 2))
-    return DomainBound(value, att, None, False, None, status, _rel_gap(value, att),
-                       "||B|| of the b_ij reached by multi-start IPOPT; not proven")
-
-
-#: Why bounds from the cover of the actuated coordinates are not called proven.
-BRANCH_ONLY = ("upper bounds on the branch of sigma followed from the reference (Krawczyk: "
-               "a unique solution in each cell's box); not proven over D', because that "
-               "D' holds no other branch and that neighbouring cells continue one branch "
-               "are checked numerically only")
-
-
-def _on_the_branch(bound: DomainBound) -> DomainBound:
-    """c1 from the actuated cover: its upper bound kept as the value, ``proven`` False."""
-    value = bound.upper if bound.upper is not None else bound.value
-    return DomainBound(float(value), bound.attained, bound.witness, False, None,
-                       f"{bound.status}; {BRANCH_ONLY}", _rel_gap(float(value), bound.attained),
-                       bound.method)
+    how = (f"||B|| of the b_ij bounded by {_ACTUATED_B} on the followed branch only; "
+           "not proven" if actuated else "||B|| of the b_ij reached by multi-start IPOPT; "
+           "not proven")
+    return DomainBound(value, att, None, False, None, status, _rel_gap(value, att), how)
 
 
 # ------------------------------------------------------------------------ certificate
@@ -412,9 +421,7 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
 
     t1 = time.perf_counter()
     if actuated:
-        c1_bound, c1_res = actuated_c1(robot, box.lower, box.upper, spec.rel_gap,
-                                       prove=spec.prove)
-        c1 = _on_the_branch(c1_bound)
+        c1, branch = actuated_c1(robot, box.lower, box.upper, spec.rel_gap, prove=spec.prove)
     else:
         c1 = _certify_c1(robot, spec, sample)
     timings["c1"] = time.perf_counter() - t1
@@ -422,28 +429,26 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     t1 = time.perf_counter()
     funcs = _entry_functions(robot)
     if actuated:
-        b_dom, b_dom_att, _, dom_status = actuated_b_matrix(
-            robot, c1_res, box.lower, box.upper, grow=0.0, rel_gap=max(spec.rel_gap, 0.01))
-        dom_proven = False   # see _on_the_branch
+        b_dom, b_dom_att, dom_proven, dom_status, cells = actuated_b_matrix(
+            robot, branch, box.lower, box.upper, grow=0.0, rel_gap=max(spec.rel_gap, 0.01))
     else:
         b_dom, b_dom_att, dom_proven, dom_status = _b_matrix(robot, funcs, box, spec)
-    c2_dom = _norm_bound(b_dom, b_dom_att, dom_proven, dom_status)
+    c2_dom = _norm_bound(b_dom, b_dom_att, dom_proven, dom_status, actuated)
     # r'_0 >= the final r': c2 over the grown box is >= the attained c2 over D'. The box
     # is grown by r'_0 + e so that the balls of restarted initiations (centres up to e
     # off the manifold, restart_radii) fit as well.
     r0 = spec.zeta1 / (c1.value * c2_dom.attained) if c2_dom.attained > 0.0 else 0.0
     grown = box.grown(r0 + spec.e)
     if actuated:
-        b_up, b_att, _, status = actuated_b_matrix(
-            robot, c1_res, box.lower, box.upper, grow=r0 + spec.e,
-            rel_gap=max(spec.rel_gap, 0.01))
-        proven = False
-        status += f"; {BRANCH_ONLY}"
+        b_up, b_att, proven, status, _ = actuated_b_matrix(
+            robot, branch, box.lower, box.upper, grow=r0 + spec.e,
+            rel_gap=max(spec.rel_gap, 0.01), cells=cells, max_boxes=len(cells) + GROWN_CELLS)
     else:
         b_up, b_att, proven, status = _b_matrix(robot, funcs, grown, spec)
     b_up, b_att = np.maximum(b_up, b_dom), np.maximum(b_att, b_dom_att)
-    c2 = _norm_bound(b_up, b_att, proven and dom_proven,
-                     f"{status}; over D' grown by r'_0 + e = {r0 + spec.e:.4g} rad")
+    region = (f"within r'_0 + e = {r0 + spec.e:.4g} rad of the manifold in D'" if actuated
+              else f"over D' grown by r'_0 + e = {r0 + spec.e:.4g} rad")
+    c2 = _norm_bound(b_up, b_att, proven and dom_proven, f"{status}; {region}", actuated)
     timings["c2"] = time.perf_counter() - t1
 
     r_prime, zeta2, r = radii(c1.value, c2.value, spec.zeta1)

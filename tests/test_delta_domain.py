@@ -9,6 +9,7 @@ the c1 of the existing certificate (tests/test_domain.py: 8.0787 attained, 8.085
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -20,12 +21,14 @@ import robocert.certifier.proven as proven
 from robocert.certifier.actuated_b import gradient_norms, prove_b_actuated
 from robocert.certifier.actuated_cover import cover_branch, prove_c1_actuated, sample_branch
 from robocert.certifier.actuated_domain import (
+    BRANCH_ONLY,
     actuated_b_matrix,
     actuated_c1,
     branch_manifold_sample,
-    other_branches,
 )
+from robocert.certifier.branch_exclusion import PROVEN, SECOND_BRANCH
 from robocert.certifier.branch_inverse import PsiEnclosure
+from robocert.certifier.domain import DomainSpec, certify_domain
 from robocert.certifier.manifold import inverse_norms
 from robocert.dynamics import load_robot
 
@@ -48,8 +51,9 @@ def delta_c1(delta):
     return res, time.perf_counter() - t0
 
 
-def _dense_closed_form(robot, n_grid: int, n_random: int, seed: int = 0) -> np.ndarray:
-    lo, hi = np.radians([BOX_DEG[0]] * 3), np.radians([BOX_DEG[1]] * 3)
+def _dense_closed_form(robot, n_grid: int, n_random: int, seed: int = 0,
+                       box_deg: tuple[float, float] = BOX_DEG) -> np.ndarray:
+    lo, hi = np.radians([box_deg[0]] * 3), np.radians([box_deg[1]] * 3)
     axes = [np.linspace(lo[k], hi[k], n_grid) for k in range(3)]
     grid = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1).T
     rand = np.random.default_rng(seed).uniform(lo, hi, (n_random, 3))
@@ -99,6 +103,15 @@ def test_delta_c2_is_proven_and_bounds_dense_sampling(delta) -> None:
     # grown cells (the balls of Lemma 5.2) can only raise the bounds
     g = prove_b_actuated(delta, cover, s.q_full, grow=0.01, rel_gap=0.05, max_time_s=5.0)
     assert g.proven and g.c2_upper >= b.c2_attained and np.all(g.upper >= b.attained)
+    # ... and hold at sampled points within 0.01 rad of the manifold (2-norm balls), where
+    # the ascent of attained_near reaches higher than the manifold itself
+    pts = _dense_closed_form(delta, 5, 200, seed=2)
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=pts.shape)
+    v *= 0.01 * rng.uniform(0.5, 1.0, (len(v), 1)) ** (1 / 9) / np.linalg.norm(v, axis=1)[:, None]
+    near = gradient_norms(PsiEnclosure(delta), pts + v)
+    assert np.all(near <= g.upper[None])
+    assert np.all(g.attained <= g.upper) and g.c2_attained > b.c2_attained
     print(f"Delta c2 on shoulders in {BOX_DEG} deg: attained {b.c2_attained:.5f}, proven "
           f"{b.c2_upper:.5f}, gap {100 * b.gap:.2f} %, {elapsed:.1f} s; grown by 0.01 rad: "
           f"{g.c2_upper:.5f}")
@@ -156,20 +169,27 @@ def test_domain_bound_of_the_rpdr_box_and_other_branches() -> None:
     robot = load_robot(ROBOTS / "rpdr.toml")
     lo = np.radians([-30.0, 150.0, 95.0, -151.0])
     hi = np.radians([30.0, 210.0, 151.0, -95.0])
-    bound, res = actuated_c1(robot, lo, hi, rel_gap=0.002)
-    assert bound.proven and bound.upper == bound.value == res.upper
+    bound, proof = actuated_c1(robot, lo, hi, rel_gap=0.002)
+    assert proof.exclusion.status == PROVEN and proof.single_branch
+    assert bound.proven and bound.upper == bound.value == proof.c1.upper
     assert bound.attained == pytest.approx(8.0787, abs=1e-4)
-    assert "off the covered branch" not in bound.status
-    # D' with the whole passive circle holds the other working modes: found, not proven
+    assert "no other solution branch in D' (proven)" in bound.status
+    # D' with the whole passive circle holds the other working modes: refused, not proven
     wide_lo = np.concatenate([lo[:2], np.radians([-180.0, -180.0])])
     wide_hi = np.concatenate([hi[:2], np.radians([180.0, 180.0])])
-    wide, wres = actuated_c1(robot, wide_lo, wide_hi, rel_gap=0.01)
-    off = other_branches(robot, wide_lo, wide_hi, wres)
-    assert len(off) and not wide.proven and wide.upper is None
-    assert np.all(np.linalg.norm(np.array([robot.phi(p) for p in off]), axis=1) < 1e-9)
-    b_up, b_att, b_proven, status = actuated_b_matrix(robot, res, lo, hi, grow=0.0,
-                                                      rel_gap=0.01)
+    wide, wproof = actuated_c1(robot, wide_lo, wide_hi, rel_gap=0.01)
+    assert wproof.exclusion.status == SECOND_BRANCH
+    assert not wide.proven and wide.upper is None and BRANCH_ONLY in wide.status
+    wit = wproof.exclusion.witness
+    assert np.linalg.norm(robot.phi(wit)) < 1e-10
+    on_branch = robot.sigma(wit[:2]).q_full
+    assert np.max(np.abs(np.angle(np.exp(1j * (wit[2:] - on_branch[2:]))))) > 0.1
+    b_up, b_att, b_proven, status, _ = actuated_b_matrix(robot, proof, lo, hi, grow=0.0,
+                                                         rel_gap=0.01)
     assert b_proven and np.all(b_att <= b_up) and "cells of the actuated cover" in status
+    *_, w_proven, w_status, _ = actuated_b_matrix(robot, wproof, wide_lo, wide_hi, grow=0.0,
+                                                  rel_gap=0.05)
+    assert not w_proven and "second solution" in w_status
 
 
 def test_branch_manifold_sample_of_the_delta_pick_box(delta) -> None:
@@ -182,3 +202,52 @@ def test_branch_manifold_sample_of_the_delta_pick_box(delta) -> None:
     assert np.all((s.points >= lo) & (s.points <= hi))
     assert np.max(np.abs(np.array([delta.phi(p) for p in s.points[::97]]))) < 1e-9
     assert np.all(np.isfinite(s.inv_norm))
+
+
+def test_delta_certificate_is_proven_and_refused_with_a_second_branch(delta) -> None:
+    """certify_domain with cover = "actuated": c1 and c2 proven on a D' of one branch;
+    a D' holding the other assembly mode keeps them unproven, saying why."""
+    passive_lo = [75.0, -5.0, 77.0, -15.0, 77.0, -15.0]
+    passive_hi = [101.0, 5.0, 99.0, 15.0, 99.0, 15.0]
+    lo = np.radians([29.0] * 3 + passive_lo)
+    hi = np.radians([31.0] * 3 + passive_hi)
+    spec = DomainSpec(lower=lo, upper=hi, e=5e-4, Ti=1e-3, cover="actuated", rel_gap=0.05,
+                      n_grid=11)
+    cert = certify_domain(delta, spec)
+    assert cert.proven and cert.c1.proven and cert.c2.proven and cert.c2_domain.proven
+    assert "no other solution branch in D' (proven)" in cert.c1.status
+    assert cert.c1.attained <= cert.c1.upper <= 1.05 * cert.c1.attained
+    pts = _dense_closed_form(delta, 5, 100, box_deg=(29.0, 31.0))
+    assert inverse_norms(delta, pts).max() <= cert.c1.upper
+    dense = gradient_norms(PsiEnclosure(delta), pts)
+    assert np.linalg.norm(dense.max(axis=0), 2) <= cert.c2_domain.upper <= cert.c2.upper
+    assert "prove_b_actuated" in cert.c2.method and not cert.notes
+    # the same shoulders with elbows down to -170 deg: the mode "above" is inside D'
+    wide_lo = lo.copy()
+    wide_lo[[3, 5, 7]] = np.radians(-170.0)
+    wide = certify_domain(delta, dataclasses.replace(spec, lower=wide_lo))
+    assert not wide.proven and not wide.c1.proven and not wide.c2.proven
+    for bound in (wide.c1, wide.c2, wide.c2_domain):
+        assert BRANCH_ONLY in bound.status and "second solution" in bound.status
+    assert wide.c1.value >= wide.c1.attained and wide.c1.upper is None
+    assert any("not proven" in note for note in wide.notes)
+
+
+def test_hessian_norm_bounds_hold_at_sampled_points(delta) -> None:
+    """PsiEnclosure.hessian_norm_upper (the Lipschitz constant of the ball form of the
+    b_ij) against central differences of the gradients of psi_q' at points of boxes."""
+    psi = PsiEnclosure(delta)
+    rng = np.random.default_rng(5)
+    centres = delta.reference + rng.uniform(-0.3, 0.3, (20, 9))
+    lo, hi = centres - 0.02, centres + 0.02
+    bound = psi.hessian_norm_upper(lo, hi)
+    assert np.all(np.isfinite(bound)) and bound.max() > 0.1
+    h = 1e-5
+    for k in range(len(lo)):
+        q = rng.uniform(lo[k], hi[k], (5, 9))
+        for p in q:
+            steps = np.vstack([p + h * np.eye(9), p - h * np.eye(9)])
+            d = psi.derivative_points(steps)                  # (18, l, i, j)
+            hess = (d[:9] - d[9:]) / (2 * h)                  # (k, l, i, j)
+            norms = np.linalg.norm(hess.transpose(2, 3, 0, 1), ord=2, axis=(2, 3))
+            assert np.all(norms <= bound[k] * (1 + 1e-6) + 1e-6)
