@@ -25,8 +25,10 @@ Keys of ``[domain]`` (:data:`DOMAIN_KEYS`)::
     cover          "full" (default: a grid over q', proofs over boxes of q') or
                    "actuated" (a grid over the actuated coordinates with Krawczyk
                    enclosures of the passive ones, for robots such as the Delta whose
-                   q' has too many coordinates for a grid; bounds on the followed
-                   branch, reported unproven)
+                   q' has too many coordinates for a grid; the bounds are proven when
+                   :mod:`robocert.certifier.branch_exclusion` proves that D' holds no
+                   other branch of the manifold, else they hold on the followed branch
+                   and are reported unproven)
 """
 
 from __future__ import annotations
@@ -125,7 +127,9 @@ class DomainSpec:
             proven by branch and bound over boxes of q') or ``"actuated"`` (covered by a
             grid over the actuated coordinates only, with Krawczyk enclosures of the
             passive ones: the high-dimensional case such as the Delta robot; its bounds
-            hold on the branch followed from the reference and are reported unproven,
+            are proven when :mod:`robocert.certifier.branch_exclusion` proves that D'
+            holds no other branch, else they hold on the branch followed from the
+            reference and are reported unproven,
             :data:`robocert.certifier.domain.BRANCH_ONLY`).
         source: where the spec came from (messages).
 

@@ -37,8 +37,8 @@ between the dense samples:
   no singularity.
 * torques tau = a u + b x + c at both ends of every piece and between them
   (:mod:`robocert.planner.torque_bound`): proven when the box of states of the
-  piece is proven and a torque limit is finite, else an estimate
-  (:attr:`Verification.torque_proven`).
+  piece is proven, a torque limit is finite and the enclosure resolves every
+  piece, else an estimate (:attr:`Verification.torque_proven`).
 
 :func:`plan_path` times a path with toppra, verifies it, and when a limit
 fails between grid points tightens that limit by the ratio found and times it
@@ -119,7 +119,8 @@ class Verification:
         det_psi_min: smallest |det psi_q'| at the samples (closed chains), else None.
         torque_proven: True when torque_upper rests on an interval enclosure over
             proven boxes of the trajectory's states (a finite torque limit and, for
-            closed chains, the D' margin proven), False when it is an estimate.
+            closed chains, the D' margin proven) that resolves every piece, False when
+            it is an estimate on some piece.
         failures: the failed checks, worst first per constraint.
         n_samples: number of dense samples.
         speed_bound: with a speed map, the bound of ||qdot|| on every piece between
@@ -127,6 +128,9 @@ class Verification:
         speed_cell: with a speed map, the cell whose radius gives it ((M-1,), -1: none).
         qdot_norm_piece: with a speed map, the proven bound of ||qdot|| on every piece
             (rad/s, (M-1,)), else None.
+        torque_unresolved: pieces the torque enclosure left unresolved
+            (:func:`robocert.planner.torque_bound.torque_upper_proven`); when non-zero the
+            whole path's torques between samples are estimated.
     """
 
     qdot_norm_upper: float
@@ -144,6 +148,7 @@ class Verification:
     speed_bound: np.ndarray | None = None
     speed_cell: np.ndarray | None = None
     qdot_norm_piece: np.ndarray | None = None
+    torque_unresolved: int = 0
 
     @property
     def ok(self) -> bool:
@@ -165,8 +170,8 @@ def _worst(name: str, upper: np.ndarray, limit: float, d: Dense) -> Failure | No
 
 def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
            domain: tuple[np.ndarray, np.ndarray] | None = None, subdivisions: int = 4,
-           dense: Dense | None = None, manifold: ManifoldBounds | None = None
-           ) -> tuple[Verification, Dense]:
+           dense: Dense | None = None, manifold: ManifoldBounds | None = None,
+           prove_torque: bool = True) -> tuple[Verification, Dense]:
     """Check the continuous trajectory against ``limits`` and D' (see the module docstring).
 
     Args:
@@ -181,6 +186,8 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
         manifold: for closed chains, proven constants of the manifold in D' (from
             the domain certificate); they make the passive joints' D' margin, and
             with it the torque bound, proven.
+        prove_torque: False to estimate the torques between samples even where an
+            enclosure could be tried (a path whose enclosure left pieces unresolved).
 
     Returns:
         (Verification, Dense samples).
@@ -266,11 +273,14 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
     # that box is proven and a torque limit is finite, else a curvature allowance
     tau_a, tau_b = end_torques(d)
     t_att = np.maximum(np.max(np.abs(tau_a), axis=0), np.max(np.abs(tau_b), axis=0))
-    torque_proven = box_proven and bool(np.isfinite(limits.torque).any())
+    torque_proven = prove_torque and box_proven and bool(np.isfinite(limits.torque).any())
+    unresolved = 0
     if torque_proven:
-        t_up_k = torque_upper_proven(robot, d, h, low, up, mss_j, q3, tau_a, tau_b,
-                                     limits.torque)
-    else:
+        t_up_k, resolved = torque_upper_proven(robot, d, h, low, up, mss_j, q3, tau_a,
+                                               tau_b, limits.torque)
+        unresolved = int(np.count_nonzero(~resolved))
+        torque_proven = unresolved == 0
+    if not torque_proven:  # no enclosure, or one too loose on some piece: estimate, say so
         t_up_k = torque_upper_estimated(d, tau_a, tau_b)
     for j in range(path.dof):
         if np.isfinite(limits.torque[j]):
@@ -281,7 +291,7 @@ def verify(robot: Any, path: JointPath, timing: Timing, limits: Limits,
                        np.max(a_up, axis=0), t_att, np.max(t_up_k, axis=0), margin, det_min,
                        failures, len(d.s), domain is None or box_proven, torque_proven,
                        speed_bound, speed_cell,
-                       None if speed_bound is None else vn_upper)
+                       None if speed_bound is None else vn_upper, unresolved)
     return ver, d
 
 
@@ -376,6 +386,7 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
     data = path_data(path, s)
     targets = solver_targets(limits)
     failures: list[Failure] = []
+    prove_torque = True
     for attempt in range(max_replans + 1):
         if mode == "duration" and profile == "uniform":
             timing = uniform_timing(s, float(duration))  # type: ignore[arg-type]
@@ -386,7 +397,10 @@ def plan_path(robot: Any, path: JointPath, limits: Limits, *, mode: str = "min_t
             if mode == "duration":
                 timing = timing.scaled(check_duration(timing, float(duration)))  # type: ignore
         ver, dense = verify(robot, path, timing, limits, domain, subdivisions,
-                            manifold=manifold)
+                            manifold=manifold, prove_torque=prove_torque)
+        # an enclosure too loose to act on stays so for slower timings of the same path:
+        # estimate from then on rather than tighten towards bounds it cannot resolve
+        prove_torque = prove_torque and ver.torque_unresolved == 0
         if ver.ok:
             return Plan(path, timing, limits, ver, dense, targets, attempt, t_min, mode)
         failures = ver.failures

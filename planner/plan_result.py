@@ -45,8 +45,9 @@ PLAN_NOTES = (
     "qdot_norm_max is a proven bound over continuous time; qdot_norm_attained "
     "the largest sampled value; torque_max is sampled; torque_upper bounds "
     "|tau| between the samples: proven (an interval bound of d^2 tau / ds^2) "
-    "when torque_upper_proven is true (a finite torque limit, and for closed "
-    "chains a proven c1), else the samples plus a curvature estimate",
+    "when torque_upper_proven is true (a finite torque limit, for closed "
+    "chains a proven c1, and an enclosure that resolves every piece), else the "
+    "samples plus a curvature estimate",
     "domain_margin_min is a proven bound when domain_margin_proven is true "
     "(serial robots; closed chains whose certificate proves c1, which bounds "
     "the passive joints' speed along the path); otherwise the curvature of "
@@ -54,6 +55,9 @@ PLAN_NOTES = (
     "the samples",
     "v_max_proven: v_max comes from a certificate whose r is a proven bound "
     "(null: v_max was given in [plan] or there is no certificate)",
+    "t_plain_toppra: minimum time of the same legs by toppra alone under the same "
+    "joint limits, without the bound on ||qdot|| or the checks between grid points "
+    "(not certified; null for fixed-duration plans or when toppra finds none)",
 )
 
 #: Summary fields holding one value per actuated joint.
@@ -62,7 +66,7 @@ _ARRAYS = ("torque_max", "torque_upper", "torque_limit", "acceleration_max")
 _NUMBERS = ("duration", "t_min", "v_max", "speed_margin", "qdot_norm_max",
             "qdot_norm_attained", "domain_margin_min")
 #: Summary fields that are a number or null.
-_OPTIONAL_NUMBERS = ("r", "r_restart", "f_i", "det_psi_min")
+_OPTIONAL_NUMBERS = ("r", "r_restart", "f_i", "det_psi_min", "t_plain_toppra")
 _BOOLS = ("domain_margin_proven", "torque_upper_proven", "verified")
 _OPTIONAL_BOOLS = ("v_max_proven", "r_proven")
 _STRINGS = ("robot", "path", "mode", "v_max_from", "units")
@@ -110,6 +114,10 @@ class PlanResult:
         plots: file names of the figures drawn for it (empty until drawn).
         speed_map: with a certified speed map, the bounds used along the path
             (:func:`speed_map_summary`; v_max is then its ``v_max_min``), else None.
+        t_plain_toppra: the minimum time of the same legs by plain toppra under the
+            same joint limits without the speed bound or the continuous-time checks
+            (s; :func:`robocert.planner.planning.plain_toppra_time`), for min-time
+            plans; None otherwise or when toppra finds none. Not a certified time.
         trajectory: the sampled trajectory (None when read back from a summary).
         plans: the per-leg plans (empty when read back from a summary).
     """
@@ -148,6 +156,7 @@ class PlanResult:
     notes: list[str] = field(default_factory=lambda: list(PLAN_NOTES))
     plots: list[str] = field(default_factory=list)
     speed_map: dict[str, Any] | None = None
+    t_plain_toppra: float | None = None
     trajectory: Trajectory | None = field(default=None, repr=False, compare=False)
     plans: list[Plan] = field(default_factory=list, repr=False, compare=False)
 
@@ -163,12 +172,12 @@ class PlanResult:
 
     def to_dict(self) -> dict[str, Any]:
         """plan.json's content, in its order (numpy arrays; inf where there is no bound)."""
-        keys = ("source", "task", "robot", "path", "legs", "mode", "profile", "duration",
-                "t_min", "v_max", "v_max_from", "speed_margin", "v_max_proven", "r",
+        keys = ("source", "task", "robot", "path", "legs", "mode", "profile", "duration", "t_min",
+                "t_plain_toppra", "v_max", "v_max_from", "speed_margin", "v_max_proven", "r",
                 "r_restart", "r_proven", "f_i", "qdot_norm_max", "qdot_norm_attained",
                 "domain_margin_min", "domain_margin_proven", "torque_max", "torque_upper",
-                "torque_upper_proven", "torque_limit", "acceleration_max", "det_psi_min",
-                "replans", "verified", "n_dense_samples", "units", "notes", "plots")
+                "torque_upper_proven", "torque_limit", "acceleration_max", "det_psi_min", "replans",
+                "verified", "n_dense_samples", "units", "notes", "plots")
         out = {key: getattr(self, key) for key in keys}
         if self.speed_map is not None:
             out["speed_map"] = self.speed_map

@@ -26,6 +26,10 @@ Gunawardana thesis) and optionally a domain certificate, and returns a
 * every leg is timed by toppra and verified in continuous time
   (:func:`robocert.planner.guarantee.plan_path`), then sampled
   (:func:`robocert.planner.trajectory.sample_plan`) and the legs joined;
+* for comparison, the minimum time of the same legs by plain toppra under the same
+  joint limits without the speed bound and without the continuous-time checks
+  (:func:`plain_toppra_time`; ``t_plain_toppra``, min-time plans only): what the
+  certificate's ||qdot|| <= r / T_i costs;
 * the size of the run is bounded (:mod:`robocert.budget`): the dense
   verification samples, (gridpoints + spline knots) x subdivisions + 1 per leg,
   are counted before any leg is timed, and the trajectory samples,
@@ -59,7 +63,13 @@ from robocert.planner.optimal import OptimalRequest, plan_optimal
 from robocert.planner.paths import JointPath
 from robocert.planner.plan_result import PlanResult, speed_map_summary
 from robocert.planner.speed_limit import V_MAX_FROM_SPEED_MAP, SpeedLimit
-from robocert.planner.timing import Limits, limits_from_robot
+from robocert.planner.timing import (
+    Limits,
+    limits_from_robot,
+    parameterize,
+    path_data,
+    path_grid,
+)
 from robocert.planner.trajectory import concatenate, sample_plan
 from robocert.progress import Progress
 
@@ -242,6 +252,24 @@ def _check_samples(limit: Limit, robot: Any, plans: list[Any], sample_period: fl
                 trajectory_bytes_per_sample(robot.n, getattr(robot, "n_full", robot.n)))
 
 
+def plain_toppra_time(robot: Any, legs: list[JointPath], limits: Limits,
+                      gridpoints: int) -> float | None:
+    """Total minimum time of ``legs`` (s), each from rest to rest, by toppra alone under
+    ``limits`` without a bound on ||qdot|| (``v_norm`` and a speed map dropped, the
+    per-joint velocity, acceleration and torque limits kept), on the planner's grid,
+    without verification between grid points or re-plans; None when toppra finds no
+    timing or nothing limits the speed."""
+    free = replace(limits, v_norm=math.inf, speed_limit=None)
+    total = 0.0
+    for leg in legs:
+        try:
+            total += parameterize(robot, leg, path_data(leg, path_grid(leg, gridpoints)),
+                                  free).duration
+        except PlanningError:
+            return None
+    return total
+
+
 def plan(robot: Any, paths: JointPath | list[JointPath], *, certificate: Any = None,
          limits: Limits | None = None, v_max: float | None = None, f_i: float | None = None,
          speed_margin: float = 0.0, mode: str = "min_time", duration: float | None = None,
@@ -392,4 +420,6 @@ def plan(robot: Any, paths: JointPath | list[JointPath], *, certificate: Any = N
         det_psi_min=None if dets[0] is None else min(dets),
         replans=[p.replans for p in plans], verified=all(v.ok for v in vers),
         n_dense_samples=sum(v.n_samples for v in vers), trajectory=traj, plans=plans,
-        speed_map=smap)
+        speed_map=smap,
+        t_plain_toppra=plain_toppra_time(robot, legs, base, gridpoints)
+        if mode == "min_time" else None)

@@ -13,6 +13,16 @@ d^2 tau / ds^2 over that box (:func:`torque_upper_proven`): a proven bound
 of the end torques, padded by 1e-12 relative). Otherwise an allowance of
 |second difference| / 8 is added (:func:`torque_upper_estimated`; exact for
 quadratics, an estimate).
+
+An interval enclosure can fail to resolve a piece: for closed chains with many
+passive joints the curvature of tau goes through the symbolic solve of
+psi_p (eq. 4.9) twice differentiated, whose natural interval evaluation
+grows by orders of magnitude even on boxes a few micro-radians wide. A piece
+whose allowance M h^2 / 8 alone exceeds a finite limit after the smallest
+group is reported as unresolved (:func:`torque_upper_proven`; tightening the limits
+cannot help there, as M is set by the box and not by the timing, and would only
+ask toppra for torques the robot cannot hold against gravity), and the caller
+falls back to the estimate for it and calls the torque check estimated.
 """
 
 from __future__ import annotations
@@ -57,8 +67,9 @@ _CURVATURE_GROUPS = (64, 8, 1)
 
 def torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, up: np.ndarray,
                         mss_j: np.ndarray, q3: np.ndarray, tau_a: np.ndarray,
-                        tau_b: np.ndarray, limit: np.ndarray) -> np.ndarray:
-    """Proven upper bounds of |tau_j| on every piece, (M-1, n).
+                        tau_b: np.ndarray, limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Proven upper bounds of |tau_j| on every piece, (M-1, n), and which pieces they
+    resolve, (M-1,) bool.
 
     tau(s) is smooth on a piece [a, b] (one spline piece, one toppra
     interval), so |tau(s) - its chord| <= M (s - a)(b - s) / 2 <= M h^2 / 8 with
@@ -72,7 +83,9 @@ def torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, up
     q_ss and x between their end values (linear), q_sss and u constant. Boxes
     first span ``_CURVATURE_GROUPS[0]`` consecutive pieces; where the bound
     exceeds a finite limit, the next, smaller group size is tried. The end
-    values get a relative 1e-12 for rounding.
+    values get a relative 1e-12 for rounding. A piece is unresolved when its
+    allowance M h^2 / 8 alone exceeds a finite limit (module docstring); its bound
+    is still a proven one, only too loose to act on.
     """
     from robocert.certifier.interval import IntervalFunction
     from robocert.dynamics.path import path_torque_curvature_function
@@ -88,6 +101,7 @@ def torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, up
     hi = np.hstack([up, qs_mid + qs_half, np.maximum(*qss), q3, np.maximum(*x), u])
     ends = np.maximum(np.abs(tau_a), np.abs(tau_b)) * (1.0 + 1e-12)
     upper = np.full_like(ends, np.inf)
+    allowance = np.full_like(ends, np.inf)  # M h^2 / 8 of each piece's last box
     todo = np.ones(len(lo), dtype=bool)
     fin = np.isfinite(limit)
     for size in _CURVATURE_GROUPS:
@@ -100,12 +114,13 @@ def torque_upper_proven(robot: Any, d: Dense, h: np.ndarray, low: np.ndarray, up
         ghi = np.maximum.reduceat(hi[rows], np.r_[0, np.flatnonzero(np.diff(group)) + 1])
         cl, ch = enc.enclose(glo, ghi)
         m = np.nan_to_num(np.maximum(np.abs(cl), np.abs(ch)), nan=np.inf)
-        upper[rows] = np.nan_to_num(ends[rows] + m[group] * (h[rows, None] ** 2 / 8.0),
-                                    nan=np.inf)
+        allowance[rows] = np.nan_to_num(m[group] * (h[rows, None] ** 2 / 8.0), nan=np.inf)
+        upper[rows] = np.nan_to_num(ends[rows] + allowance[rows], nan=np.inf)
         todo = np.zeros(len(lo), dtype=bool)
         todo[rows] = np.any(upper[rows][:, fin] > limit[fin], axis=1)
         if not todo.any():
             break
-    return upper
+    resolved = ~np.any(allowance[:, fin] > limit[fin], axis=1)
+    return upper, resolved
 
 

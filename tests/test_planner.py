@@ -377,6 +377,65 @@ def test_serial_torque_bound_is_proven_and_holds_densely(rr):
     assert np.all(ver.torque_upper <= [30.0, 8.0])
 
 
+def _curvature_case(m: float, tau: float) -> tuple[float, bool]:
+    """One piece of length h = 2 (h^2 / 8 = 0.5), end torques ``tau``, a torque limit of 10
+    and an enclosure that returns M = ``m``: (its proven upper bound, resolved)."""
+    from types import SimpleNamespace
+
+    from robocert.planner import torque_bound
+
+    class Robot:  # a weakly referencable key for the enclosure cache
+        pass
+
+    class Enclosure:
+        def enclose(self, lo, hi):
+            return np.full((len(lo), 1), -m), np.full((len(lo), 1), m)
+
+    robot = Robot()
+    torque_bound._CURVATURE_ENCLOSURES[robot] = Enclosure()
+    one = np.ones((2, 1))
+    d = SimpleNamespace(qs=one, qss=one, x=np.ones(2), u=np.zeros(2))
+    upper, resolved = torque_bound.torque_upper_proven(
+        robot, d, np.array([2.0]), np.zeros((1, 1)), np.zeros((1, 1)), one[:1], one[:1],
+        np.full((1, 1), tau), np.full((1, 1), tau), np.array([10.0]))
+    return float(upper[0, 0]), bool(resolved[0])
+
+
+def test_torque_enclosure_resolves_a_piece_unless_its_allowance_exceeds_the_limit():
+    # the allowance M h^2 / 8 equal to the limit: resolved; one ulp more: unresolved
+    assert _curvature_case(20.0, 0.0) == (10.0, True)
+    upper, resolved = _curvature_case(np.nextafter(20.0, np.inf), 0.0)
+    assert upper > 10.0 and not resolved
+    # above the limit with an allowance below it: a proven violation tightening can cure
+    upper, resolved = _curvature_case(18.0, 5.0)
+    assert upper == pytest.approx(14.0, rel=1e-11) and resolved
+
+
+def test_unresolved_torque_enclosure_falls_back_to_the_estimate(rr, monkeypatch):
+    from robocert.planner import guarantee
+    from robocert.planner.torque_bound import end_torques, torque_upper_estimated
+
+    calls = []
+
+    def loose(*args):
+        upper, resolved = proven(*args)
+        calls.append(len(resolved))
+        return upper, np.r_[False, resolved[1:]]
+
+    proven = guarantee.torque_upper_proven
+    monkeypatch.setattr(guarantee, "torque_upper_proven", loose)
+    lim = limits_from_robot(rr, v_norm=2.0, torque=[30.0, 8.0])     # N m
+    plan = plan_path(rr, via_points([[0.0, 0.0], [0.8, 0.9], [1.5, -0.3]]), lim, n_grid=50)
+    ver = plan.verification
+    # one piece left unresolved: the whole path is estimated, and stays so after re-plans
+    assert plan.replans >= 1 and len(calls) == 1
+    assert not ver.torque_proven and ver.torque_unresolved == 0 and ver.ok
+    est = torque_upper_estimated(plan.dense, *end_torques(plan.dense)).max(axis=0)
+    np.testing.assert_array_equal(ver.torque_upper, est)
+    first, _ = guarantee.verify(rr, plan.path, plan.timing, lim, subdivisions=4)
+    assert first.torque_unresolved == 1 and not first.torque_proven
+
+
 def test_toppra_log_level_is_restored(rr):
     import logging
 

@@ -41,11 +41,11 @@ MARGIN = 0.05       # speed_margin of the circle tasks
 FREE = [np.inf, np.inf]
 #: plan.json keys of a plan without a speed map, in their order (unchanged by the map)
 KEYS = ("source", "task", "robot", "path", "legs", "mode", "profile", "duration", "t_min",
-        "v_max", "v_max_from", "speed_margin", "v_max_proven", "r", "r_restart", "r_proven",
-        "f_i", "qdot_norm_max", "qdot_norm_attained", "domain_margin_min",
-        "domain_margin_proven", "torque_max", "torque_upper", "torque_upper_proven",
-        "torque_limit", "acceleration_max", "det_psi_min", "replans", "verified",
-        "n_dense_samples", "units", "notes", "plots")
+        "t_plain_toppra", "v_max", "v_max_from", "speed_margin", "v_max_proven", "r", "r_restart",
+        "r_proven", "f_i", "qdot_norm_max", "qdot_norm_attained", "domain_margin_min",
+        "domain_margin_proven", "torque_max", "torque_upper", "torque_upper_proven", "torque_limit",
+        "acceleration_max", "det_psi_min", "replans", "verified", "n_dense_samples", "units",
+        "notes", "plots")
 
 
 @pytest.fixture(scope="module")
