@@ -25,11 +25,11 @@ the shoulders (sigma by Newton continuation slice by slice, the points with thei
 part in D' kept) of the same wall time: its largest ``||psi_q'^{-1}||`` and ``||B||`` of
 the largest gradient norms are sampled values only (lower bounds, no proof).
 
-Measured on this machine (2 cores, other work running, ``--no-rpdr``): the certificate in
-224 s (covering 1 s, c1 45 s, c2 178 s), all proven: c1 4.06647 (attained 3.98979, gap
+Measured on this machine (2 cores, other work running): the certificate in 174 s
+(covering 1.5 s, c1 50 s, c2 122 s), all proven: c1 4.06647 (attained 3.98979, gap
 1.92 %), c2 within r'_0 + e of the manifold 3.70818 (3.64529, 1.73 %), c2 over D' 3.61928
 (3.54967, 1.96 %), no other branch in D' (65 175 sub-boxes over 5 021 cells); the dense
-grid 175^3 (2.57e6 points in D') in 240 s: c1 3.99211 and c2 over D' 3.55849, below the
+grid 172^3 (2.44e6 points in D') in 184 s: c1 3.99207 and c2 over D' 3.55835, below the
 proven bounds and above the certificate's attained values (its true gaps are smaller).
 
 Run from the repository root: ``python benchmarks/domain.py [repeats] [--no-rpdr]
