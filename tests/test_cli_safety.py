@@ -201,8 +201,11 @@ def test_signal_during_a_long_stage(tmp_path: Path, sig: signal.Signals, code: i
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     script = tmp_path / "slow.py"
     script.write_text(SLOW_STAGE)
+    # the default SIGINT disposition in the child even when this run ignores SIGINT (as
+    # a shell does for background jobs; Python then installs no handler of its own)
     proc = subprocess.Popen([sys.executable, str(script), RR, str(out)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert proc.stdout is not None and proc.stdout.readline() == "ready\n"
         assert len(list(out.glob(STAGING_PREFIX + "*"))) == 1
