@@ -403,6 +403,20 @@ def test_centred_form_is_tighter_on_small_boxes():
     assert soundness_violations(f, lo[:20], hi[:20], lo[:20] + 0.5e-3, centered=True) == []
 
 
+def test_centred_form_in_blocks_is_bitwise_the_same(monkeypatch):
+    """Large batches of the centred form run block by block with the same result."""
+    f = _robot_like()
+    g = IntervalFunction(f)
+    rng = np.random.default_rng(5)
+    lo = rng.uniform(-2, 2, (601, 3))
+    hi = lo + rng.uniform(0, 0.2, (601, 3))
+    whole = g.enclose_centered_smear(lo, hi)
+    monkeypatch.setattr(IntervalFunction, "_CENTRED_BLOCK", 7 * g.n_out * g.n_in)
+    blocks = g.enclose_centered_smear(lo, hi)        # 86 blocks of 7 boxes
+    for a, b in zip(whole, blocks, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_enclosure_tight_at_points():
     f = _robot_like()
     x = np.array([[0.3, -1.2, 2.0]])

@@ -268,11 +268,30 @@ class IntervalFunction:
         lo_out, hi_out, _ = self.enclose_centered_smear(lo, hi)
         return lo_out, hi_out
 
+    #: Most Jacobian entries (boxes x outputs x inputs) in one block of the centred form.
+    #: Larger batches run block by block (bitwise the same result: every box is its own
+    #: computation), so that the form's temporaries stay a few MB: arrays of hundreds of
+    #: MB are mapped afresh by the C library on every call and their pages zeroed by the
+    #: kernel (measured: about a third of the Delta's domain certificate).
+    _CENTRED_BLOCK = 1 << 20
+
     def enclose_centered_smear(self, lo: np.ndarray, hi: np.ndarray
                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`enclose_centered` plus the smear of each input on each box,
         ``max_i max|J_ij(X)| * width_j`` (shape (n_boxes, n_in); the widths when the
         centred form is not used), a good choice of coordinate to bisect."""
+        lo, hi = self._check(lo, hi)
+        rows = max(1, self._CENTRED_BLOCK // max(1, self.n_out * self.n_in))
+        if lo.shape[0] <= rows:
+            return self._centered_block(lo, hi)
+        parts = [self._centered_block(lo[k:k + rows], hi[k:k + rows])
+                 for k in range(0, lo.shape[0], rows)]
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]))
+
+    def _centered_block(self, lo: np.ndarray, hi: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`enclose_centered_smear` on one block of boxes."""
         nl, nh, cut = self._run(lo, hi)
         if self.discontinuous:
             lo, hi = self._check(lo, hi)
