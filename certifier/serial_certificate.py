@@ -279,7 +279,7 @@ def progress_steps(classes: Classification, options: BoundOptions) -> int:
     """Units of work :func:`certify_serial` reports for a robot of these classes."""
     total = 4 * options.starts + 1 + (0 if classes.bgj else options.starts) + 3
     if options.branch_and_bound:
-        total += 3 + (0 if classes.bgj else 1)
+        total += 4 + (0 if classes.bgj else 1)
     return total
 
 

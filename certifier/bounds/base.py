@@ -257,6 +257,9 @@ CANDIDATE_METHODS = {
     "expansion_christoffel": "Theorem 2.1 (eq. 2.26-2.28) with c_bar the sum of the absolute "
                              "expansion coefficients of each Christoffel symbol",
     "branch_and_bound": "interval branch and bound (robocert.certifier.proven)",
+    "coriolis_gram": "||C||_2 <= ||C||_F <= sqrt(lambda_max(M^T M)) ||qdot|| with C = M qdot, "
+                     "max of lambda_max(M^T M) by interval branch and bound (Taylor-vertex "
+                     "form; robocert.certifier.proven.coriolis)",
     "frobenius_expansion": "||C||_2 <= ||C||_F <= sqrt(||G_bar||) ||qdot||, G = M^T M with "
                            "C = M qdot, G_bar the sums of the absolute coefficients of the "
                            "exact expansion of G (Lemma 2.4)",

@@ -25,11 +25,12 @@ from robocert.certifier.bounds.base import (
     relative_gap,
 )
 from robocert.certifier.bounds.expansion import TrigExpansion
-from robocert.certifier.bounds.proofs import christoffel_proof, recompute_proof
+from robocert.certifier.bounds.proofs import christoffel_proof, gram_proof, recompute_proof
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
 from robocert.certifier.proven import prove_gamma, reduced_christoffel
+from robocert.certifier.proven.coriolis import GRAM_FORM, prove_coriolis_gram
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
@@ -137,10 +138,16 @@ def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray
     return float(np.linalg.norm(p_bar(cbar), 2)) * (1 + REL), exp, cbar
 
 
+#: Box budget of the Coriolis Gram search, in Christoffel-symbol budgets
+#: (``bnb_christoffel_boxes``).
+GRAM_BOX_FACTOR = 5
+
+
 class GammaBound(Bound):
     """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
-    and, when enabled, the branch-and-bound one."""
+    and, when enabled, the branch-and-bound ones (Theorem 2.1 with proven Christoffel
+    maxima, and :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`)."""
 
     name = "gamma"
 
@@ -156,7 +163,7 @@ class GammaBound(Bound):
         if frob is not None:
             cands["frobenius_expansion"] = frob
         details.update(frob_info)
-        res = None
+        res = gram = None
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
                               max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
@@ -172,9 +179,21 @@ class GammaBound(Bound):
                                                                .values()))}
             details["branch_and_bound"] = bnb
             maxima = np.maximum(maxima, res.maxima.attained)
+            gram = prove_coriolis_gram(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                                       max_boxes=GRAM_BOX_FACTOR * opt.bnb_christoffel_boxes,
+                                       seed=opt.seed, record=True)
+            ctx.progress("gamma Gram branch and bound")
+            if gram is not None:
+                cands["coriolis_gram"] = float(gram.upper)
+                details["coriolis_gram"] = {
+                    **bnb_details(gram, gram.upper),
+                    "attained_is": "sqrt(lambda_max(M^T M)) at the witness (the Frobenius "
+                                   "bound there), not a value of ||C||"}
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
-        if best_name == "branch_and_bound" and res is not None:
+        if best_name == "coriolis_gram":
+            proof = gram_proof("gamma", gram, GRAM_FORM, best, ws)
+        elif best_name == "branch_and_bound" and res is not None:
             proof = christoffel_proof("gamma", res, ws)
         else:
             proof = recompute_proof("gamma", best_name, +1, cands[best_name], ws, opt)

@@ -28,6 +28,7 @@ from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.multistart import MultiStartNLP, sample_box
 from robocert.certifier.proof_record import BoundProof
 from robocert.certifier.proven import prove_inertia_eigs
+from robocert.certifier.proven.inertia_gravity import EIG_FORMS
 
 __all__ = ["inertia_bound", "inertia_proven"]
 
@@ -132,7 +133,7 @@ def inertia_bound(ctx: BoundContext, name: str
     best_name, best = pick_tightest(cands, sense, att["attained"], name)
     details.update(candidate_details(cands, best_name))
     if best_name == "branch_and_bound":
-        form = "sym_eig_lower_centred" if sense < 0 else "sym_eig_upper_centred"
+        form = EIG_FORMS["min" if sense < 0 else "max"]
         proof = search_proof(name, getattr(bnb, name), form, sense, cands[best_name],
                              ctx.ws_bd)
     else:

@@ -16,7 +16,8 @@ from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
 
-__all__ = ["recompute_proof", "search_proof", "christoffel_proof", "RECOMPUTE_INPUTS"]
+__all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
+           "RECOMPUTE_INPUTS"]
 
 #: The settings each recomputed candidate depends on (besides the robot and W): the seed
 #: of the expansions' off-grid check points, and the budget of the Lipschitz grid.
@@ -55,6 +56,16 @@ def search_proof(quantity: str, res: Any, form: str, sense: int, value: float,
         return BoundProof(quantity, "branch_and_bound", "structural_zero", sense,
                           float(value), _box(ws))
     return BoundProof(quantity, "branch_and_bound", "cover", sense, float(value), _box(ws),
+                      covers={"search": CoverRecord(form, tuple(res.variables), res.cover)})
+
+
+def gram_proof(quantity: str, res: Any, form: str, value: float, ws: Workspace) -> BoundProof:
+    """The proof of gamma from the Coriolis Gram matrix (``res`` a recorded
+    :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram` result): the cover of
+    lambda_max(G), whose largest bound b has sqrt(b) (rounded up) at most ``value``."""
+    if res.cover is None:
+        raise ValueError("a Coriolis Gram result without its cover (record=True)")
+    return BoundProof(quantity, "coriolis_gram", "cover", +1, float(value), _box(ws),
                       covers={"search": CoverRecord(form, tuple(res.variables), res.cover)})
 
 

@@ -11,13 +11,28 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.globalopt import global_max
+from robocert.certifier.globalopt import Cover, global_max
 from robocert.certifier.interval import IntervalFunction, inv_norm2_upper, norm2_upper_nonneg
+from robocert.certifier.proven.enclosures import Bounder, EnclosureForm
 from robocert.certifier.proven.reduction import _embed, _fill_point, _variables
 from robocert.certifier.proven.results import _TINY, BMatrix, ProvenResult, _rebrand
 from robocert.errors import IntervalError
 
-__all__ = ["prove_c1", "prove_b", "b_entry_squares"]
+__all__ = ["prove_c1", "prove_b", "b_entry_squares", "C1_FORM"]
+
+
+def _inv_norm_upper(itv: IntervalFunction) -> Bounder:
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        jl, jh = itv.enclose_dense(bl, bh)
+        return inv_norm2_upper(jl, jh)
+
+    return bound
+
+
+#: The per-box bound of the c1 search, on the interval function of psi_q'.
+C1_FORM = EnclosureForm("inv_norm2_upper_natural", +1,
+                        "inv_norm2_upper of the natural interval enclosure of psi_q' (+inf "
+                        "where the box may hold a singular psi_q')", _inv_norm_upper)
 
 
 def _inverse_norm(robot: Any) -> Callable[[np.ndarray], float]:
@@ -30,7 +45,7 @@ def _inverse_norm(robot: Any) -> Callable[[np.ndarray], float]:
 
 def prove_c1(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 0.01,
              max_boxes: int = 400_000, max_time_s: float | None = None, seed: int = 0,
-             n_starts: int = 2, feas_tol: float = 1e-8) -> ProvenResult:
+             n_starts: int = 2, feas_tol: float = 1e-8, record: bool = False) -> ProvenResult:
     """Proven c1 >= max ||psi_q'(q')^{-1}||_2 over {q' in D' : phi(q') = 0} (Definition 5.1
     of the Gunawardana thesis; psi_q' of eq. 4.6).
 
@@ -42,7 +57,8 @@ def prove_c1(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 0.01,
     Args:
         robot: a :class:`robocert.dynamics.closed.ClosedChainRobot`.
         box_full: (lower, upper) of D', shape (n',), rad / m.
-        rel_gap, max_boxes, max_time_s, seed, n_starts, feas_tol: see :func:`global_max`.
+        rel_gap, max_boxes, max_time_s, seed, n_starts, feas_tol, record: see
+            :func:`global_max` (with ``record`` the result keeps its final cover).
 
     Returns:
         :class:`ProvenResult` (dimensionless for a revolute D'); status ``"infeasible"``
@@ -53,15 +69,11 @@ def prove_c1(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 0.01,
     hi = np.asarray(box_full[1], dtype=float).ravel()
     if lo.size != nf or hi.size != nf:
         raise IntervalError(f"box_full must have {nf} entries per end, got {lo.size}, {hi.size}")
-    itv = IntervalFunction(robot.sym.psi_jac)
-
-    def upper_bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        jl, jh = itv.enclose_dense(bl, bh)
-        return inv_norm2_upper(jl, jh)
-
-    res = global_max(None, (lo, hi), constraints=robot.sym.phi, upper_bound=upper_bound,
+    res = global_max(None, (lo, hi), constraints=robot.sym.phi,
+                     upper_bound=C1_FORM.bounder(IntervalFunction(robot.sym.psi_jac)),
                      evaluate=_inverse_norm(robot), rel_gap=rel_gap, max_boxes=max_boxes,
-                     max_time_s=max_time_s, seed=seed, n_starts=n_starts, feas_tol=feas_tol)
+                     max_time_s=max_time_s, seed=seed, n_starts=n_starts, feas_tol=feas_tol,
+                     record=record)
     return _rebrand(res, res.witness, list(range(nf)), "max ||psi_q'^{-1}||_2 on phi = 0",
                     res.method + "; inv_norm2_upper of the enclosure of psi_q' per box")
 
@@ -91,7 +103,7 @@ def b_entry_squares(robot: Any, on_manifold: bool = False
 
 def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
             on_manifold: bool = False, max_boxes: int = 100_000, seed: int = 0,
-            n_starts: int = 4) -> BMatrix:
+            n_starts: int = 4, record: bool = False) -> BMatrix:
     """Proven b_ij >= max ||d[psi_q']_ij / dq'||_2 (eq. 5.18) and c2 >= ||B|| (eq. 5.17).
 
     Each non-constant entry is searched as max ||grad||^2 (smooth) over the coordinates it
@@ -109,6 +121,7 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
         rel_gap: relative gap of each squared entry (b_ij itself then has about half).
         on_manifold: restrict to phi(q') = 0.
         max_boxes, seed, n_starts: per entry, see :func:`global_max`.
+        record: keep the final cover of each entry's search (``BMatrix.covers``).
 
     Returns:
         :class:`BMatrix`.
@@ -124,12 +137,15 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
     b_att = np.zeros((nf, nf))
     witness: dict[tuple[int, int], np.ndarray] = {}
     status: dict[tuple[int, int], str] = {}
+    covers: dict[tuple[int, int], Cover] = {}
     boxes = 0
     for i, j, var, f in b_entry_squares(robot, on_manifold):
         res = global_max(f, (lo[var], hi[var]),
                          constraints=robot.sym.phi if on_manifold else None,
                          rel_gap=rel_gap, max_boxes=max_boxes, seed=seed,
-                         n_starts=n_starts, feas_tol=1e-8)
+                         n_starts=n_starts, feas_tol=1e-8, record=record)
+        if res.cover is not None:
+            covers[(i, j)] = res.cover
         boxes += res.boxes_processed
         status[(i, j)] = res.status
         if res.witness is not None:
@@ -153,4 +169,4 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
         method=f"||B|| (Lemma 2.4, norm2_upper_nonneg) of proven b_ij {where}",
         variables=tuple(range(nf)), quantity="c2 = ||B||")
     return BMatrix(upper=b_up, attained=b_att, witness=witness, entry_status=status, c2=c2,
-                   on_manifold=on_manifold, status=c2.status)
+                   on_manifold=on_manifold, status=c2.status, covers=covers if record else None)

@@ -15,6 +15,11 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
 * ``sym_norm_upper_centred`` (+1): ||M||_2 of a symmetric matrix function, the smaller of
   :func:`~robocert.certifier.interval.norm2_upper` and max(|lambda_lo|, |lambda_hi|) of
   :func:`~robocert.certifier.interval.sym_eig_bounds`, on its centred enclosure;
+* ``sym_eig_lower_taylor2`` (-1): lambda_min, the larger of ``sym_eig_lower_centred`` and
+  the second-order Taylor-vertex bound of
+  :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (the search of sigma1);
+* ``sym_eig_upper_taylor2`` (+1): lambda_max, the smaller of ``sym_eig_upper_centred`` and
+  the Taylor-vertex bound's upper end (sigma2, and gamma from the Coriolis Gram matrix);
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -29,6 +34,7 @@ import numpy as np
 
 from robocert.certifier.globalopt import box_upper_bounds
 from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
+from robocert.certifier.proven.taylor import taylor_eig_bounds
 
 __all__ = ["EnclosureForm", "FORMS", "form"]
 
@@ -47,6 +53,22 @@ def _eig_upper(itv: IntervalFunction) -> Bounder:
     def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
         ml, mh = itv.enclose_dense(bl, bh, centered=True)
         return sym_eig_bounds(ml, mh)[1][:, -1]
+    return bound
+
+
+def _eig_lower_taylor(itv: IntervalFunction) -> Bounder:
+    centred = _eig_lower(itv)
+
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        return np.fmax(centred(bl, bh), taylor_eig_bounds(itv, bl, bh)[0])
+    return bound
+
+
+def _eig_upper_taylor(itv: IntervalFunction) -> Bounder:
+    centred = _eig_upper(itv)
+
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        return np.fmin(centred(bl, bh), taylor_eig_bounds(itv, bl, bh)[1])
     return bound
 
 
@@ -108,6 +130,16 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
     EnclosureForm("sym_norm_upper_centred", +1,
                   "min of norm2_upper and max |sym_eig_bounds| of the centred interval "
                   "enclosure of the symmetric matrix", _sym_norm_upper),
+    EnclosureForm("sym_eig_lower_taylor2", -1,
+                  "larger of sym_eig_lower_centred and the second-order Taylor-vertex bound "
+                  "(lambda_min is concave: the least over the box's vertices of "
+                  "sym_eig_bounds of the linear part plus the interval Hessian remainder)",
+                  _eig_lower_taylor),
+    EnclosureForm("sym_eig_upper_taylor2", +1,
+                  "smaller of sym_eig_upper_centred and the second-order Taylor-vertex bound "
+                  "(lambda_max is convex: the largest over the box's vertices of "
+                  "sym_eig_bounds of the linear part plus the interval Hessian remainder)",
+                  _eig_upper_taylor),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

@@ -22,7 +22,13 @@ from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point,
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
 from robocert.dynamics.serial import PARAMS_PER_LINK
 
-__all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear"]
+__all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear",
+           "EIG_FORMS"]
+
+#: The enclosure form of each eigenvalue search of D (:mod:`.enclosures`): the
+#: second-order Taylor-vertex bounds, which resolve a lambda_min(D) far below
+#: lambda_max(D) (the centred form converges only linearly in the box width).
+EIG_FORMS = {"min": "sym_eig_lower_taylor2", "max": "sym_eig_upper_taylor2"}
 
 
 def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -155,12 +161,20 @@ def _eig_search(task: tuple[str, str, np.ndarray, np.ndarray, dict[str, Any]]
     itv = IntervalFunction(f)
     if sense == "min":
         return global_min(None, (lo, hi),
-                          upper_bound=FORMS["sym_eig_lower_centred"].bounder(itv),
+                          upper_bound=FORMS[EIG_FORMS["min"]].bounder(itv),
                           evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[0]),
-                          split_score=jacobian_smear(itv), **opts)
-    return global_max(None, (lo, hi), upper_bound=FORMS["sym_eig_upper_centred"].bounder(itv),
+                          **opts)
+    return global_max(None, (lo, hi), upper_bound=FORMS[EIG_FORMS["max"]].bounder(itv),
                       evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
                       split_score=jacobian_smear(itv), **opts)
+
+
+def _sampled_min(f: ca.Function, box: tuple[np.ndarray, np.ndarray], seed: int,
+                 samples: int = 512) -> float:
+    """min lambda_min(D) over a seeded uniform sample of the box (a value reached)."""
+    pts = np.random.default_rng(seed).uniform(box[0], box[1], (samples, box[0].size))
+    mats = np.asarray(f.map(samples)(pts.T), dtype=float).T.reshape(samples, *f.size_out(0))
+    return float(np.linalg.eigvalsh(mats)[:, 0].min())
 
 
 def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
@@ -169,13 +183,20 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                        record: bool = False) -> InertiaEigs:
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
-    Per box, :func:`sym_eig_bounds` of the centred enclosure of D (forms
-    ``sym_eig_lower_centred`` and ``sym_eig_upper_centred`` of
-    :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues.
-    Boxes are bisected along the coordinate of largest :func:`jacobian_smear`.
-    D is :func:`reduced_inertia`, searched over the joints it depends on.  The two searches
-    are independent and run in two worker processes when ``processes`` is at least 2 (the
-    results do not depend on it).
+    Per box, the second-order Taylor-vertex bounds of
+    :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (forms
+    ``sym_eig_lower_taylor2`` and ``sym_eig_upper_taylor2`` of
+    :mod:`~robocert.certifier.proven.enclosures`, :data:`EIG_FORMS`); at a point the exact
+    eigenvalues.
+    The sigma1 search bisects boxes along their widest coordinate (relative to the search
+    box), the sigma2 search along the largest :func:`jacobian_smear`: measured on random
+    5-joint arms (``benchmarks/proofs_at_scale.py``), each needs several times fewer
+    boxes that way than the other way.
+    D is :func:`reduced_inertia`, searched over the joints it depends on.  When the
+    :func:`rotor_floor` is within ``rel_gap`` of the least lambda_min(D) of a seeded sample
+    (so of the minimum), the sigma1 search is skipped (3 boxes) and the floor is the bound.
+    The two searches are independent and run in two worker processes when ``processes`` is
+    at least 2 (the results do not depend on it).
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
@@ -194,18 +215,22 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     opts = {"rel_gap": rel_gap, "max_boxes": max_boxes, "max_time_s": max_time_s, "seed": seed,
             "record": record}
     text = f.serialize()
-    tasks = [("min", text, sub[0], sub[1], opts), ("max", text, sub[0], sub[1], opts)]
+    floor = rotor_floor(robot)
+    min_opts = opts
+    if floor is not None and floor >= (1.0 - rel_gap) * _sampled_min(f, sub, seed):
+        # the rotor floor is already within the gap of a value reached: no search needed
+        min_opts = {**opts, "max_boxes": 3}
+    tasks = [("min", text, sub[0], sub[1], min_opts), ("max", text, sub[0], sub[1], opts)]
     if processes > 1:
         with ProcessPoolExecutor(2, mp_context=get_context("fork")) as pool:
             r1, r2 = pool.map(_eig_search, tasks)
     else:
         r1, r2 = (_eig_search(t) for t in tasks)
     fill = _fill_point(lo, hi)
-    method = ("branch and bound over the joints the reduced D depends on; sym_eig_bounds of "
-              "the centred enclosure of D per box")
+    method = ("branch and bound over the joints the reduced D depends on; second-order "
+              "Taylor-vertex bound of the eigenvalues of D per box")
     # global_min returns its proven lower bound in the field ``upper``
     lower, gap, status, method1 = min(r1.upper, r1.attained), r1.gap, r1.status, method
-    floor = rotor_floor(robot)
     raised = floor is not None and floor > lower
     if raised:
         lower = min(floor, r1.attained)

@@ -151,6 +151,7 @@ class BMatrix:
             False when over the whole box (a superset: larger, and what a ball around a
             manifold point needs).
         status: ``"converged"`` when every entry converged and the c2 gap is reached.
+        covers: with ``record``, the final cover of each entry's search, else None.
     """
 
     upper: np.ndarray
@@ -160,6 +161,7 @@ class BMatrix:
     c2: ProvenResult
     on_manifold: bool
     status: str
+    covers: dict[tuple[int, int], Cover] | None = None
 
 
 def _rebrand(res: GlobalMaxResult, witness: np.ndarray | None, variables: list[int],

@@ -1,0 +1,116 @@
+"""Proven gamma of eq. 1.3 from the Gram matrix of the Coriolis unfolding.
+
+With ``M[(a, b), i] = c_{iba}(q)`` (the Christoffel symbols of eq. 2.23, so that
+``C(q, qdot) = M(q) qdot`` reshaped, eq. 2.2),
+
+    ||C(q, qdot)||_2 <= ||C(q, qdot)||_F = ||M(q) qdot|| <= sqrt(lambda_max(G(q))) ||qdot||,
+
+``G = M^T M`` (n x n, symmetric positive semidefinite).  So gamma = sqrt(max_q
+lambda_max(G(q))) bounds ||C|| / ||qdot|| over the box.  The maximum over q is proven by
+branch and bound with the Taylor-vertex form ``sym_eig_upper_taylor2`` of
+:mod:`~robocert.certifier.proven.enclosures` over the joints G depends on.  Unlike Theorem
+2.1 (the maxima of the symbols taken one by one) or the sums of absolute Fourier
+coefficients of :func:`robocert.certifier.bounds.gamma.frobenius_gamma`, the maximum is
+taken after the symbols are combined, and prismatic joints are searched within their
+limits like the revolute ones.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from robocert.certifier.globalopt import global_max
+from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.proven.enclosures import FORMS
+from robocert.certifier.proven.reduction import (
+    _check_box,
+    _embed,
+    _fill_point,
+    _variables,
+    reduced_christoffel,
+)
+from robocert.certifier.proven.results import ProvenResult
+
+__all__ = ["coriolis_gram", "prove_coriolis_gram", "GRAM_FORM", "MAX_GRAM_VARIABLES"]
+
+#: The enclosure form of the search (an upper bound of lambda_max(G) per box).
+GRAM_FORM = "sym_eig_upper_taylor2"
+#: G of more joints is not searched: the 2^m vertices and the m^2 Hessian blocks of the
+#: form on its degree-4 entries make a box cost too much (a 5-joint arm whose G depends on
+#: 4 joints needs minutes), and gamma comes from the other candidates.
+MAX_GRAM_VARIABLES = 3
+
+
+def coriolis_gram(robot) -> tuple[ca.Function, list[int]]:
+    """G(q) = M(q)^T M(q) of the module docstring, from :func:`reduced_christoffel`, as a
+    Function of the joints it depends on (kg^2 m^4), and those joints (0-based)."""
+    n = robot.n
+    chris, q = reduced_christoffel(robot)
+    m = ca.SX.zeros(n * n, n)
+    for a in range(n):
+        for b in range(n):
+            for i in range(n):
+                m[a * n + b, i] = chris[i + n * b + n * n * a]
+    g = ca.SX.zeros(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            g[i, j] = ca.dot(m[:, i], m[:, j])
+            g[j, i] = g[i, j]  # one node per pair: G is symmetric
+    variables = _variables(g, q)
+    x = ca.vertcat(*[q[k] for k in variables])
+    return ca.Function("coriolis_gram", [x], [g], {"cse": True}), variables
+
+
+def _sqrt_up(x: float) -> float:
+    """An upper bound of sqrt(x) for x >= 0 (the float square root is correctly rounded,
+    one step up makes it an upper bound)."""
+    return float(np.nextafter(np.sqrt(max(x, 0.0)), np.inf))
+
+
+def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 100_000,
+                        max_time_s: float | None = None, seed: int = 0,
+                        record: bool = False) -> ProvenResult | None:
+    """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
+    None when G depends on more than :data:`MAX_GRAM_VARIABLES` joints.
+
+    The search maximises lambda_max(G) to the relative gap ``2 rel_gap`` (gamma is its
+    square root, so its gap is about half of that).  ``upper`` and ``attained`` are square
+    roots (kg m^2): ``upper`` the proven gamma, ``attained`` sqrt(lambda_max(G)) at the
+    witness, a value of the Frobenius bound, not of ||C||; the cover (``record``) holds
+    the bounds of lambda_max(G) itself.
+
+    Args:
+        robot: a :class:`robocert.dynamics.serial.SerialRobot`.
+        box: joint box (default :func:`~robocert.certifier.proven.reduction.serial_box`).
+        rel_gap: relative gap of gamma.
+        max_boxes, max_time_s, seed, record: passed to :func:`global_max`.
+
+    Returns:
+        :class:`ProvenResult` (witness in full coordinates), or None.
+    """
+    lo, hi = _check_box(box, robot.n, robot)
+    f, variables = coriolis_gram(robot)
+    fill = _fill_point(lo, hi)
+    method = ("||C||_2 <= ||C||_F <= sqrt(lambda_max(M^T M)) ||qdot||, branch and bound of "
+              "lambda_max(M^T M) over the joints it depends on (Taylor-vertex form)")
+    if f.sx_out(0).is_zero():
+        return ProvenResult(attained=0.0, upper=0.0, witness=fill, gap=0.0, boxes_processed=0,
+                            time_s=0.0, status="converged", method=method, variables=(),
+                            quantity="max sqrt(lambda_max(G))")
+    if len(variables) > MAX_GRAM_VARIABLES:
+        return None
+    itv = IntervalFunction(f)
+    res = global_max(None, (lo[variables], hi[variables]), rel_gap=2 * rel_gap,
+                     max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
+                     upper_bound=FORMS[GRAM_FORM].bounder(itv),
+                     evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
+                     record=record)
+    upper = _sqrt_up(max(res.upper, res.attained))
+    attained = float(np.sqrt(max(res.attained, 0.0)))
+    gap = (upper - attained) / max(attained, 1e-300)
+    return ProvenResult(attained=attained, upper=upper,
+                        witness=_embed(res.witness, variables, fill), gap=float(gap),
+                        boxes_processed=res.boxes_processed, time_s=res.time_s,
+                        status=res.status, method=method, cover=res.cover,
+                        variables=tuple(variables), quantity="max sqrt(lambda_max(G))")
