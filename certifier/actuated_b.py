@@ -65,7 +65,10 @@ class BBound:
         status: ``"converged"`` (gap reached) or ``"budget"`` (budget spent, or three
             rounds of bisection without 0.1 % of progress).
         time_s: wall time (s).
-        cover: the final cells (to start another growth from).
+        cover: the final cells (to start another growth from); its ``dropped`` cells and
+            these tile the actuated box.
+        bounds: the proven b_ij of each cell of ``cover`` within ``grow`` of it
+            (:func:`cell_b_upper`), (cells, n', n').
     """
 
     upper: np.ndarray
@@ -80,6 +83,7 @@ class BBound:
     status: str
     time_s: float
     cover: BranchCover
+    bounds: np.ndarray
 
     method = ("b_ij: interval enclosure (centred form) of d psi_q' / dq' on the cells X x P "
               "of the branch cover, within `grow` of them by the grown cells or the "
@@ -217,4 +221,4 @@ def prove_b_actuated(robot: Any, cover: BranchCover, points: np.ndarray, grow: f
     return BBound(upper=b_up, attained=att, c2_upper=c2_up, c2_attained=c2_att,
                   gap=float(gap), grow=float(grow), cells=len(cells),
                   boxes_processed=processed, proven=proven, status=status,
-                  time_s=time.perf_counter() - t0, cover=cells)
+                  time_s=time.perf_counter() - t0, cover=cells, bounds=b)

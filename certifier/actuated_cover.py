@@ -18,7 +18,9 @@ is n-dimensional whatever n' is.  This module samples and bounds it through q on
   above the best sampled value and enclosing p on the halves by contraction.
 
 The result covers the branch of the reference over the box of q (optionally only its part
-inside a box of the passive coordinates); that a box D' holds no other solution of
+inside a box of the passive coordinates: the cells dropped because their branch misses it
+are kept in :attr:`BranchCover.dropped`, so that with the others they tile the box of q
+for the recorded proof); that a box D' holds no other solution of
 phi = 0 is proven separately, on the uncut cover, by
 :func:`robocert.certifier.branch_exclusion.prove_single_branch`.  Its cost grows
 with n, not n': a 9-coordinate Delta robot needs 3-D grids only.  The b_ij of eq. 5.18 and
@@ -44,7 +46,11 @@ from robocert.dynamics.sigma import newton_batch, newton_continuation
 
 __all__ = ["BranchSample", "BranchCover", "C1Bound", "sample_branch", "cover_branch",
            "restrict_cover", "refine", "prove_c1_actuated", "inverse_norm_upper",
-           "PsiEnclosure"]
+           "PsiEnclosure", "grid_counts", "CUT_CONTRACTIONS"]
+
+#: Krawczyk steps of the contraction of X x (P ∩ box) by which :func:`restrict_cover`
+#: drops a cell (an empty result: its branch has no point in the box).
+CUT_CONTRACTIONS = 3
 
 
 # ------------------------------------------------------------------------------ samples
@@ -127,10 +133,14 @@ class BranchCover:
 
     Attributes:
         x_lower, x_upper: (K, n); p_lower, p_upper, unique_lower, unique_upper: (K, n' - n).
+        cell: (K,) the row of the cell of :func:`cover_branch` (before any cut or
+            bisection) that each cell lies in, whose box U it keeps.
         box_lower, box_upper: the passive box (n' - n,), or None.
         n_failed: cells left where Krawczyk's test failed at the smallest width (their
             part of the branch is not covered: any bound over the cover is then not proven).
         n_outside: cells dropped because their enclosure misses the passive box.
+        dropped: the cells :func:`restrict_cover` dropped on the way to this cover (their
+            branch has no point in the passive box), kept for the proofs; None if none.
     """
 
     x_lower: np.ndarray
@@ -139,10 +149,12 @@ class BranchCover:
     p_upper: np.ndarray
     unique_lower: np.ndarray
     unique_upper: np.ndarray
+    cell: np.ndarray
     box_lower: np.ndarray | None = None
     box_upper: np.ndarray | None = None
     n_failed: int = 0
     n_outside: int = 0
+    dropped: BranchCover | None = None
 
     @property
     def lower(self) -> np.ndarray:
@@ -159,29 +171,47 @@ class BranchCover:
         return np.hstack([self.x_upper, p])
 
     def rows(self, index: Any) -> BranchCover:
-        """The cells ``index`` (integer or boolean array) as a cover."""
+        """The cells ``index`` (integer or boolean array) as a cover (with the same
+        dropped cells)."""
         return BranchCover(*(getattr(self, f)[index] for f in _ROW_FIELDS),
                            box_lower=self.box_lower, box_upper=self.box_upper,
-                           n_failed=self.n_failed, n_outside=self.n_outside)
+                           n_failed=self.n_failed, n_outside=self.n_outside,
+                           dropped=self.dropped)
 
     def joined(self, other: BranchCover) -> BranchCover:
-        """This cover's cells followed by those of ``other`` (same passive box)."""
-        return BranchCover(*(np.vstack([getattr(self, f), getattr(other, f)])
+        """This cover's cells followed by those of ``other`` (same passive box), and
+        their dropped cells likewise."""
+        return BranchCover(*(np.concatenate([getattr(self, f), getattr(other, f)])
                              for f in _ROW_FIELDS),
                            box_lower=self.box_lower, box_upper=self.box_upper,
-                           n_failed=self.n_failed, n_outside=self.n_outside)
+                           n_failed=self.n_failed, n_outside=self.n_outside,
+                           dropped=_join(self.dropped, other.dropped))
 
     def __len__(self) -> int:
         return len(self.x_lower)
 
 
-_ROW_FIELDS = ("x_lower", "x_upper", "p_lower", "p_upper", "unique_lower", "unique_upper")
+_ROW_FIELDS = ("x_lower", "x_upper", "p_lower", "p_upper", "unique_lower", "unique_upper",
+               "cell")
+
+
+def _join(a: BranchCover | None, b: BranchCover | None) -> BranchCover | None:
+    """The cells of both (either may be None)."""
+    if a is None or b is None:
+        return b if a is None else a
+    return a.joined(b)
+
+
+def grid_counts(lower: np.ndarray, upper: np.ndarray, width: float) -> np.ndarray:
+    """Cells per coordinate of the regular partition of :func:`cover_branch`, (n,): edges
+    ``np.linspace(lower[k], upper[k], counts[k] + 1)``, sides at most ``width``."""
+    return np.maximum(1, np.ceil((upper - lower) / width - 1e-9).astype(int))
 
 
 def _cells(lower: np.ndarray, upper: np.ndarray, width: float
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A regular partition of the box into cells of side at most ``width``."""
-    counts = np.maximum(1, np.ceil((upper - lower) / width - 1e-9).astype(int))
+    counts = grid_counts(lower, upper, width)
     edges = [np.linspace(lower[k], upper[k], counts[k] + 1) for k in range(len(lower))]
     idx = np.array(list(itertools.product(*[range(c) for c in counts])), dtype=int)
     lo = np.array([[edges[k][i[k]] for k in range(len(lower))] for i in idx])
@@ -267,7 +297,7 @@ def cover_branch(robot: Any, lower: Any, upper: Any, cell_width: float,
         start = np.vstack([start[bad], start[bad]])
         lo, hi = np.vstack([lo1, lo2]), np.vstack([hi1, hi2])
     parts = [np.vstack([d[k] for d in done]) for k in range(6)]
-    cover = BranchCover(*parts, n_failed=failed)
+    cover = BranchCover(*parts, cell=np.arange(len(parts[0])), n_failed=failed)
     return restrict_cover(cover, passive_lower, passive_upper, encloser), sample
 
 
@@ -278,7 +308,8 @@ def restrict_cover(cover: BranchCover, p_lower: Any, p_upper: Any,
 
     A cell is dropped when its P misses the box or, given ``encloser``, when the Krawczyk
     contraction of X x (P ∩ box) is empty: every zero of phi in X x (P ∩ box) stays in the
-    contraction, so the cell's branch then has no point inside the box.
+    contraction, so the cell's branch then has no point inside the box.  The dropped
+    cells join :attr:`BranchCover.dropped`.
     """
     if p_lower is None or p_upper is None:
         return cover
@@ -289,11 +320,16 @@ def restrict_cover(cover: BranchCover, p_lower: Any, p_upper: Any,
     partial = np.flatnonzero(keep & ~((cover.p_lower >= bl) & (cover.p_upper <= bh)).all(axis=1))
     if encloser is not None and partial.size:
         *_, empty, _ = encloser.contract(cover.x_lower[partial], cover.x_upper[partial],
-                                         cut_lo[partial], cut_hi[partial], max_iter=3)
+                                         cut_lo[partial], cut_hi[partial],
+                                         max_iter=CUT_CONTRACTIONS)
         keep[partial[empty]] = False
     out = cover.rows(keep)
     out.box_lower, out.box_upper = bl, bh
     out.n_outside = cover.n_outside + int((~keep).sum())
+    if not keep.all():
+        gone = cover.rows(~keep)
+        gone.dropped = None
+        out.dropped = _join(cover.dropped, gone)
     return out
 
 
@@ -318,7 +354,9 @@ class C1Bound:
         proven: the bound covers the whole branch over the box and is finite.
         cells: cells of the final cover; boxes_processed: cells bounded in all.
         time_s: wall time (s); status: ``"converged"`` (gap reached) or ``"budget"``.
-        cover: the final cells (with their P), to reuse for the b_ij.
+        cover: the final cells (with their P), to reuse for the b_ij; its ``dropped``
+            cells and these tile the actuated box.
+        bounds: the proven bound of each cell of ``cover`` (:func:`inverse_norm_upper`).
     """
 
     attained: float
@@ -331,6 +369,7 @@ class C1Bound:
     time_s: float
     status: str
     cover: BranchCover
+    bounds: np.ndarray
 
     method = ("branch and bound over cells of the actuated coordinates; Krawczyk enclosure "
               "of the passive coordinates per cell; inverse_norm_upper of psi_q' on X x P")
@@ -367,8 +406,8 @@ def refine(robot: Any, cover: BranchCover, rows: np.ndarray, encloser: PassiveEn
                                          max_iter=4)
     keep = ~empty
     half = BranchCover(xl[keep], xh[keep], pl[keep], ph[keep], cover.unique_lower[src[keep]],
-                       cover.unique_upper[src[keep]], n_failed=cover.n_failed,
-                       n_outside=cover.n_outside)
+                       cover.unique_upper[src[keep]], cover.cell[src[keep]],
+                       n_failed=cover.n_failed, n_outside=cover.n_outside)
     half = restrict_cover(half, cover.box_lower, cover.box_upper, encloser)
     qc = 0.5 * (half.x_lower + half.x_upper)
     qf, ok = _solve_points(robot, qc, 0.5 * (half.p_lower + half.p_upper))
@@ -423,11 +462,13 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
     ub = inverse_norm_upper(psi, encloser, cover)
     processed = len(cover)
     store: list[BranchCover] = []
+    values: list[np.ndarray] = []             # the bounds of each block of the store
     heap: list[tuple[float, int, int]] = []   # (-bound, block, row): the live cells
-    retired: list[tuple[BranchCover, int]] = []  # leaves no longer searched
+    retired: list[tuple[int, int]] = []       # (block, row): leaves no longer searched
 
     def add(c: BranchCover, b: np.ndarray) -> None:
         store.append(c)
+        values.append(b)
         for i, v in enumerate(b):
             heapq.heappush(heap, (-float(v), len(store) - 1, i))
 
@@ -441,7 +482,7 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
             status = "budget"
             break
         picked = [heapq.heappop(heap) for _ in range(min(batch, len(heap)))]
-        retired += [(store[k], i) for v, k, i in picked if -v <= incumbent]
+        retired += [(k, i) for v, k, i in picked if -v <= incumbent]
         picked = [(v, k, i) for v, k, i in picked if -v > incumbent]
         if not picked:
             continue
@@ -462,19 +503,26 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
     proven = bool(np.isfinite(upper_c1) and cover.n_failed == 0)
     if not proven:
         upper_c1 = np.inf
-    leaves = _gather(retired + [(store[k], i) for _, k, i in heap], cover)
+    final = retired + [(k, i) for _, k, i in heap]
+    leaves = _gather([(store[k], i) for k, i in final], cover)
+    for block in store:
+        leaves.dropped = _join(leaves.dropped, block.dropped)
     gap = (upper_c1 - incumbent) / incumbent if incumbent > 0 else np.inf
     if gap > rel_gap and status == "converged":
         status = "budget"
     return C1Bound(attained=incumbent, upper=float(upper_c1), witness=witness, gap=float(gap),
                    proven=proven, cells=len(leaves), boxes_processed=processed,
-                   time_s=time.perf_counter() - t0, status=status, cover=leaves)
+                   time_s=time.perf_counter() - t0, status=status, cover=leaves,
+                   bounds=np.array([values[k][i] for k, i in final], dtype=float))
 
 
 def _gather(items: list[tuple[BranchCover, int]], like: BranchCover) -> BranchCover:
-    """The cells ``(cover, row)`` as one cover with the passive box of ``like``."""
+    """The cells ``(cover, row)`` as one cover with the passive box of ``like`` (no
+    dropped cells)."""
     if not items:
-        return like.rows(np.zeros(0, dtype=int))
+        out = like.rows(np.zeros(0, dtype=int))
+        out.dropped = None
+        return out
     fields = [np.array([getattr(c, f)[i] for c, i in items]) for f in _ROW_FIELDS]
     return BranchCover(*fields, box_lower=like.box_lower, box_upper=like.box_upper,
                        n_failed=like.n_failed, n_outside=like.n_outside)

@@ -26,11 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from robocert.certifier.actuated_b import prove_b_actuated
+from robocert.certifier.actuated_b import BBound, prove_b_actuated
 from robocert.certifier.actuated_cover import (
     BranchCover,
     C1Bound,
     cover_branch,
+    grid_counts,
     prove_c1_actuated,
     restrict_cover,
     sample_branch,
@@ -60,11 +61,17 @@ class BranchProof:
         exclusion: the proof that D' holds no other branch (None when not run,
             ``prove = false``).
         cover: the initial cells (of :data:`C1_CELL_DEG`) cut to the passive part of D'.
+        full: the initial cells over the whole actuated part of D', with their boxes U
+            (the cells of the exclusion; ``cover`` and all later cells lie in them).
+        grid: cells per actuated coordinate of the regular partition they start from
+            (:func:`robocert.certifier.actuated_cover.grid_counts`).
     """
 
     c1: C1Bound
     exclusion: ExclusionResult | None
     cover: BranchCover
+    full: BranchCover
+    grid: np.ndarray
 
     @property
     def single_branch(self) -> bool:
@@ -125,7 +132,8 @@ def actuated_c1(robot: Any, lower: np.ndarray, upper: np.ndarray, rel_gap: float
                             cell_width=_cell_width(robot), passive_lower=lower[n:],
                             passive_upper=upper[n:], max_time_s=max_time_s,
                             initial=(cover, sample), encloser=encloser)
-    proof = BranchProof(res, exclusion, cover)
+    proof = BranchProof(res, exclusion, cover, full,
+                        grid_counts(lower[:n], upper[:n], _cell_width(robot)))
     status = (f"branch and bound over cells of the actuated coordinates {res.status} after "
               f"{res.boxes_processed} cells (gap {100 * res.gap:.2f}%)")
     if proof.single_branch:
@@ -157,7 +165,7 @@ def actuated_b_matrix(robot: Any, proof: BranchProof, lower: np.ndarray, upper: 
                       grow: float, rel_gap: float, n_grid: int = 11,
                       max_time_s: float | None = None, cells: BranchCover | None = None,
                       max_boxes: int = 100_000
-                      ) -> tuple[np.ndarray, np.ndarray, bool, str, BranchCover]:
+                      ) -> tuple[np.ndarray, np.ndarray, bool, str, BBound]:
     """b_ij (eq. 5.18) over cells of the branch in D' within distance ``grow`` of them.
 
     The cells are ``cells`` when given (e.g. those a previous call refined), else the
@@ -166,10 +174,11 @@ def actuated_b_matrix(robot: Any, proof: BranchProof, lower: np.ndarray, upper: 
     other branches succeeded (then every ball of Lemma 5.2 about a point of the manifold in
     D' lies within ``grow`` of a cell).
 
-    Returns ``(B used, B attained, proven, status, cells)``: the first four as the b_ij of
+    Returns ``(B used, B attained, proven, status, bound)``: the first four as the b_ij of
     the tensor-grid path, the attained values at sigma on an ``n_grid^n`` grid of the
     actuated box (inside the passive part of D') and at the centres of bisected cells
-    (:func:`robocert.certifier.actuated_b.attained_near`); ``cells`` the final cells.
+    (:func:`robocert.certifier.actuated_b.attained_near`); ``bound`` the
+    :class:`~robocert.certifier.actuated_b.BBound` (its final cells and their b_ij).
     """
     n = robot.n
     s = sample_branch(robot, lower[:n], upper[:n], n_grid=n_grid)
@@ -182,5 +191,4 @@ def actuated_b_matrix(robot: Any, proof: BranchProof, lower: np.ndarray, upper: 
                          max_time_s=max_time_s, max_boxes=max_boxes)
     status = (f"b_ij over {b.cells} cells of the actuated cover, within {grow:.4g} of them: "
               f"{b.status} (c2 gap {100 * b.gap:.2f}%)") + proof.caveat()
-    return (b.upper.copy(), b.attained.copy(), b.proven and proof.single_branch, status,
-            b.cover)
+    return (b.upper.copy(), b.attained.copy(), b.proven and proof.single_branch, status, b)

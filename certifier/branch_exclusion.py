@@ -62,6 +62,9 @@ no cell covers.  The proof ends
 
 It also refuses when the cover has failed cells (a part of D'_q without a proven P) or
 is not a partition of the actuated box (cells outside it, or volumes not summing to it).
+A proven result keeps every sub-box it processed, cleared (with its rule) or bisected
+(with the coordinate), as :class:`ExclusionNodes`: the proof that
+:mod:`robocert.certifier.proof_check_actuated` verifies again without searching.
 
 Units: radians for revolute coordinates, metres for prismatic ones; phi in metres.
 """
@@ -84,8 +87,9 @@ from robocert.certifier.krawczyk import (
 from robocert.certifier.manifold import revolute_mask
 from robocert.dynamics.sigma import newton_batch
 
-__all__ = ["ExclusionResult", "prove_single_branch", "phi_p_regular", "EXCLUSION_MAX_BOXES",
-           "PROVEN", "SECOND_BRANCH", "UNRESOLVED", "BUDGET", "BAD_COVER", "RULES"]
+__all__ = ["ExclusionResult", "ExclusionNodes", "prove_single_branch", "phi_p_regular",
+           "EXCLUSION_MAX_BOXES", "PROVEN", "SECOND_BRANCH", "UNRESOLVED", "BUDGET",
+           "BAD_COVER", "RULES"]
 
 #: Most sub-boxes of D'_p (all cells together) before ROBOCERT_BUDGET_SCALE.
 EXCLUSION_MAX_BOXES = 2_000_000
@@ -97,6 +101,35 @@ BUDGET = "budget"
 BAD_COVER = "incomplete cover"
 #: The rules that clear a sub-box, in the order they are tried.
 RULES = ("inside", "excluded", "krawczyk", "regular")
+
+
+@dataclass(frozen=True)
+class ExclusionNodes:
+    """Every sub-box a proof processed (rows), the nodes of its bisection trees (one per
+    cell, rooted at X x D'_p), with what is needed to verify them again
+    (:mod:`robocert.certifier.proof_check_actuated`).
+
+    Attributes:
+        cell: (L,) the row of the cover's cell each sub-box lies in (its U).
+        x_lower, x_upper: (L, n) the sub-cell X'; p_lower, p_upper: (L, n' - n) its P'.
+        s_lower, s_upper: (L, n' - n) the sub-box S of D'_p as it entered its round
+            (before its Krawczyk contraction).
+        rule: (L,) the index in :data:`RULES` of the rule that cleared it; -1 for a
+            sub-box bisected.
+        split: (L,) for a sub-box bisected, the coordinate of q' halved (0..n-1
+            actuated, then passive) of X' x S' with S' = S ∩ K(X', S) where the Krawczyk
+            operator is finite (else S); its halves are rows too.  -1 for one cleared.
+    """
+
+    cell: np.ndarray
+    x_lower: np.ndarray
+    x_upper: np.ndarray
+    p_lower: np.ndarray
+    p_upper: np.ndarray
+    s_lower: np.ndarray
+    s_upper: np.ndarray
+    rule: np.ndarray
+    split: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -115,6 +148,7 @@ class ExclusionResult:
             centre of the sub-box where rule 3 proved one when Newton missed it; else None.
         witness_proven: a second solution in D' is proven (:data:`SECOND_BRANCH`).
         time_s: wall time (s).
+        nodes: when proven, the sub-boxes processed (the proof); None otherwise.
     """
 
     proven: bool
@@ -126,6 +160,7 @@ class ExclusionResult:
     witness: np.ndarray | None = None
     witness_proven: bool = False
     time_s: float = 0.0
+    nodes: ExclusionNodes | None = None
 
     def summary(self) -> str:
         """One line: the outcome, the sub-boxes and the rules that cleared them."""
@@ -247,12 +282,15 @@ def prove_single_branch(robot: Any, cover: Any, lower: Any, upper: Any,
     d_lo, d_hi = (np.asarray(a, dtype=float) for a in (passive_lower, passive_upper))
     limit = int(EXCLUSION_MAX_BOXES * budget_scale()) if max_boxes is None else max_boxes
     cleared = {k: 0 for k in RULES}
+    kept: list[list[np.ndarray]] = []     # the sub-boxes processed, by round and outcome
     n_cells = len(cover.x_lower)
 
     def result(status: str, reason: str = "", boxes: int = 0, witness=None,
                witness_proven: bool = False) -> ExclusionResult:
+        nodes = (ExclusionNodes(*(np.concatenate(part) for part in zip(*kept, strict=True)))
+                 if status == PROVEN else None)
         return ExclusionResult(status == PROVEN, status, reason, n_cells, boxes, cleared,
-                               witness, witness_proven, time.perf_counter() - t0)
+                               witness, witness_proven, time.perf_counter() - t0, nodes)
 
     def second(wit: np.ndarray, boxes: int) -> ExclusionResult:
         return result(SECOND_BRANCH, "D' holds a second solution of phi(q') = 0 off the "
@@ -279,7 +317,7 @@ def prove_single_branch(robot: Any, cover: Any, lower: Any, upper: Any,
         work = [w[:left - take] for w in work]
         boxes += take
         open_ = np.ones(take, dtype=bool)
-        clear = _Clearing(open_, cleared)
+        clear = _Clearing(open_, cleared, (k, xl, xh, pl, ph, a.copy(), b.copy()), kept)
         # 1. inside the uniqueness box
         clear(np.flatnonzero(np.all((a >= ul[k]) & (b <= uh[k]), axis=1)), "inside")
         # 2. 0 not in phi(X' x S)
@@ -342,6 +380,7 @@ def prove_single_branch(robot: Any, cover: Any, lower: Any, upper: Any,
         s = np.where(np.isfinite(score[r]) & (score[r] > 0.0), score[r], 0.0)
         s = np.where(s.max(axis=1, keepdims=True) > 0.0, s, width)
         axis = np.argmax(s, axis=1)
+        clear.bisected(r, axis)
         work = [np.concatenate([w, c]) for w, c in zip(
             work, _halves(enc, axis, n, k[r], xl[r], xh[r], pl[r], ph[r], a[r], b[r]),
             strict=True)]
@@ -349,14 +388,26 @@ def prove_single_branch(robot: Any, cover: Any, lower: Any, upper: Any,
 
 
 class _Clearing:
-    """Marks sub-boxes of a round as cleared and counts them per rule."""
+    """Marks sub-boxes of a round as cleared, counts them per rule and keeps them, and
+    those bisected (the round's ``boxes`` (k, xl, xh, pl, ph, sl, sh) as they entered
+    it, with the rule and the coordinate split of :class:`ExclusionNodes`) in ``kept``."""
 
-    def __init__(self, open_: np.ndarray, counts: dict[str, int]) -> None:
-        self.open_, self.counts = open_, counts
+    def __init__(self, open_: np.ndarray, counts: dict[str, int],
+                 boxes: tuple[np.ndarray, ...], kept: list[list[np.ndarray]]) -> None:
+        self.open_, self.counts, self.boxes, self.kept = open_, counts, boxes, kept
 
     def __call__(self, rows: np.ndarray, rule: str) -> None:
         self.counts[rule] += int(rows.size)
         self.open_[rows] = False
+        if rows.size:
+            self.kept.append([w[rows] for w in self.boxes]
+                             + [np.full(rows.size, RULES.index(rule), dtype=np.int64),
+                                np.full(rows.size, -1, dtype=np.int64)])
+
+    def bisected(self, rows: np.ndarray, axis: np.ndarray) -> None:
+        """The sub-boxes ``rows`` are bisected along ``axis``."""
+        self.kept.append([w[rows] for w in self.boxes]
+                         + [np.full(rows.size, -1, dtype=np.int64), axis.astype(np.int64)])
 
 
 def _halves(enc: PassiveEnclosure, axis: np.ndarray, n: int, *boxes: np.ndarray

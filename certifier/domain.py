@@ -82,6 +82,13 @@ before it starts, naming the field ``grid``.
 Units: radians (metres for prismatic coordinates) and seconds in the API; the task
 file gives the box in degrees (metres).
 
+Proofs (full cover): the searches of c1 and of the b_ij run with their final covers kept
+(:mod:`robocert.certifier.proof_record_domain`), so that every proven bound keeps its
+proof (:attr:`DomainCertificate.proofs`), which ``robocert check`` verifies
+(:mod:`robocert.certifier.proof_check_domain`). An actuated cover keeps the proofs of its
+bounds as well: its Krawczyk cells, the sub-boxes of the exclusion of other branches and
+the final cells of each bound (:func:`robocert.certifier.proof_record_domain.actuated_proofs`).
+
 This module computes the certificate (:func:`certify_domain`). The box and settings are
 :class:`DomainSpec` (:mod:`robocert.certifier.domain_spec`), the result is
 :class:`DomainCertificate` (:mod:`robocert.certifier.domain_certificate`), and the
@@ -123,7 +130,13 @@ from robocert.certifier.manifold import (
     sample_manifold,
 )
 from robocert.certifier.multistart import MultiStartNLP, sample_box
-from robocert.certifier.proven import prove_b, prove_c1
+from robocert.certifier.proof_record import CoverRecord
+from robocert.certifier.proof_record_domain import (
+    actuated_proofs,
+    domain_proofs,
+    search_b,
+    search_c1,
+)
 from robocert.certifier.realtime_radii import (
     certificate_proven,
     certified_rate,
@@ -267,7 +280,9 @@ def c1_attained(robot: Any, box: Box, sample: ManifoldSample, n_starts: int,
     return att, wit, f"IPOPT {res.status_summary()}"
 
 
-def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainBound:
+def _certify_c1(robot: Any, spec: DomainSpec,
+                sample: ManifoldSample) -> tuple[DomainBound, CoverRecord | None]:
+    """c1 and, when proven, the final cover of its branch and bound (its proof)."""
     box = spec.box
     att, wit, status = c1_attained(robot, box, sample, spec.n_starts, spec.seed)
     _singular_check(robot, wit, 1.0 / att, "minimum of sigma_min over the manifold",
@@ -276,9 +291,9 @@ def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainB
              "covering of the manifold")
     if not spec.prove:
         return DomainBound(att, att, wit, False, None, status + "; no proof run (prove = false)",
-                           0.0, ipopt + "; not proven")
-    res = prove_c1(robot, (box.lower, box.upper), rel_gap=spec.rel_gap, seed=spec.seed,
-                   feas_tol=FEASIBLE_TOL)
+                           0.0, ipopt + "; not proven"), None
+    res, cover = search_c1(robot, (box.lower, box.upper), rel_gap=spec.rel_gap, seed=spec.seed,
+                           feas_tol=FEASIBLE_TOL)
     proof_status = (f"branch and bound {res.status} after {res.boxes_processed} boxes "
                     f"(gap {100 * res.gap:.2f}%)")
     if res.witness is not None and res.attained > att:
@@ -291,7 +306,8 @@ def _certify_c1(robot: Any, spec: DomainSpec, sample: ManifoldSample) -> DomainB
     return DomainBound(value, att, wit, proven, float(upper) if proven else None,
                        f"{status}; {proof_status}", _rel_gap(value, att),
                        f"{ipopt} (or the branch-and-bound witness when larger); upper: "
-                       f"robocert.certifier.proven.prove_c1 ({res.method})")
+                       f"robocert.certifier.proven.prove_c1 ({res.method})"), \
+        cover if proven else None
 
 
 # ------------------------------------------------------------------------------ b_ij
@@ -323,18 +339,20 @@ def _entry_local(f: ca.Function, box: Box, n_starts: int, seed: int) -> tuple[fl
 
 
 def _b_matrix(robot: Any, funcs: dict[tuple[int, int], ca.Function], box: Box,
-              spec: DomainSpec) -> tuple[np.ndarray, np.ndarray, bool, str]:
-    """(B used, B attained, proven, status) over ``box`` (eq. 5.18)."""
+              spec: DomainSpec) -> tuple[np.ndarray, np.ndarray, bool, str,
+                                         dict[str, CoverRecord]]:
+    """(B used, B attained, proven, status, the covers of the b_ij searches: their
+    proofs, empty without a proof) over ``box`` (eq. 5.18)."""
     nf = robot.n_full
     if spec.prove:
-        bm = prove_b(robot, (box.lower, box.upper), rel_gap=B_REL_GAP, seed=spec.seed)
+        bm, covers = search_b(robot, (box.lower, box.upper), rel_gap=B_REL_GAP, seed=spec.seed)
         searched = set(bm.entry_status)
         proven = bool(np.isfinite(bm.upper).all() and searched == set(funcs)
                       and searched == set(bm.witness))
         kinds = sorted(set(bm.entry_status.values()))
         status = (f"{len(funcs)} non-constant entries of psi_q'; robocert.certifier.proven.prove_b "
                   "branch and bound: " + ", ".join(kinds))
-        return bm.upper.copy(), bm.attained.copy(), proven, status
+        return bm.upper.copy(), bm.attained.copy(), proven, status, covers
     b_up = np.zeros((nf, nf))
     b_att = np.zeros((nf, nf))
     statuses = []
@@ -344,7 +362,7 @@ def _b_matrix(robot: Any, funcs: dict[tuple[int, int], ca.Function], box: Box,
         statuses.append(st)
     kinds = sorted(set(statuses))
     status = f"{len(funcs)} non-constant entries of psi_q'; IPOPT: " + ", ".join(kinds)
-    return b_up, b_att, False, status
+    return b_up, b_att, False, status, {}
 
 
 #: How the b_ij of the actuated cover are obtained (method of c2).
@@ -422,17 +440,20 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     t1 = time.perf_counter()
     if actuated:
         c1, branch = actuated_c1(robot, box.lower, box.upper, spec.rel_gap, prove=spec.prove)
+        c1_cover = None   # an actuated cover records its cells (actuated_proofs)
     else:
-        c1 = _certify_c1(robot, spec, sample)
+        c1, c1_cover = _certify_c1(robot, spec, sample)
     timings["c1"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
     funcs = _entry_functions(robot)
     if actuated:
-        b_dom, b_dom_att, dom_proven, dom_status, cells = actuated_b_matrix(
+        b_dom, b_dom_att, dom_proven, dom_status, dom_cells = actuated_b_matrix(
             robot, branch, box.lower, box.upper, grow=0.0, rel_gap=max(spec.rel_gap, 0.01))
+        dom_covers: dict[str, CoverRecord] = {}
     else:
-        b_dom, b_dom_att, dom_proven, dom_status = _b_matrix(robot, funcs, box, spec)
+        b_dom, b_dom_att, dom_proven, dom_status, dom_covers = _b_matrix(robot, funcs, box,
+                                                                         spec)
     c2_dom = _norm_bound(b_dom, b_dom_att, dom_proven, dom_status, actuated)
     # r'_0 >= the final r': c2 over the grown box is >= the attained c2 over D'. The box
     # is grown by r'_0 + e so that the balls of restarted initiations (centres up to e
@@ -440,11 +461,13 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     r0 = spec.zeta1 / (c1.value * c2_dom.attained) if c2_dom.attained > 0.0 else 0.0
     grown = box.grown(r0 + spec.e)
     if actuated:
-        b_up, b_att, proven, status, _ = actuated_b_matrix(
+        b_up, b_att, proven, status, grown_cells = actuated_b_matrix(
             robot, branch, box.lower, box.upper, grow=r0 + spec.e,
-            rel_gap=max(spec.rel_gap, 0.01), cells=cells, max_boxes=len(cells) + GROWN_CELLS)
+            rel_gap=max(spec.rel_gap, 0.01), cells=dom_cells.cover,
+            max_boxes=dom_cells.cells + GROWN_CELLS)
+        covers: dict[str, CoverRecord] = {}
     else:
-        b_up, b_att, proven, status = _b_matrix(robot, funcs, grown, spec)
+        b_up, b_att, proven, status, covers = _b_matrix(robot, funcs, grown, spec)
     b_up, b_att = np.maximum(b_up, b_dom), np.maximum(b_att, b_dom_att)
     region = (f"within r'_0 + e = {r0 + spec.e:.4g} rad of the manifold in D'" if actuated
               else f"over D' grown by r'_0 + e = {r0 + spec.e:.4g} rad")
@@ -467,6 +490,17 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     if spec.e > 0.1 * r_prime:
         notes.append(f"e = {spec.e:g} rad is more than 10% of r' = {r_prime:.4g} rad "
                      "(Theorem 5.2 asks for e negligible against r')")
+    if actuated:
+        proofs = actuated_proofs(robot, branch, c1.value if c1.proven else None,
+                                 (c2.value, grown_cells) if c2.proven else None,
+                                 (c2_dom.value, dom_cells) if c2_dom.proven else None,
+                                 (box.lower, box.upper))
+    else:
+        proofs = domain_proofs(
+            (c1.value, c1_cover) if c1_cover is not None else None,
+            (c2.value, covers) if c2.proven and covers else None,
+            (c2_dom.value, dom_covers) if c2_dom.proven and dom_covers else None,
+            (box.lower, box.upper), (grown.lower, grown.upper))
     if not (c1.proven and c2.proven):
         notes.append("c1 and/or c2 are not proven (local optima only): r, Ti_max and m "
                      "rest on attained values")
@@ -476,4 +510,4 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
         r_prime=r_prime, r=r, qdot_max=qdot_max, Ti_max=Ti_max, f_i_min=1.0 / Ti_max, m=m,
         m_bound=m_bound, given=given, attained=attained, n_samples=len(sample.points),
         time_s=time.perf_counter() - t0, timings=timings, centre=centre, notes=tuple(notes),
-        revolute=revolute, restart=restart)
+        revolute=revolute, restart=restart, proofs=proofs)

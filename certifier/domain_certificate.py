@@ -19,6 +19,7 @@ from robocert.certifier.json_fields import domain_fail as _fail
 from robocert.certifier.json_fields import get as _get
 from robocert.certifier.json_fields import number as _number
 from robocert.certifier.json_fields import of_type as _typed
+from robocert.certifier.proof_record import BoundProof
 from robocert.certifier.speed_map_result import SpeedMap
 from robocert.io import to_jsonable
 
@@ -144,6 +145,12 @@ class DomainCertificate:
         speed_map: the certified speed map over cells of D'
             (:mod:`robocert.certifier.speed_map`), or None when none was asked for (the
             ``speed_map`` key of :meth:`to_dict` is then absent).
+        proofs: the proofs of the proven c1, c2 and c2_domain by name
+            (:func:`robocert.certifier.proof_record_domain.domain_proofs`, or
+            :func:`~robocert.certifier.proof_record_domain.actuated_proofs` for an actuated
+            cover), written beside
+            certificate.json (:func:`robocert.certifier.proof_record.write_proofs`); not
+            part of :meth:`to_dict` (None when read back from JSON).
         proven (property): c1 and c2 both proven, i.e. r, Ti_max and m are certified.
 
     Two certificates are equal when their :meth:`to_dict` are.
@@ -178,6 +185,7 @@ class DomainCertificate:
     revolute: np.ndarray | None = None
     restart: dict[str, Any] = field(default_factory=dict)
     speed_map: SpeedMap | None = None
+    proofs: dict[str, BoundProof] | None = None
 
     kind = "parallel"
 

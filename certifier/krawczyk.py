@@ -29,8 +29,10 @@ width proportional to that of X: ``w(P) ~ ||rho|| w(X)`` with rho = dp/dq (eq. 4
 :class:`PassiveEnclosure` holds the interval functions of phi and phi_p of a robot;
 :meth:`PassiveEnclosure.prove` runs epsilon inflation from a guess of p (e.g. points of
 sigma) until the interior test succeeds, then contracts; :meth:`PassiveEnclosure.contract`
-tightens an enclosure already proven on a larger box of q (boxes of a bisection).  Both
-are vectorised over many boxes.
+tightens an enclosure already proven on a larger box of q (boxes of a bisection);
+:meth:`PassiveEnclosure.interior_margin` repeats the interior test on given boxes (what
+the checker of a recorded proof runs, :mod:`robocert.certifier.proof_check_actuated`).
+All are vectorised over many boxes.
 
 Units: radians for revolute coordinates, metres for prismatic ones; phi in metres.
 """
@@ -233,6 +235,19 @@ class PassiveEnclosure:
         kl[bad] = np.nan
         kh[bad] = np.nan
         return kl.reshape(nb, self.m), kh.reshape(nb, self.m)
+
+    def interior_margin(self, x_lo: Any, x_hi: Any, p_lo: Any, p_hi: Any) -> np.ndarray:
+        """The distance of K(X, P) from the faces of P per box, its smallest over the
+        coordinates and both ends, (n_boxes,) (rad / m; NaN where K is not finite).
+
+        Positive exactly where K(X, P) lies in the interior of P (a float difference
+        ``a - b`` is positive iff ``a > b``): then for every q in X, phi(q, .) has exactly
+        one zero in P.  Deterministic per box (the test a proof records and a checker
+        repeats)."""
+        kl, kh = self.operator(x_lo, x_hi, p_lo, p_hi)
+        with np.errstate(invalid="ignore"):
+            return np.minimum(np.min(kl - np.atleast_2d(p_lo), axis=1),
+                              np.min(np.atleast_2d(p_hi) - kh, axis=1))
 
     # ------------------------------------------------------------------ contraction
     def contract(self, x_lo: Any, x_hi: Any, p_lo: Any, p_hi: Any, max_iter: int = 12,

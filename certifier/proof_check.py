@@ -31,7 +31,9 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   lies within the claim.
 
 That W covers R^n for a uniform bound (2 pi periodicity, classes BD / BGJ) is the
-certificate's classification, not part of the proofs checked here.
+certificate's classification, not part of the proofs checked here. The proofs of a domain
+certificate of a closed chain are checked by :mod:`robocert.certifier.proof_check_domain`
+with the same tiling test and re-evaluation.
 """
 
 from __future__ import annotations
@@ -49,9 +51,12 @@ from robocert.certifier.bounds import BoundContext, BoundOptions
 from robocert.certifier.bounds.recompute import recompute, workspace_of
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
+from robocert.certifier.proof_record_domain import DOMAIN_FORMS
 from robocert.certifier.proven import reduced_christoffel, rotor_floor
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
+from robocert.certifier.proven.coriolis import GRAM_FORM, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
+from robocert.certifier.proven.inertia_gravity import EIG_FORMS
 from robocert.certifier.proven.reduction import _matrix_problem
 from robocert.certifier.serial_certificate import LOCAL_NAMES, SerialCertificate
 
@@ -64,8 +69,7 @@ CHECK_STATUSES = ("confirmed", "failed", "no proof", "not proven")
 QUANTITY_OF = {"sigma1": "sigma1", "sigma2": "sigma2", "gamma": "gamma", "beta": "beta",
                "c4": "c4", **{local: base for base, local in LOCAL_NAMES.items()}}
 #: The enclosure form that bounds each quantity's boxes, and the function it encloses.
-_COVER_FORMS = {"sigma1": ("sym_eig_lower_centred", "D"),
-                "sigma2": ("sym_eig_upper_centred", "D"),
+_COVER_FORMS = {"sigma1": (EIG_FORMS["min"], "D"), "sigma2": (EIG_FORMS["max"], "D"),
                 "beta": ("sym_norm_upper_centred", "dg"), "c4": ("sym_norm_upper_centred", "dg")}
 #: Boxes per call when re-evaluating an enclosure.
 _CHUNK = 4096
@@ -99,7 +103,8 @@ def _box_text(lo: np.ndarray, hi: np.ndarray, variables: tuple[int, ...]) -> str
 
 # ----------------------------------------------------------------------------- tiling
 def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  variables: tuple[int, ...]) -> str | None:
+                  variables: tuple[int, ...],
+                  start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> str | None:
     """Why the boxes (rows of ``lo``, ``hi``) do not tile the root box exactly, or None.
 
     Exact (no tolerance): the root is cut at the float midpoint ``0.5 lo + 0.5 hi`` of a
@@ -117,6 +122,10 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
         root_lo, root_hi: the root box (n,).
         lo, hi: the boxes (n_boxes, n).
         variables: joint indices of the coordinates, for the message.
+        start: cells to start from instead of the root, ``(cells_lo, cells_hi, cell)``
+            with ``cell`` the cell of each box (valid indices): the caller vouches that
+            the cells partition the root; each box must lie in its cell, and the boxes of
+            every cell must tile it as above.
     """
     root_lo = np.asarray(root_lo, dtype=float)
     root_hi = np.asarray(root_hi, dtype=float)
@@ -130,6 +139,14 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
     cell_lo, cell_hi = root_lo[None, :], root_hi[None, :]
     leaf = np.arange(n_boxes)
     cell = np.zeros(n_boxes, dtype=int)
+    if start is not None:
+        cell_lo, cell_hi, cell = start
+        out = (lo < cell_lo[cell]).any(axis=1) | (hi > cell_hi[cell]).any(axis=1)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            c = int(cell[i])
+            return (f"leaf {i} ({_box_text(lo[i], hi[i], variables)}) is not inside its cell "
+                    f"{_box_text(cell_lo[c], cell_hi[c], variables)}")
     while leaf.size:
         n_cells = cell_lo.shape[0]
         count = np.bincount(cell, minlength=n_cells)
@@ -187,7 +204,7 @@ def _evaluate_task(task: tuple[str, str, np.ndarray, np.ndarray]) -> np.ndarray:
     function travels serialised, as in the searches)."""
     text, form_name, lo, hi = task
     itv = IntervalFunction(ca.Function.deserialize(text))
-    form = FORMS[form_name]
+    form = FORMS[form_name] if form_name in FORMS else DOMAIN_FORMS[form_name]
     return np.concatenate([form.evaluate(itv, lo[s:s + _CHUNK], hi[s:s + _CHUNK])
                            for s in range(0, lo.shape[0], _CHUNK)])
 
@@ -216,8 +233,12 @@ def _evaluate(jobs: list[tuple[ca.Function, str, np.ndarray, np.ndarray]],
 
 
 def _cover_structure(rec: CoverRecord, form_name: str, variables: list[int],
-                     box: tuple[np.ndarray, np.ndarray], what: str, label: str) -> None:
-    """The cover is of the right form and joints, over W, and tiles it.
+                     box: tuple[np.ndarray, np.ndarray], what: str, label: str,
+                     region: str = "W",
+                     start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+    """The cover is of the right form and joints, over the searched box ``region`` (W,
+    or D' of a domain certificate), and tiles it (from the cells ``start``, as
+    :func:`tiling_defect`).
 
     Raises:
         _Failed: naming ``label`` and the box.
@@ -233,10 +254,10 @@ def _cover_structure(rec: CoverRecord, form_name: str, variables: list[int],
     root = (box[0][variables], box[1][variables])
     if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
         raise _Failed(f"{label}: the cover's root box ({_box_text(c.root_lo, c.root_hi, var)})"
-                      f" is not W ({_box_text(root[0], root[1], var)})")
-    defect = tiling_defect(root[0], root[1], c.lo, c.hi, var)
+                      f" is not {region} ({_box_text(root[0], root[1], var)})")
+    defect = tiling_defect(root[0], root[1], c.lo, c.hi, var, start)
     if defect is not None:
-        raise _Failed(f"{label}: the leaves do not tile W: {defect}")
+        raise _Failed(f"{label}: the leaves do not tile {region}: {defect}")
 
 
 def _cover_values(rec: CoverRecord, again: np.ndarray, limit: float, sense: int,
@@ -253,13 +274,14 @@ def _cover_values(rec: CoverRecord, again: np.ndarray, limit: float, sense: int,
     if differ.size:
         i = int(differ[0])
         raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var)}): recorded "
-                      f"enclosure value {c.bound[i]!r}, re-evaluated {again[i]!r}")
+                      f"enclosure value {float(c.bound[i])!r}, re-evaluated "
+                      f"{float(again[i])!r}")
     beyond = np.flatnonzero(~(sense * (limit - again) >= 0))
     if beyond.size:
         i = int(beyond[np.argmax(sense * again[beyond])])
         word = "exceeds" if sense > 0 else "is below"
         raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var)}): enclosure "
-                      f"{again[i]!r} {word} the claimed bound {limit!r}")
+                      f"{float(again[i])!r} {word} the claimed bound {float(limit)!r}")
     return float(again.max() if sense > 0 else again.min())
 
 
@@ -322,6 +344,26 @@ def _check_christoffel(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.
             f"within c_bar; Theorem 2.1 gives {gamma!r} <= claimed {claim!r}")
 
 
+def _check_gram(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray],
+                claim: float, label: str, processes: int) -> str:
+    """gamma by the Coriolis Gram matrix G = M^T M: its cover re-evaluated, and the square
+    root of its largest leaf bound, rounded up, within the claim."""
+    if set(proof.covers) != {"search"}:
+        raise _Failed(f"{label}: a Coriolis Gram proof holds one cover, 'search'")
+    f, variables = coriolis_gram(robot)
+    rec = proof.covers["search"]
+    _cover_structure(rec, GRAM_FORM, variables, box, "the Coriolis Gram matrix M^T M", label)
+    again = _evaluate([(f, GRAM_FORM, rec.cover.lo, rec.cover.hi)], processes)[0]
+    extreme = _cover_values(rec, again, np.inf, +1, label)
+    root = float(np.nextafter(np.sqrt(max(extreme, 0.0)), np.inf))
+    if not root <= claim:
+        raise _Failed(f"{label}: sqrt of the largest leaf bound ({root!r}) is above the "
+                      f"claimed bound {claim!r}")
+    return (f"{rec.cover.lo.shape[0]} leaves tile W over joints "
+            f"{', '.join(f'q{v + 1}' for v in variables)}; {GRAM_FORM} of M^T M re-evaluated "
+            f"on each: sqrt(max) {root!r} <= claimed {claim!r}")
+
+
 def _check_recompute(proof: BoundProof, ctx: BoundContext, claim: float, label: str) -> str:
     value = recompute(ctx, proof.quantity, proof.candidate)
     if value is None:
@@ -353,6 +395,9 @@ def _check_kind(proof: BoundProof, robot: Any, ctx: BoundContext,
         if proof.quantity not in ("beta", "c4") or not zero or not claim >= 0.0:
             raise _Failed(f"{label}: dg/dq is not a structural zero, or the claim is negative")
         return f"dg/dq is a structural zero; 0 <= claimed {claim!r}"
+    if proof.kind == "cover" and proof.quantity == "gamma" and \
+            proof.candidate == "coriolis_gram":
+        return _check_gram(proof, robot, box, claim, label, processes)
     if proof.kind == "christoffel_covers" and proof.quantity == "gamma":
         return _check_christoffel(proof, robot, box, claim, label, processes)
     if proof.kind == "cover" and proof.quantity in _COVER_FORMS:

@@ -17,14 +17,26 @@ certificate), in a form a checker can verify without searching
 * ``recompute``: a closed form (Lemma 3.5, Theorem 3.3) or a bound of the exact
   trigonometric expansion (entry-wise Lemma 2.4, Weyl-type, Lipschitz grid, Theorem 2.1
   on the expansion, Frobenius): the method and its inputs, from which the checker
-  computes the value again.
+  computes the value again;
+* ``entry_covers`` (c2 of a domain certificate, eqs. 5.17-5.18): one cover per entry
+  b_ij of psi_q' that is not constant, and ||B|| of Lemma 2.4 computed from the B the
+  certificate states (:mod:`robocert.certifier.proof_record_domain`);
+* ``branch_cells`` (c1, c2 of a domain certificate of an actuated cover): the Krawczyk
+  cells of the actuated coordinates, the sub-boxes of the proof that D' holds no other
+  branch, and the cells bounded, with their passive enclosures as per-leaf ``data``
+  arrays (:mod:`robocert.certifier.proof_record_domain`).
+
+A cover of a constrained search (c1 of a domain certificate: max ||psi_q'^{-1}|| on
+phi(q') = 0) also names its ``exclusion`` test: the leaves whose value is -inf were
+discarded because that test shows they hold no point of the manifold.
 
 Files (written by :func:`write_proofs` into the stage folder, committed with the
 certificate by the folder's manifest, :mod:`robocert.io`):
 
 * ``proofs.npz``: the arrays (leaf ends ``<bound>.<cover>.lo`` / ``.hi`` of shape
   (n_leaves, n_variables), rad or m, and the enclosure values ``.bound`` in the bound's
-  unit; ``gamma.c_bar`` (n, n, n)), written deterministically (fixed zip time stamps);
+  unit; ``gamma.c_bar`` (n, n, n); an array shared by several covers once, under its
+  first name), written deterministically (fixed zip time stamps);
 * ``proofs.json``: the metadata of each bound (claimed value, method, enclosure form,
   variables, the box W, the recomputation inputs, the array names), with a ``digest``
   block (:mod:`robocert.provenance`) naming the SHA-256 of ``proofs.npz`` and of
@@ -35,7 +47,7 @@ certificate by the folder's manifest, :mod:`robocert.io`):
 from __future__ import annotations
 
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +59,7 @@ from robocert.io import read_stage_json, write_stage_json
 from robocert.provenance import StageDoc
 
 __all__ = ["PROOFS_JSON", "PROOFS_NPZ", "PROOF_FORMAT", "KINDS", "CoverRecord", "BoundProof",
-           "write_proofs", "read_proofs", "symbol_key"]
+           "write_proofs", "read_proofs", "read_unrecorded", "symbol_key"]
 
 #: The metadata file of the proofs.
 PROOFS_JSON = "proofs.json"
@@ -56,7 +68,8 @@ PROOFS_NPZ = "proofs.npz"
 #: Format tag of ``proofs.json``.
 PROOF_FORMAT = "robocert-proofs/1"
 #: The kinds of proof (see the module docstring).
-KINDS = ("cover", "christoffel_covers", "rotor_floor", "structural_zero", "recompute")
+KINDS = ("cover", "christoffel_covers", "rotor_floor", "structural_zero", "recompute",
+         "entry_covers", "branch_cells")
 _SENSES = {"upper": 1, "lower": -1}
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -76,11 +89,17 @@ class CoverRecord:
         variables: the joints (0-based) the search box spans; the quantity does not
             depend on the others.
         cover: the leaves, their bounds and the root box (over ``variables``).
+        exclusion: for a search on a manifold, the name of the test that discarded the
+            leaves whose bound is -inf (they hold no feasible point); None otherwise.
+        data: further arrays by name, one row per leaf (float64 or int64), e.g. the
+            passive enclosure of each cell of an actuated cover.
     """
 
     form: str
     variables: tuple[int, ...]
     cover: Cover
+    exclusion: str | None = None
+    data: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -89,14 +108,17 @@ class BoundProof:
 
     Attributes:
         quantity: the bound computed, ``"sigma1"``, ``"sigma2"``, ``"gamma"``, ``"beta"``
-            or ``"c4"`` (the local c1, c2, c3 are sigma1, sigma2, gamma over the limits).
+            or ``"c4"`` (the local c1, c2, c3 are sigma1, sigma2, gamma over the limits);
+            for a domain certificate ``"c1"``, ``"c2"`` or ``"c2_domain"``.
         candidate: the proven candidate the value comes from (a key of
-            :data:`robocert.certifier.bounds.CANDIDATE_METHODS`).
+            :data:`robocert.certifier.bounds.CANDIDATE_METHODS`; for a domain
+            certificate, the search, ``"branch_and_bound"``).
         kind: one of :data:`KINDS`.
         sense: +1 for an upper bound, -1 for a lower bound (sigma1).
         value: what the argument proves (the candidate's value; the claimed value may be
             looser, never tighter).
-        box: the box W, (lower, upper) in full joint coordinates (rad / m).
+        box: the box W, (lower, upper) in full joint coordinates (rad / m); for a domain
+            certificate, D' or the box of c2 in q'.
         inputs: what a recomputation needs besides the robot and W (``seed``,
             ``grid_points``).
         covers: the covers by key (``"search"``, or :func:`symbol_key` per symbol).
@@ -127,6 +149,16 @@ def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
                                           allow_pickle=False)
 
 
+def _put(arrays: dict[str, np.ndarray], name: str, arr: np.ndarray) -> str:
+    """Store ``arr`` under ``name``; an array already stored (the same object, shared by
+    several covers) is written once, under its first name, which is returned."""
+    for key, have in arrays.items():
+        if have is arr:
+            return key
+    arrays[name] = arr
+    return name
+
+
 def _box_json(lo: np.ndarray, hi: np.ndarray) -> dict[str, list[float]]:
     return {"lower": [float(v) for v in lo], "upper": [float(v) for v in hi]}
 
@@ -141,13 +173,14 @@ def _proof_json(name: str, proof: BoundProof, claimed: float,
     covers = {}
     for key, rec in proof.covers.items():
         c = rec.cover
-        names = {part: f"{name}.{key}.{part}" for part in ("lo", "hi", "bound")}
-        arrays[names["lo"]] = np.asarray(c.lo, dtype=float)
-        arrays[names["hi"]] = np.asarray(c.hi, dtype=float)
-        arrays[names["bound"]] = np.asarray(c.bound, dtype=float)
+        parts = {"lo": np.asarray(c.lo, dtype=float), "hi": np.asarray(c.hi, dtype=float),
+                 "bound": np.asarray(c.bound, dtype=float), **rec.data}
+        names = {part: _put(arrays, f"{name}.{key}.{part}", arr) for part, arr in parts.items()}
         covers[key] = {"form": rec.form, "variables": [int(v) for v in rec.variables],
                        "root": _box_json(c.root_lo, c.root_hi),
                        "leaves": int(c.lo.shape[0]), "arrays": names}
+        if rec.exclusion is not None:
+            covers[key]["exclusion"] = rec.exclusion
     if covers:
         out["covers"] = covers
     if proof.c_bar is not None:
@@ -157,7 +190,8 @@ def _proof_json(name: str, proof: BoundProof, claimed: float,
 
 
 def write_proofs(folder: str | Path, proofs: dict[str, BoundProof], claims: dict[str, float],
-                 certificate: str = "certificate.json") -> list[str]:
+                 certificate: str = "certificate.json",
+                 unrecorded: dict[str, str] | None = None) -> list[str]:
     """Write :data:`PROOFS_NPZ` and :data:`PROOFS_JSON` into ``folder``, beside
     ``certificate`` (already written there; its SHA-256 enters the digest).
 
@@ -166,6 +200,8 @@ def write_proofs(folder: str | Path, proofs: dict[str, BoundProof], claims: dict
         proofs: the proof of each bound, by the bound's name in the certificate.
         claims: the value the certificate states for each of them.
         certificate: the certificate's file name.
+        unrecorded: proven bounds whose proof is not recorded, with the reason (written
+            as the ``unrecorded`` block, read by :func:`read_unrecorded`).
 
     Returns:
         the names of the two files.
@@ -175,7 +211,9 @@ def write_proofs(folder: str | Path, proofs: dict[str, BoundProof], claims: dict
     bounds = {name: _proof_json(name, proof, claims[name], arrays)
               for name, proof in proofs.items()}
     _write_npz(folder / PROOFS_NPZ, arrays)
-    doc = {"format": PROOF_FORMAT, "certificate": certificate, "bounds": bounds}
+    doc: dict[str, Any] = {"format": PROOF_FORMAT, "certificate": certificate, "bounds": bounds}
+    if unrecorded:
+        doc["unrecorded"] = dict(unrecorded)
     write_stage_json(folder / PROOFS_JSON, doc, files=(PROOFS_NPZ, certificate))
     return [PROOFS_NPZ, PROOFS_JSON]
 
@@ -212,8 +250,23 @@ def _cover(doc: StageDoc, arrays: Any, npz: Path) -> CoverRecord:
             or bound.shape != (leaves,):
         raise doc.fail("leaves", f"{leaves} leaves over {len(variables)} joints, but the "
                                  f"arrays have shapes {lo.shape}, {hi.shape}, {bound.shape}")
+    exclusion = doc.string("exclusion") if doc.has("exclusion") else None
+    data = {}
+    for part in doc.section("arrays"):
+        if part not in ("lo", "hi", "bound"):
+            name = doc.string(f"arrays.{part}")
+            if name not in arrays.files:
+                raise doc.fail(f"arrays.{part}", f"names the array {name!r}, which "
+                                                 f"{npz.name} does not hold")
+            arr = arrays[name]
+            if arr.dtype not in (np.float64, np.int64) or arr.ndim < 1 \
+                    or arr.shape[0] != leaves:
+                raise doc.fail(f"arrays.{part}", f"the array {name!r} must be float64 or "
+                                                 f"int64 with one row per leaf ({leaves}), "
+                                                 f"got {arr.dtype} of shape {arr.shape}")
+            data[part] = arr
     return CoverRecord(doc.string("form"), tuple(variables),
-                       Cover(root[0], root[1], lo, hi, bound))
+                       Cover(root[0], root[1], lo, hi, bound), exclusion, data)
 
 
 def _bound_proof(doc: StageDoc, arrays: Any, npz: Path) -> tuple[BoundProof, float]:
@@ -229,10 +282,7 @@ def _bound_proof(doc: StageDoc, arrays: Any, npz: Path) -> tuple[BoundProof, flo
         sec = doc.section("covers")
         for key in sec:
             rec = _cover(sec.section(key), arrays, npz)
-            covers[key] = CoverRecord(rec.form, rec.variables,
-                                      Cover(rec.cover.root_lo, rec.cover.root_hi,
-                                            rec.cover.lo, rec.cover.hi, rec.cover.bound,
-                                            sense=sense))
+            covers[key] = replace(rec, cover=replace(rec.cover, sense=sense))
     c_bar = _array(arrays, doc, "c_bar", 3, npz) if doc.has("c_bar") else None
     inputs = doc.section("inputs") if doc.has("inputs") else {}
     proof = BoundProof(quantity=doc.string("quantity"), candidate=doc.string("candidate"),
@@ -272,3 +322,20 @@ def read_proofs(folder: str | Path) -> dict[str, tuple[BoundProof, float]]:
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise StageFileError(npz, "", "", f"cannot be read as arrays ({exc})") from None
     return out
+
+
+def read_unrecorded(folder: str | Path) -> dict[str, str]:
+    """The proven bounds whose proof is not recorded, with the reason (the ``unrecorded``
+    block of ``proofs.json``; {} without one).
+
+    Raises:
+        FileNotFoundError, StageFileError: as :func:`read_proofs`.
+    """
+    path = Path(folder) / PROOFS_JSON
+    if not path.is_file():
+        raise FileNotFoundError(path)
+    doc = read_stage_json(path)
+    if not doc.has("unrecorded"):
+        return {}
+    sec = doc.section("unrecorded")
+    return {name: sec.string(name) for name in sec}

@@ -58,7 +58,10 @@ not certified, naming those terms
   when it does not diverge and settles;
 * ``override`` (run gains that violate their condition, marked as outside the
   guarantee), ``title``, ``seed_note`` (the seed's observation, quoted in the
-  report).
+  report);
+* ``require_checked`` (true: the simulate stage refuses to run unless
+  ``robocert check`` confirms every proof of the folder's certificate, as
+  ``robocert simulate --require-checked``; read by :mod:`robocert.pipeline.simulate`).
 """
 
 from __future__ import annotations
@@ -108,7 +111,7 @@ SIMULATE_KEYS = (
     "coulomb", "coulomb_smoothing", "torque_limit", "integrator", "substeps", "tol",
     "record_dt", "divergence_limit", "settle_tol", "settling_time_max",
     "steady_state_error_max", "tracking_error_max", "sigma_error_max", "torque_max",
-    "override", "title", "seed_note", "max_steps",
+    "override", "title", "seed_note", "max_steps", "require_checked",
 )
 
 #: the note of a bound when the output folder holds no certificate

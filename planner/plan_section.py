@@ -28,6 +28,9 @@ The [plan] section (angles in degrees, lengths in metres, times in seconds)::
                                #   environment variable ROBOCERT_BUDGET_SCALE)
     speed_margin = 0.0         # plan at (1 - margin) v_max, leaving room for tracking
                                #   errors: eq. 5.23 bounds the actual ||qdot||
+    require_checked = false    # true: refuse to plan unless robocert check confirms
+                               #   every proof of the folder's certificate (as
+                               #   robocert plan --require-checked)
 
 A free path (``path = "optimal"``) is chosen by the planner as well as timed:
 direct collocation solved by IPOPT (:func:`robocert.planner.optimal.optimal_trajectory`),
@@ -86,7 +89,7 @@ PLAN_KEYS = ("path", "center", "radius", "normal", "start_angle", "turns", "cloc
              "velocity_max", "acceleration_max", "motor_torque_max", "gear_ratio",
              "gridpoints", "subdivisions", "replans", "sample_period", "ik_samples",
              "speed_margin", "max_samples", "max_dense_samples", "start", "goal", "keep_out",
-             "intervals")
+             "intervals", "require_checked")
 
 #: Keys only a free path (``path = "optimal"``) reads.
 OPTIMAL_KEYS = ("start", "goal", "keep_out", "intervals")

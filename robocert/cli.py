@@ -16,7 +16,9 @@ is printed as one line on stderr and exits with code 2, without a traceback.
 ``robocert check`` exits with 0 when every proven bound is confirmed, 1 when a proof
 fails and 3 when a proven bound has no proof (:mod:`robocert.pipeline.check`);
 ``plan`` and ``simulate`` with ``--require-checked`` first check the certificate in
-``--out`` that way and refuse (exit 2) unless every proven bound is confirmed.
+``--out`` that way and refuse (exit 2) unless every bound is proven and confirmed (as
+``require_checked = true`` in the task's ``[plan]`` or ``[simulate]`` section does,
+for ``robocert run`` too).
 The output folder is checked before any computation
 (:func:`robocert.io.check_output_dir`). Ctrl-C (SIGINT) prints one line and
 exits with 130, SIGTERM with 143; a stage interrupted before its commit leaves
@@ -72,10 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
                          metavar="SECTION.KEY=VALUE", help="override a task setting")
         if name != "certify":
             cmd.add_argument("--require-checked", action="store_true",
-                             help="refuse unless the proofs of the certificate in --out "
-                                  "are all confirmed (robocert check)")
-    check = sub.add_parser("check", help="verify the proofs of a serial certificate without "
-                                         "searching (exit 0 confirmed, 1 failed, 3 no proof)")
+                             help="refuse unless every bound of the certificate in --out "
+                                  "is proven and its proof confirmed (robocert check)")
+    check = sub.add_parser("check", help="verify the proofs of a serial or domain certificate "
+                                         "without searching (exit 0 confirmed, 1 failed, 3 "
+                                         "no proof)")
     check.add_argument("dir", type=Path, help="output folder of robocert certify")
     check.add_argument("--processes", type=int, default=2,
                        help="worker processes re-evaluating the enclosures (default 2; the "

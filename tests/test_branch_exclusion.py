@@ -6,7 +6,8 @@ all 16 solutions of phi(q, .) = 0 (two assembly modes times two universal-joint 
 per arm, shifted by 2 pi into D'_p) at sampled shoulder angles.  A proven exclusion must
 leave none of them in D' outside the cells X x P_X; a D' holding the other assembly mode
 or an elbow flip must be refused with a witness on the manifold; and the sampling check
-catches a deliberately weakened rule.
+catches a deliberately weakened rule.  The recorded nodes of a proven exclusion (its proof)
+hold every closed-form solution in D' in a cleared sub-box.
 """
 
 from __future__ import annotations
@@ -88,6 +89,18 @@ def test_the_pick_box_holds_one_branch(delta, cells) -> None:
     # independent: every closed-form solution in D' is a branch point of a cell
     assert not len(_off_cover(delta, cover, lo, hi, P_LO, P_HI))
     assert len(_all_solutions(delta, np.radians([30.0] * 3), P_LO, P_HI)) == 1
+    # the recorded nodes (the proof): one per sub-box processed, the cleared ones as
+    # counted; each closed-form solution in D' lies in a cleared one, never in one that
+    # the enclosure of phi excluded
+    nodes = res.nodes
+    assert len(nodes.cell) == res.boxes and ((nodes.split >= 0) == (nodes.rule < 0)).all()
+    assert {r: int((nodes.rule == i).sum()) for i, r in enumerate(bx.RULES)} == res.cleared
+    box_lo = np.hstack([nodes.x_lower, nodes.s_lower])
+    box_hi = np.hstack([nodes.x_upper, nodes.s_upper])
+    for q in np.random.default_rng(1).uniform(lo, hi, (30, 3)):
+        for qf in _all_solutions(delta, q, P_LO, P_HI):
+            held = (nodes.rule >= 0) & np.all((qf >= box_lo) & (qf <= box_hi), axis=1)
+            assert held.any() and not (held & (nodes.rule == bx.RULES.index("excluded"))).any()
 
 
 @pytest.mark.parametrize("box, branches", [(ABOVE, "above"), (FLIP, (-1, 1, 1))],

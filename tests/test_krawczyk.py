@@ -100,6 +100,24 @@ def test_rpdr_other_assembly_branch_is_not_taken(rpdr) -> None:
         assert not (np.all(p >= res.unique_lower[0]) and np.all(p <= res.unique_upper[0]))
 
 
+def test_interior_margin_is_positive_exactly_where_a_zero_is_proven(rpdr) -> None:
+    """The margin of K(X, P) inside P (what the checker of a proof repeats) is positive on
+    the box U of a proof and on the contracted enclosure, and not on a box of the same
+    size just beside the closed-form p(centre) (a positive margin would prove a zero in it
+    for every q of X, the centre included)."""
+    enc = PassiveEnclosure(rpdr)
+    centre, h = np.radians([0.0, 180.0]), 0.01
+    res = _prove(rpdr, enc, centre, h)
+    x_lo, x_hi = (centre - h)[None], (centre + h)[None]
+    assert enc.interior_margin(x_lo, x_hi, res.unique_lower, res.unique_upper)[0] > 0.0
+    assert enc.interior_margin(x_lo, x_hi, res.lower, res.upper)[0] > 0.0
+    p = _closed_form(rpdr, centre[None])[0]
+    beside = p + 1e-9
+    margin = enc.interior_margin(x_lo, x_hi, beside[None],
+                                 (beside + res.upper[0] - res.lower[0])[None])[0]
+    assert not margin > 0.0
+
+
 def _all_solutions(robot, q: np.ndarray) -> list[np.ndarray]:
     from robocert.dynamics.sigma import newton_batch
 

@@ -64,6 +64,17 @@ def rp32(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
+def rp32_christoffel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same arm with gamma by Theorem 2.1 on proven Christoffel maxima (the Coriolis
+    Gram search, which is tighter on it, left out)."""
+    import robocert.certifier.bounds.gamma as gamma_bound
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(gamma_bound, "prove_coriolis_gram", lambda *args, **kwargs: None)
+        return _certify(tmp_path_factory.mktemp("rp32c"), "rp_fig3_2.toml")
+
+
+@pytest.fixture(scope="module")
 def rr(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The RR arm, with a PD task (Kp = 25 > beta = 17.73) in ``out/../task.toml``."""
     sim = ('\n[simulate]\ncontroller = "pd_gravity"\nKp = 25.0\nKv = 2.0\n'
@@ -197,10 +208,11 @@ def test_tiling_defect_against_exact_rational_volumes(seed: int) -> None:
 
 
 # --------------------------------------------------------------------------- round trip
-def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, tmp_path: Path,
+def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, rp32_christoffel: Path,
+                                         tmp_path: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     kinds = {}
-    for folder in (rp32, rr):
+    for folder in (rp32, rr, rp32_christoffel):
         code, out = _check(folder, capsys)
         assert code == 0, out
         report = check_folder(folder, processes=2)
@@ -214,7 +226,8 @@ def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, tmp_path: Path,
             assert entry["candidate"] == cert["bounds"][name]["details"]["value_from"]
     assert set(kinds.values()) == {"cover", "christoffel_covers", "recompute"}
     assert kinds[("c2", rp32.parent.name)] == "cover"
-    assert kinds[("c3", rp32.parent.name)] == "christoffel_covers"
+    assert kinds[("c3", rp32.parent.name)] == "cover"   # the Coriolis Gram search
+    assert kinds[("c3", rp32_christoffel.parent.name)] == "christoffel_covers"
     # the recorded covers tile W exactly (rational volumes), every leaf within the claim
     with np.load(rp32 / PROOFS_NPZ) as z:
         for name, entry in _proofs(rp32).items():
@@ -223,10 +236,10 @@ def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, tmp_path: Path,
                 root = np.array(cov["root"]["lower"]), np.array(cov["root"]["upper"])
                 assert lo.shape[0] == cov["leaves"] and _exact_tiling(*root, lo, hi), key
                 bound = z[cov["arrays"]["bound"]]
+                if name == "c3":   # gamma by the Coriolis Gram matrix: sqrt of lambda_max(G)
+                    bound = np.nextafter(np.sqrt(bound), np.inf)
                 sense = 1 if entry["sense"] == "upper" else -1
-                limit = entry["claimed"] if name != "c3" else \
-                    z[entry["c_bar"]].max()
-                assert (sense * (limit - bound) >= 0).all()
+                assert (sense * (entry["claimed"] - bound) >= 0).all()
     # the claims bound the model: D's eigenvalues and ||dg/dq|| on a dense grid of W
     robot = load_robot(ROBOTS / "rp_fig3_2.toml")
     cert = json.loads((rp32 / "certificate.json").read_text())["bounds"]
@@ -253,10 +266,13 @@ def _edit(name: str, key: str, part: str, k: int,
     return edit
 
 
-@pytest.mark.parametrize(("name", "key"), [("c4", "search"), ("c1", "search"),
-                                           ("c3", "c_1_1_2")])
-def test_forged_leaf_or_value_fails(rp32: Path, tmp_path: Path, name: str, key: str,
+@pytest.mark.parametrize(("folder", "name", "key"), [
+    ("rp32", "c4", "search"), ("rp32", "c1", "search"), ("rp32", "c3", "search"),
+    ("rp32_christoffel", "c3", "c_1_1_2")])
+def test_forged_leaf_or_value_fails(request: pytest.FixtureRequest, tmp_path: Path,
+                                    folder: str, name: str, key: str,
                                     capsys: pytest.CaptureFixture[str]) -> None:
+    rp32 = request.getfixturevalue(folder)
     cov = _proofs(rp32)[name]["covers"][key]
     last = cov["leaves"] - 1
     # the last leaf's upper end in its first coordinate moved one ulp down: a sliver of W

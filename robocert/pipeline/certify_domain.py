@@ -6,8 +6,10 @@ one, the certified speed map (:func:`robocert.certifier.speed_map.certify_speed_
 written under the ``speed_map`` key; an adaptive one is refined for the task's [plan]
 path, :func:`robocert.planner.speed_map_refine.task_refinement`), and writes
 certificate.json (with the task and its ``source`` block), report.md
-(:mod:`robocert.report.domain`) and domain_manifold.png
-(:mod:`robocert.report.domain_figures`).
+(:mod:`robocert.report.domain`), domain_manifold.png
+(:mod:`robocert.report.domain_figures`) and, for the proven bounds (of a full or an
+actuated cover), their proofs ``proofs.npz`` and ``proofs.json``
+(:mod:`robocert.certifier.proof_record`), which ``robocert check`` verifies.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any
 from robocert.certifier.actuated_domain import branch_manifold_sample
 from robocert.certifier.domain import DomainCertificate, DomainSpec, certify_domain
 from robocert.certifier.manifold import sample_manifold
+from robocert.certifier.proof_record import write_proofs
 from robocert.certifier.speed_map import certify_speed_map
 from robocert.io import read_json, write_stage_json
 from robocert.planner.speed_map_refine import task_refinement
@@ -36,8 +39,8 @@ PLOT_GRID = 61
 
 def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSpec,
                   out: Path) -> dict[str, Any]:
-    """Write certificate.json, report.md and domain_manifold.png for ``cert`` into ``out``;
-    returns the JSON dict."""
+    """Write certificate.json, report.md, domain_manifold.png and the proofs (when the
+    certificate has any) for ``cert`` into ``out``; returns the JSON dict."""
     out = Path(out)
     if spec.cover == "actuated":   # q' has too many coordinates for a grid over all of it
         sample = branch_manifold_sample(robot, spec.lower, spec.upper, n_grid=spec.n_grid)
@@ -47,6 +50,9 @@ def write_outputs(robot: Any, task: Any, cert: DomainCertificate, spec: DomainSp
     png = plot_manifold(robot, cert, sample, out / "domain_manifold.png")
     data = {"task": task.source, **cert.to_dict(), "source": source_block(task)}
     path = write_stage_json(out / "certificate.json", data)
+    proofs = cert.proofs or {}
+    if proofs:
+        write_proofs(out, proofs, {name: getattr(cert, name).value for name in proofs})
     (out / "report.md").write_text(report(cert, task.source, png.name))
     return read_json(path)  # the document as written, digest included
 

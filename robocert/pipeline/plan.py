@@ -42,6 +42,7 @@ from robocert.io import (
     write_stage_json,
 )
 from robocert.pipeline.certify_domain import run as certify_domain
+from robocert.pipeline.check import task_requires_checked
 from robocert.planner import plan
 from robocert.planner.plan_section import (
     PLAN_KEYS,
@@ -92,7 +93,7 @@ def domain_certificate(robot: Any, task: Any, stage_dir: Path,
 
 
 #: Files of the domain certificate that ``plan`` writes when it certifies first.
-CERTIFY_OUTPUTS = ("certificate.json", "domain_manifold.png")
+CERTIFY_OUTPUTS = ("certificate.json", "domain_manifold.png", "proofs.npz", "proofs.json")
 
 
 def _keep_certify_outputs(dest_dir: Path, stage_dir: Path) -> None:
@@ -124,12 +125,17 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
             has no readable r.
         PlanningError: the path cannot be planned (it leaves D', crosses a
             singularity, or a limit fails), see :func:`robocert.planner.plan`.
+
+    With ``require_checked = true`` in [plan], the certificate in ``dest_dir`` must be
+    there with every proof confirmed (:func:`robocert.pipeline.check.task_requires_checked`;
+    CertificateError otherwise).
     """
     reader = task.reader("plan")
     if not task.has("plan"):
         raise reader.fail("path", "missing [plan] section (see examples/tasks/rpdr_circle.toml)")
     reader.check_keys(PLAN_KEYS, ("path",))
     stage_dir = Path(stage_dir)
+    task_requires_checked(task, "plan", Path(dest_dir))
     cert = domain_certificate(robot, task, stage_dir, dest_dir)
     options = plan_options(reader, has_certificate=bool(cert))
     limits = read_limits(robot, reader)

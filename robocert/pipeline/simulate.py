@@ -10,7 +10,9 @@ simulation.npz's SHA-256), the figures and the simulation section of ``report.md
 
 The files of the output folder are read with their digests and the folder's
 manifest checked; an edited, damaged or replaced file is refused with exit 2,
-naming it (:mod:`robocert.certifier.verification_task`).
+naming it (:mod:`robocert.certifier.verification_task`). With ``require_checked =
+true`` in ``[simulate]`` the certificate's proofs must first all be confirmed
+(:func:`robocert.pipeline.check.task_requires_checked`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import Any
 from robocert.certifier.verification import setup_from_task, verify_setup
 from robocert.errors import TaskFileError
 from robocert.io import append_report_section, write_stage_json
+from robocert.pipeline.check import task_requires_checked
 from robocert.report.simulation import simulation_section
 from robocert.report.simulation_figures import plot_figures
 
@@ -37,10 +40,13 @@ def run(robot: Any, task: Any, stage_dir: Path, dest_dir: Path) -> dict[str, Any
     Raises:
         TaskFileError: bad ``[simulate]`` section.
         ControllerGainError: gains violate the certified condition (no override).
+        CertificateError: ``require_checked = true`` and the certificate in
+            ``dest_dir`` is missing or not all confirmed by ``robocert check``.
     """
     if not task.has("simulate"):
         raise TaskFileError(task.source, "[simulate]", "", "the task has no [simulate] section")
     stage_dir, dest_dir = Path(stage_dir), Path(dest_dir)
+    task_requires_checked(task, "simulate", dest_dir)
     setup = setup_from_task(robot, task, dest_dir)
     result = verify_setup(setup)
     res = result.simulation
