@@ -29,8 +29,12 @@ from robocert.certifier.bounds.proofs import christoffel_proof, gram_proof, reco
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
-from robocert.certifier.proven import prove_gamma, reduced_christoffel
-from robocert.certifier.proven.coriolis import GRAM_FORM, prove_coriolis_gram
+from robocert.certifier.proven import prove_gamma
+from robocert.certifier.proven.coriolis import (
+    GRAM_FORM,
+    coriolis_unfolding,
+    prove_coriolis_gram,
+)
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
@@ -55,15 +59,10 @@ def c_matrix_norm(robot: SerialRobot, q: np.ndarray, qdot: np.ndarray) -> float:
 
 def _coriolis_gram(robot: SerialRobot) -> tuple[ca.SX, list[int]]:
     """G(q) = M(q)^T M(q) with M[(a, b), i] = c_{iba}(q) (so C(q, qdot) = M(q) qdot
-    reshaped, eq. 2.2), from :func:`reduced_christoffel`; its upper triangle as a column
-    and the joints it depends on."""
+    reshaped, eq. 2.2; :func:`~robocert.certifier.proven.coriolis.coriolis_unfolding`); its
+    upper triangle as a column and the joints it depends on."""
     n = robot.n
-    chris, q = reduced_christoffel(robot)
-    m = ca.SX.zeros(n * n, n)
-    for a in range(n):
-        for b in range(n):
-            for i in range(n):
-                m[a * n + b, i] = chris[i + n * b + n * n * a]
+    m, q = coriolis_unfolding(robot)
     g = ca.mtimes(m.T, m)
     upper = ca.vertcat(*[g[i, j] for i in range(n) for j in range(i, n)])
     return upper, [k for k in range(n) if ca.depends_on(upper, q[k])]

@@ -32,7 +32,8 @@ from robocert.certifier.proven.reduction import (
 )
 from robocert.certifier.proven.results import ProvenResult
 
-__all__ = ["coriolis_gram", "prove_coriolis_gram", "GRAM_FORM", "MAX_GRAM_VARIABLES"]
+__all__ = ["coriolis_unfolding", "coriolis_gram", "prove_coriolis_gram", "GRAM_FORM",
+           "MAX_GRAM_VARIABLES"]
 
 #: The enclosure form of the search (an upper bound of lambda_max(G) per box).
 GRAM_FORM = "sym_eig_upper_taylor2"
@@ -42,9 +43,10 @@ GRAM_FORM = "sym_eig_upper_taylor2"
 MAX_GRAM_VARIABLES = 3
 
 
-def coriolis_gram(robot) -> tuple[ca.Function, list[int]]:
-    """G(q) = M(q)^T M(q) of the module docstring, from :func:`reduced_christoffel`, as a
-    Function of the joints it depends on (kg^2 m^4), and those joints (0-based)."""
+def coriolis_unfolding(robot) -> tuple[ca.SX, ca.SX]:
+    """(M, q): M[(a, b), i] = c_{iba}(q), the Christoffel symbols of
+    :func:`reduced_christoffel` arranged so that C(q, qdot) = M(q) qdot reshaped (eq. 2.2),
+    shape (n^2, n), and the joint symbols q."""
     n = robot.n
     chris, q = reduced_christoffel(robot)
     m = ca.SX.zeros(n * n, n)
@@ -52,6 +54,14 @@ def coriolis_gram(robot) -> tuple[ca.Function, list[int]]:
         for b in range(n):
             for i in range(n):
                 m[a * n + b, i] = chris[i + n * b + n * n * a]
+    return m, q
+
+
+def coriolis_gram(robot) -> tuple[ca.Function, list[int]]:
+    """G(q) = M(q)^T M(q) of the module docstring (:func:`coriolis_unfolding`), as a
+    Function of the joints it depends on (kg^2 m^4), and those joints (0-based)."""
+    n = robot.n
+    m, q = coriolis_unfolding(robot)
     g = ca.SX.zeros(n, n)
     for i in range(n):
         for j in range(i, n):
