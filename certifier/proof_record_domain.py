@@ -128,9 +128,8 @@ def search_b(robot: Any, box: tuple[Any, Any], rel_gap: float,
     the covers)."""
     bm = prove_b(robot, box, rel_gap=rel_gap, seed=seed, record=True)
     assert bm.covers is not None   # record=True
-    var = {(i, j): v for i, j, v, _ in b_entry_squares(robot)}
-    return bm, {entry_key(i, j): CoverRecord(B_FORM, tuple(var[(i, j)]), cover)
-                for (i, j), cover in bm.covers.items()}
+    return bm, {entry_key(i, j): CoverRecord(B_FORM, var, cover)
+                for (i, j), (var, cover) in bm.covers.items()}
 
 
 def domain_proofs(c1: tuple[float, CoverRecord] | None,

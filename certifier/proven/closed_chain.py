@@ -137,7 +137,7 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
     b_att = np.zeros((nf, nf))
     witness: dict[tuple[int, int], np.ndarray] = {}
     status: dict[tuple[int, int], str] = {}
-    covers: dict[tuple[int, int], Cover] = {}
+    covers: dict[tuple[int, int], tuple[tuple[int, ...], Cover]] = {}
     boxes = 0
     for i, j, var, f in b_entry_squares(robot, on_manifold):
         res = global_max(f, (lo[var], hi[var]),
@@ -145,7 +145,7 @@ def prove_b(robot: Any, box_full: tuple[Any, Any], rel_gap: float = 1e-3,
                          rel_gap=rel_gap, max_boxes=max_boxes, seed=seed,
                          n_starts=n_starts, feas_tol=1e-8, record=record)
         if res.cover is not None:
-            covers[(i, j)] = res.cover
+            covers[(i, j)] = (tuple(var), res.cover)
         boxes += res.boxes_processed
         status[(i, j)] = res.status
         if res.witness is not None:

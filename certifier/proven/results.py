@@ -151,7 +151,8 @@ class BMatrix:
             False when over the whole box (a superset: larger, and what a ball around a
             manifold point needs).
         status: ``"converged"`` when every entry converged and the c2 gap is reached.
-        covers: with ``record``, the final cover of each entry's search, else None.
+        covers: with ``record``, per entry the coordinates its search ran over and its
+            final cover, else None.
     """
 
     upper: np.ndarray
@@ -161,7 +162,7 @@ class BMatrix:
     c2: ProvenResult
     on_manifold: bool
     status: str
-    covers: dict[tuple[int, int], Cover] | None = None
+    covers: dict[tuple[int, int], tuple[tuple[int, ...], Cover]] | None = None
 
 
 def _rebrand(res: GlobalMaxResult, witness: np.ndarray | None, variables: list[int],
