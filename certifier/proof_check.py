@@ -18,7 +18,11 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   code (:meth:`robocert.certifier.proven.enclosures.EnclosureForm.evaluate`) must give
   bitwise the recorded value (a different floating-point library changes the last bits:
   certify again there), every one of them within the claimed bound (at most it for an
-  upper bound, at least it for sigma1);
+  upper bound, at least it for sigma1); for gamma as the spectral norm
+  (``coriolis_spectral``) the cover is over the joints of C^T C and the hyperspherical
+  angles of unit qdot, its root W times [0, ANGLE_HI]^(n-1)
+  (:mod:`robocert.certifier.proven.spectral`), and the square root of its largest bound,
+  rounded up, is within the claim;
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -54,10 +58,16 @@ from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proof_record_domain import DOMAIN_FORMS
 from robocert.certifier.proven import reduced_christoffel, rotor_floor
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
-from robocert.certifier.proven.coriolis import GRAM_FORM, coriolis_gram
+from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.inertia_gravity import EIG_FORMS
 from robocert.certifier.proven.reduction import _matrix_problem
+from robocert.certifier.proven.spectral import (
+    SPECTRAL_FORM,
+    coriolis_spectral,
+    cover_coordinates,
+    spectral_root,
+)
 from robocert.certifier.serial_certificate import LOCAL_NAMES, SerialCertificate
 
 __all__ = ["BoundCheck", "check_proofs", "check_bound", "tiling_defect", "CHECK_STATUSES",
@@ -364,6 +374,47 @@ def _check_gram(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray
             f"on each: sqrt(max) {root!r} <= claimed {claim!r}")
 
 
+def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray],
+                    claim: float, label: str, processes: int) -> str:
+    """gamma as the spectral norm: S = C^T C over (joints, hyperspherical angles) rebuilt
+    from the robot, the cover's root the joint part of W times the angle box
+    [0, ANGLE_HI]^(n-1) that holds the half sphere, its leaves tiling it and re-evaluated,
+    and the square root of the largest leaf bound, rounded up, within the claim."""
+    if set(proof.covers) != {"search"}:
+        raise _Failed(f"{label}: a Coriolis spectral proof holds one cover, 'search'")
+    n = robot.n
+    f, _, variables = coriolis_spectral(robot)
+    rec = proof.covers["search"]
+    coords = cover_coordinates(variables, n)
+    if rec.form != SPECTRAL_FORM:
+        raise _Failed(f"{label}: the enclosure form {rec.form!r} does not bound "
+                      f"lambda_max(C^T C) (expected {SPECTRAL_FORM!r})")
+    if tuple(rec.variables) != coords:
+        raise _Failed(f"{label}: the cover spans coordinates {list(rec.variables)}, but C^T C "
+                      f"is a function of {list(coords)} (joints 0-based, then n + k for the "
+                      "angle t_{k+1})")
+    c = rec.cover
+    root = spectral_root(box[0], box[1], variables, n)
+    if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
+        raise _Failed(f"{label}: the cover's root box ({_box_text(c.root_lo, c.root_hi, coords)})"
+                      f" is not W times the angle box ({_box_text(root[0], root[1], coords)})")
+    defect = tiling_defect(root[0], root[1], c.lo, c.hi, coords)
+    if defect is not None:
+        angles = ", ".join(f"q{n + k + 1} the angle t{k + 1}" for k in range(n - 1))
+        raise _Failed(f"{label}: the leaves do not tile W times the angle box ({angles}): "
+                      f"{defect}")
+    again = _evaluate([(f, SPECTRAL_FORM, c.lo, c.hi)], processes)[0]
+    extreme = _cover_values(rec, again, np.inf, +1, label)
+    root_value = _sqrt_up(extreme)
+    if not root_value <= claim:
+        raise _Failed(f"{label}: sqrt of the largest leaf bound ({root_value!r}) is above the "
+                      f"claimed bound {claim!r}")
+    return (f"{c.lo.shape[0]} leaves tile W over joints "
+            f"{', '.join(f'q{v + 1}' for v in variables)} times the angles [0, pi]^{n - 1}; "
+            f"{SPECTRAL_FORM} of C^T C re-evaluated on each: sqrt(max) {root_value!r} <= "
+            f"claimed {claim!r}")
+
+
 def _check_recompute(proof: BoundProof, ctx: BoundContext, claim: float, label: str) -> str:
     value = recompute(ctx, proof.quantity, proof.candidate)
     if value is None:
@@ -398,6 +449,9 @@ def _check_kind(proof: BoundProof, robot: Any, ctx: BoundContext,
     if proof.kind == "cover" and proof.quantity == "gamma" and \
             proof.candidate == "coriolis_gram":
         return _check_gram(proof, robot, box, claim, label, processes)
+    if proof.kind == "cover" and proof.quantity == "gamma" and \
+            proof.candidate == "coriolis_spectral":
+        return _check_spectral(proof, robot, box, claim, label, processes)
     if proof.kind == "christoffel_covers" and proof.quantity == "gamma":
         return _check_christoffel(proof, robot, box, claim, label, processes)
     if proof.kind == "cover" and proof.quantity in _COVER_FORMS:

@@ -39,16 +39,17 @@ def test_serial_certificate_from_python(tmp_path: Path) -> None:
     cert = robocert.certify(robot)
     # m2 a1 lc2 = 0.25 kg * 0.7 m * 3.0 m = 0.525 kg m^2 for the bundled parameters
     # (examples/robots/rr.toml). Theorem 2.1 for the RR arm of Fig. 2.3 gives
-    # ||P_bar|| = sqrt(2 + sqrt 2) m2 a1 lc2 (the formula); the value is the tighter
-    # Frobenius bound: C = h [[-qd2, -(qd1 + qd2)], [qd1, 0]] with h = m2 a1 lc2 sin q2,
-    # ||C||_F^2 = h^2 qd^T [[2, 1], [1, 2]] qd <= 3 (m2 a1 lc2)^2 ||qd||^2. The attained
-    # max ||C|| / ||qdot|| lies below both.
+    # ||P_bar|| = sqrt(2 + sqrt 2) m2 a1 lc2 (the formula); the Frobenius bound is tighter:
+    # C = h [[-qd2, -(qd1 + qd2)], [qd1, 0]] with h = m2 a1 lc2 sin q2,
+    # ||C||_F^2 = h^2 qd^T [[2, 1], [1, 2]] qd <= 3 (m2 a1 lc2)^2 ||qd||^2, and the value,
+    # the spectral norm's max 1.6445 m2 a1 lc2 to 1 %, tighter still. The attained
+    # max ||C|| / ||qdot|| lies below all three.
     k = 0.25 * 0.7 * 3.0
     theorem_2_1 = math.sqrt(2.0 + math.sqrt(2.0)) * k
     frobenius = math.sqrt(3.0) * k
     assert cert.gamma.proven
     assert cert.gamma.formula == pytest.approx(theorem_2_1, rel=1e-6)
-    assert cert.gamma.value == pytest.approx(frobenius, rel=1e-6)
+    assert 1.64449 * k <= cert.gamma.value <= 1.01 * 1.64450 * k < frobenius
     assert cert.gamma.attained <= cert.gamma.value
     path = robocert.save(cert, tmp_path / "rr")
     assert json.loads(path.read_text())["bounds"]["gamma"]["value"] == cert.gamma.value

@@ -71,6 +71,7 @@ def rp32_christoffel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(gamma_bound, "prove_coriolis_gram", lambda *args, **kwargs: None)
+        mp.setattr(gamma_bound, "prove_coriolis_spectral", lambda *args, **kwargs: None)
         return _certify(tmp_path_factory.mktemp("rp32c"), "rp_fig3_2.toml")
 
 

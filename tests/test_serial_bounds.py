@@ -60,9 +60,10 @@ def cached(name: str) -> tuple:
 
 def test_rr_gamma_closed_form():
     """Section 2.4: Theorem 2.1 gives ||P_bar|| = ||[[1, sqrt2], [1, 0]]|| m2 a1 lc2 =
-    1.8478 m2 a1 lc2 (kept as ``formula``); the certificate's value is the tighter
-    Frobenius bound sqrt(3) m2 a1 lc2 (from the Coriolis Gram search; the Fourier expansion
-    gives it with a rounding margin).
+    1.8478 m2 a1 lc2 (kept as ``formula``); the Frobenius bound sqrt(3) m2 a1 lc2 (the
+    Coriolis Gram search; the Fourier expansion gives it with a rounding margin) is tighter,
+    and the certificate's value, max ||C||_2 = 1.6445 m2 a1 lc2 to 1 % (the spectral
+    search), tighter still.
 
     With k = m2 a1 lc2 and h = k sin q2 the RR arm has c_121 = c_211 = c_221 = -h,
     c_112 = h and the other symbols 0 (C[a, b] = sum_i c_iba qd_i), so
@@ -75,12 +76,14 @@ def test_rr_gamma_closed_form():
     robot, _, _, res = cached("rr")
     k = 0.25 * 0.7 * 3.0
     assert np.sqrt(2 + np.sqrt(2)) == pytest.approx(1.8478, abs=1e-4)
-    assert res["gamma"].value == pytest.approx(np.sqrt(3.0) * k, rel=1e-8)
-    assert res["gamma"].value >= np.sqrt(3.0) * k
-    # the Coriolis Gram search reaches the same sqrt(3) k, to one ulp, below the
-    # Frobenius expansion's rounding margin
-    assert res["gamma"].details["value_from"] == "coriolis_gram"
-    assert res["gamma"].value < res["gamma"].details["proven_candidates"]["frobenius_expansion"]
+    # the value is the spectral search's: within 1 % above the true max ||C||_2 =
+    # 1.6445 k (closed form in tests/test_coriolis_spectral.py); the Gram search reaches
+    # the Frobenius sqrt(3) k, to one ulp, below the Fourier expansion's rounding margin
+    cands = res["gamma"].details["proven_candidates"]
+    assert res["gamma"].details["value_from"] == "coriolis_spectral"
+    assert 1.64449 * k <= res["gamma"].value <= 1.01 * 1.64450 * k
+    assert cands["coriolis_gram"] == pytest.approx(np.sqrt(3.0) * k, rel=1e-8)
+    assert np.sqrt(3.0) * k <= cands["coriolis_gram"] < cands["frobenius_expansion"]
     assert res["gamma"].proven and res["gamma"].value < res["gamma"].formula
     assert res["gamma"].formula == pytest.approx(np.sqrt(2 + np.sqrt(2)) * k, rel=1e-8)
     # the closed form of C above, evaluated numerically, is the model's C

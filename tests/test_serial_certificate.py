@@ -181,8 +181,8 @@ def test_cli_certify(tmp_path, capsys):
 
 # The RR certificate of examples/robots/rr.toml with default settings, as the code before
 # the certificate became a typed result wrote it (numbers from that version's file), but
-# gamma: the Coriolis Gram bound sqrt(3) m2 a1 lc2 rounded up by one ulp, 2e-9 below the
-# Frobenius expansion's 0.9093266759438691 that it replaced.
+# gamma: the spectral search's bound of max ||C||_2 = 1.6445 m2 a1 lc2 (0.16 % above it),
+# which replaced the Coriolis Gram bound sqrt(3) m2 a1 lc2 = 0.909326673973661.
 RR_REFERENCE = {
     "sigma1": {"value": 0.07981732716825841, "attained": 0.07985714570137281,
                "lower": 0.07981732716825841, "gap": 0.0004986220427073485,
@@ -190,9 +190,9 @@ RR_REFERENCE = {
     "sigma2": {"value": 7.255142877403222, "attained": 7.255142854298626,
                "upper": 7.255142877403222, "gap": 3.1845818782986957e-09,
                "witness": [-2.4955351324495134, 0.0]},
-    "gamma": {"value": 0.909326673973661, "attained": 0.8633575277170785,
-              "formula": 0.9700735122479807, "upper": 0.909326673973661,
-              "gap": 0.053244623207416436, "witness": [2.143583270462859, -1.570796326794379]},
+    "gamma": {"value": 0.8647170506364654, "attained": 0.8633575277170785,
+              "formula": 0.9700735122479807, "upper": 0.8647170506364654,
+              "gap": 0.0015746928424679426, "witness": [2.143583270462859, -1.570796326794379]},
     "beta": {"value": 17.72775655420975, "attained": 17.727756494440936,
              "formula": 17.85615382578747, "upper": 17.72775655420975,
              "gap": 3.3714822117074027e-09, "witness": [-1.5707963267946714, 0.0]},
@@ -209,7 +209,7 @@ RR_KEYS = {
     "gamma": ({"attained", "details", "formula", "gap", "method", "proven", "scope", "status",
                "upper", "value", "witness"},
               {"branch_and_bound", "candidate_methods", "christoffel_bounds_max", "coriolis_gram",
-               "christoffel_maxima_status", "expansion_check_error",
+               "coriolis_spectral", "christoffel_maxima_status", "expansion_check_error",
                "frobenius_check_error", "frobenius_grid_points",
                "gamma_from_christoffel_maxima", "proven_candidates", "value_from",
                "witness_qdot"}),
@@ -238,7 +238,7 @@ def test_rr_stage_matches_reference(tmp_path):
         assert set(b) == keys and set(b["details"]) == details
         for key, value in want.items():
             assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
-    assert cert["bounds"]["gamma"]["value"] == pytest.approx(np.sqrt(3.0) * 0.525, rel=1e-8)
+    assert 1.64449 * 0.525 <= cert["bounds"]["gamma"]["value"] <= 1.01 * 1.64450 * 0.525
     assert cert["bounds"]["gamma"]["formula"] == pytest.approx(
         np.sqrt(2 + np.sqrt(2)) * 0.525, rel=1e-8)
     assert cert["control"]["pd_gravity_compensation"]["kp_min"] == \

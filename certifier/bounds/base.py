@@ -263,6 +263,10 @@ CANDIDATE_METHODS = {
     "frobenius_expansion": "||C||_2 <= ||C||_F <= sqrt(||G_bar||) ||qdot||, G = M^T M with "
                            "C = M qdot, G_bar the sums of the absolute coefficients of the "
                            "exact expansion of G (Lemma 2.4)",
+    "coriolis_spectral": "||C(q, qdot)||_2 = sqrt(lambda_max(C^T C)) ||qdot|| itself, max "
+                         "over q and unit qdot (hyperspherical angles in [0, pi]^(n-1)) by "
+                         "interval branch and bound (Taylor-vertex form; "
+                         "robocert.certifier.proven.spectral)",
 }
 
 

@@ -25,7 +25,12 @@ from robocert.certifier.bounds.base import (
     relative_gap,
 )
 from robocert.certifier.bounds.expansion import TrigExpansion
-from robocert.certifier.bounds.proofs import christoffel_proof, gram_proof, recompute_proof
+from robocert.certifier.bounds.proofs import (
+    christoffel_proof,
+    gram_proof,
+    recompute_proof,
+    spectral_proof,
+)
 from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
@@ -35,6 +40,7 @@ from robocert.certifier.proven.coriolis import (
     coriolis_unfolding,
     prove_coriolis_gram,
 )
+from robocert.certifier.proven.spectral import prove_coriolis_spectral
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
@@ -140,13 +146,18 @@ def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray
 #: Box budget of the Coriolis Gram search, in Christoffel-symbol budgets
 #: (``bnb_christoffel_boxes``).
 GRAM_BOX_FACTOR = 5
+#: Box budget of the Coriolis spectral search, in the same units: a 4-dimensional search
+#: (joints and angles) reaches 1 % in 10 000-17 000 boxes (5-12 s).
+SPECTRAL_BOX_FACTOR = 3
 
 
 class GammaBound(Bound):
     """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
     and, when enabled, the branch-and-bound ones (Theorem 2.1 with proven Christoffel
-    maxima, and :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`)."""
+    maxima, :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`, and the
+    spectral norm itself, :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`,
+    when its search is small enough)."""
 
     name = "gamma"
 
@@ -162,7 +173,7 @@ class GammaBound(Bound):
         if frob is not None:
             cands["frobenius_expansion"] = frob
         details.update(frob_info)
-        res = gram = None
+        res = gram = spectral = None
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
                               max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
@@ -188,9 +199,24 @@ class GammaBound(Bound):
                     **bnb_details(gram, gram.upper),
                     "attained_is": "sqrt(lambda_max(M^T M)) at the witness (the Frobenius "
                                    "bound there), not a value of ||C||"}
+            # the spectral search is run only when it can gain: no bound goes below the
+            # attained max ||C||, and the others may already be within the gap of it
+            if min(cands.values()) > (1 + opt.bnb_rel_gap) * att["attained"]:
+                spectral = prove_coriolis_spectral(
+                    robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                    max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes, seed=opt.seed,
+                    record=True)
+                ctx.progress("gamma spectral branch and bound")
+            if spectral is not None and spectral.cover is not None:
+                cands["coriolis_spectral"] = float(spectral.upper)
+                details["coriolis_spectral"] = {
+                    **bnb_details(spectral, spectral.upper),
+                    "attained_is": "||C(q, w)||_2 at the search's witness, unit w"}
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
-        if best_name == "coriolis_gram":
+        if best_name == "coriolis_spectral":
+            proof = spectral_proof("gamma", spectral, robot.n, best, ws)
+        elif best_name == "coriolis_gram":
             proof = gram_proof("gamma", gram, GRAM_FORM, best, ws)
         elif best_name == "branch_and_bound" and res is not None:
             proof = christoffel_proof("gamma", res, ws)

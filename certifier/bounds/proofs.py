@@ -15,9 +15,10 @@ import numpy as np
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
+from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
 
 __all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
-           "RECOMPUTE_INPUTS"]
+           "spectral_proof", "RECOMPUTE_INPUTS"]
 
 #: The settings each recomputed candidate depends on (besides the robot and W): the seed
 #: of the expansions' off-grid check points, and the budget of the Lipschitz grid.
@@ -67,6 +68,21 @@ def gram_proof(quantity: str, res: Any, form: str, value: float, ws: Workspace) 
         raise ValueError("a Coriolis Gram result without its cover (record=True)")
     return BoundProof(quantity, "coriolis_gram", "cover", +1, float(value), _box(ws),
                       covers={"search": CoverRecord(form, tuple(res.variables), res.cover)})
+
+
+def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace
+                   ) -> BoundProof:
+    """The proof of gamma as the spectral norm (``res`` a recorded
+    :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral` result of an
+    n-joint robot): the cover of lambda_max(C^T C) over (joints, hyperspherical angles),
+    its coordinates named by :func:`~robocert.certifier.proven.spectral.cover_coordinates`,
+    whose largest bound b has sqrt(b) (rounded up) at most ``value``."""
+    if res.cover is None:
+        raise ValueError("a Coriolis spectral result without its cover (record=True)")
+    return BoundProof(quantity, "coriolis_spectral", "cover", +1, float(value), _box(ws),
+                      covers={"search": CoverRecord(SPECTRAL_FORM,
+                                                    cover_coordinates(res.variables, n),
+                                                    res.cover)})
 
 
 def christoffel_proof(quantity: str, res: GammaResult, ws: Workspace) -> BoundProof:

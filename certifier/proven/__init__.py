@@ -11,7 +11,10 @@ Quantities, all over a box of joint coordinates (rad for revolute joints, m for 
 
 * :func:`prove_christoffel_maxima`: c_bar_{ijk} >= max |c_{ijk}(q)| (eq. 2.23 and 2.25 of the
   Gunawardana thesis), and :func:`prove_gamma`: gamma = ||P_bar|| (Theorem 2.1, eq. 2.26 and
-  2.28) from them (:mod:`~robocert.certifier.proven.christoffel`);
+  2.28) from them (:mod:`~robocert.certifier.proven.christoffel`), and
+  :func:`prove_coriolis_spectral`: gamma >= max ||C(q, qdot)||_2 over unit qdot itself, by a
+  search over the joints and the hyperspherical angles of qdot
+  (:mod:`~robocert.certifier.proven.spectral`);
 * :func:`prove_hessian_norm`: beta >= max ||dg/dq(q)||_2 (eq. 1.2 and 3.9);
 * :func:`prove_inertia_eigs`: sigma1 <= min lambda_min(D(q)) (a :class:`ProvenMin`, field
   ``lower``; never below :func:`rotor_floor`, the smallest rotor inertia when every link's
@@ -48,6 +51,7 @@ from robocert.certifier.proven.results import (
     ProvenMin,
     ProvenResult,
 )
+from robocert.certifier.proven.spectral import prove_coriolis_spectral
 
 __all__ = [
     "ProvenResult",
@@ -61,6 +65,7 @@ __all__ = [
     "reduced_christoffel",
     "prove_christoffel_maxima",
     "prove_gamma",
+    "prove_coriolis_spectral",
     "prove_hessian_norm",
     "prove_inertia_eigs",
     "rotor_floor",

@@ -72,6 +72,12 @@ def coriolis_gram(robot) -> tuple[ca.Function, list[int]]:
     return ca.Function("coriolis_gram", [x], [g], {"cse": True}), variables
 
 
+def structural_zero(f: ca.Function) -> bool:
+    """Whether the output of the SX Function ``f`` is a structural zero (its expression in
+    terms of the input; ``f.sx_out`` would be a fresh symbol, never zero)."""
+    return bool(ca.SX(f(f.sx_in(0))).is_zero())
+
+
 def _sqrt_up(x: float) -> float:
     """An upper bound of sqrt(x) for x >= 0 (the float square root is correctly rounded,
     one step up makes it an upper bound)."""
@@ -104,7 +110,7 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
     fill = _fill_point(lo, hi)
     method = ("||C||_2 <= ||C||_F <= sqrt(lambda_max(M^T M)) ||qdot||, branch and bound of "
               "lambda_max(M^T M) over the joints it depends on (Taylor-vertex form)")
-    if f.sx_out(0).is_zero():
+    if structural_zero(f):
         return ProvenResult(attained=0.0, upper=0.0, witness=fill, gap=0.0, boxes_processed=0,
                             time_s=0.0, status="converged", method=method, variables=(),
                             quantity="max sqrt(lambda_max(G))")
