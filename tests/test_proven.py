@@ -399,3 +399,29 @@ def test_bad_inputs_raise(tmp_path):
     path.write_text("\n".join(l for l in text.splitlines() if not l.startswith("limits")))
     with pytest.raises(CertificateError, match="prismatic joint 2 .* has no limits"):
         serial_box(load_robot(path, compiled=False))
+
+
+@pytest.mark.parametrize("name", ["rr", "rp_fig3_2"])
+def test_revolute_box_holds_the_real_full_turn(name):
+    """W of eq. 1.4 is a float box: its revolute ends must hold -pi and pi themselves, not
+    the float np.pi, which is below pi (checked with 200-bit balls), for the searches
+    (serial_box) and for the certificate's bounds (Workspace) alike."""
+    import flint
+
+    from robocert.certifier.bounds.workspace import Workspace
+
+    robot = _robot(name)
+    old, flint.ctx.prec = flint.ctx.prec, 200
+    try:
+        assert flint.arb(np.pi) < flint.arb.pi()          # why np.pi is not enough
+        ws = Workspace.from_robot(robot, False)
+        for lo, hi in (serial_box(robot), (ws.lower, ws.upper)):
+            rev = [k for k, link in enumerate(robot.desc.links) if link.revolute]
+            assert rev
+            for k in rev:
+                assert flint.arb(float(hi[k])) > flint.arb.pi()
+                assert flint.arb(float(lo[k])) < -flint.arb.pi()
+                # and no wider than needed: the float next to np.pi
+                assert np.nextafter(hi[k], -np.inf) == np.pi and lo[k] == -hi[k]
+    finally:
+        flint.ctx.prec = old

@@ -237,7 +237,14 @@ def test_rr_stage_matches_reference(tmp_path):
         keys, details = RR_KEYS[name]
         assert set(b) == keys and set(b["details"]) == details
         for key, value in want.items():
-            assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+            got = b[key]
+            if key == "witness":
+                # tied maxima: D and C do not depend on q1 (a witness's q1 is any angle) and
+                # the planar arm is symmetric under q -> -q; which tied sample wins moves
+                # with the last bits of the box, so a witness is pinned up to those
+                first = 0 if name == "beta" else 1
+                got, value = np.abs(got[first:]), np.abs(value[first:])
+            assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
     assert 1.64449 * 0.525 <= cert["bounds"]["gamma"]["value"] <= 1.01 * 1.64450 * 0.525
     assert cert["bounds"]["gamma"]["formula"] == pytest.approx(
         np.sqrt(2 + np.sqrt(2)) * 0.525, rel=1e-8)

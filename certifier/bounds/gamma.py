@@ -193,7 +193,7 @@ class GammaBound(Bound):
                                        max_boxes=GRAM_BOX_FACTOR * opt.bnb_christoffel_boxes,
                                        seed=opt.seed, record=True)
             ctx.progress("gamma Gram branch and bound")
-            if gram is not None:
+            if gram is not None and gram.cover is not None:
                 cands["coriolis_gram"] = float(gram.upper)
                 details["coriolis_gram"] = {
                     **bnb_details(gram, gram.upper),

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robocert.certifier.interval.rounding import PI_UP
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
@@ -37,8 +38,8 @@ class Workspace:
         lo, hi, limited = [], [], []
         for k, link in enumerate(robot.desc.links):
             if link.revolute:
-                lo.append(-np.pi)
-                hi.append(np.pi)
+                lo.append(-PI_UP)   # the float box holds [-pi, pi] (np.pi is below pi)
+                hi.append(PI_UP)
             elif link.limits is not None:
                 lo.append(link.limits[0])
                 hi.append(link.limits[1])

@@ -23,6 +23,9 @@ _REL = 2.0**-44
 _TINY = 2.0**-1060
 _U = 2.0**-53
 _MAX = float(np.finfo(float).max)
+#: The float above pi (``np.pi`` is below it): the float box [-PI_UP, PI_UP] holds the
+#: real interval [-pi, pi], a full turn of a revolute joint.
+PI_UP = float(np.nextafter(np.pi, _INF))
 
 
 def _dn(x: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from robocert.certifier.interval.rounding import PI_UP
 from robocert.errors import CertificateError, IntervalError
 
 __all__ = ["serial_box", "reduced_inertia", "reduced_christoffel"]
@@ -39,8 +40,8 @@ def serial_box(robot: Any) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = [], []
     for k, link in enumerate(robot.desc.links):
         if link.revolute:
-            lo.append(-np.pi)
-            hi.append(np.pi)
+            lo.append(-PI_UP)   # the float box holds [-pi, pi] (np.pi is below pi)
+            hi.append(PI_UP)
         elif link.limits is None:
             raise CertificateError(
                 f"prismatic joint {k + 1} ({link.name}) has no limits: a box over it must be "

@@ -42,6 +42,7 @@ import numpy as np
 
 from robocert.certifier.globalopt import GlobalMaxResult, global_max
 from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.interval.rounding import PI_UP
 from robocert.certifier.proven.coriolis import _sqrt_up, coriolis_unfolding, structural_zero
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _variables
@@ -55,7 +56,7 @@ __all__ = ["ANGLE_HI", "SPECTRAL_FORM", "MAX_SPECTRAL_VARIABLES", "angle_box", "
 SPECTRAL_FORM = "sym_eig_upper_taylor2"
 #: Upper end of every angle of the search box: the float after ``np.pi`` (which is below
 #: pi), so that [0, ANGLE_HI] holds [0, pi] (module docstring).
-ANGLE_HI = float(np.nextafter(np.pi, np.inf))
+ANGLE_HI = PI_UP
 #: Largest search dimension (joints of S plus n - 1 angles).  Measured with the default
 #: budget: 2 dimensions (the 2-joint arms) converge to 1 % in 0.2 s and 300 boxes, 4 (a
 #: 3-joint arm whose C depends on two joints, a 4-joint one whose C depends on one) in
