@@ -20,7 +20,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.globalopt import global_max
+from robocert.certifier.globalopt import GlobalMaxResult, global_max
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import (
@@ -33,7 +33,8 @@ from robocert.certifier.proven.reduction import (
 from robocert.certifier.proven.results import ProvenResult
 
 __all__ = ["coriolis_unfolding", "coriolis_gram", "prove_coriolis_gram", "GRAM_FORM",
-           "MAX_GRAM_VARIABLES"]
+           "MAX_GRAM_VARIABLES", "structural_zero", "sqrt_upper", "zero_result",
+           "prove_sqrt_lambda_max"]
 
 #: The enclosure form of the search (an upper bound of lambda_max(G) per box).
 GRAM_FORM = "sym_eig_upper_taylor2"
@@ -84,6 +85,46 @@ def _sqrt_up(x: float) -> float:
     return float(np.nextafter(np.sqrt(max(x, 0.0)), np.inf))
 
 
+def sqrt_upper(res: GlobalMaxResult) -> float:
+    """Proven square root of the maximum of a lambda_max search: ``res.upper`` is the
+    largest bound of a box left live (the search stopped on its budget or its gap) or the
+    incumbent, so it holds whether or not the search converged; ``attained`` (a float
+    eigenvalue at a point) is taken too, so that the value is never below the witness's;
+    the square root is rounded up."""
+    return _sqrt_up(max(res.upper, res.attained))
+
+
+def zero_result(fill: np.ndarray, method: str, quantity: str) -> ProvenResult:
+    """The result of a search whose matrix is a structural zero: 0, with no search."""
+    return ProvenResult(attained=0.0, upper=0.0, witness=fill, gap=0.0, boxes_processed=0,
+                        time_s=0.0, status="converged", method=method, variables=(),
+                        quantity=quantity)
+
+
+def prove_sqrt_lambda_max(f: ca.Function, root: tuple[np.ndarray, np.ndarray],
+                          variables: list[int], fill: np.ndarray, method: str, quantity: str,
+                          evaluate, rel_gap: float, max_boxes: int,
+                          max_time_s: float | None, seed: int, record: bool) -> ProvenResult:
+    """Proven sqrt(max lambda_max(f)) over the box ``root`` by :func:`global_max` with the
+    form :data:`GRAM_FORM` (to the relative gap ``2 rel_gap`` of lambda_max, so about
+    ``rel_gap`` of its square root): ``upper`` by :func:`sqrt_upper`, ``attained`` the
+    square root of ``evaluate`` (a float lambda_max) at the witness, whose first
+    ``len(variables)`` coordinates are the joints ``variables`` (embedded in ``fill``)."""
+    res = global_max(None, root, rel_gap=2 * rel_gap, max_boxes=max_boxes,
+                     max_time_s=max_time_s, seed=seed,
+                     upper_bound=FORMS[GRAM_FORM].bounder(IntervalFunction(f)),
+                     evaluate=evaluate, record=record)
+    upper = sqrt_upper(res)
+    attained = float(np.sqrt(max(res.attained, 0.0)))
+    witness = None if res.witness is None else res.witness[:len(variables)]
+    return ProvenResult(attained=attained, upper=upper,
+                        witness=_embed(witness, variables, fill),
+                        gap=float((upper - attained) / max(attained, 1e-300)),
+                        boxes_processed=res.boxes_processed, time_s=res.time_s,
+                        status=res.status, method=method, cover=res.cover,
+                        variables=tuple(variables), quantity=quantity)
+
+
 def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 100_000,
                         max_time_s: float | None = None, seed: int = 0,
                         record: bool = False) -> ProvenResult | None:
@@ -110,23 +151,12 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
     fill = _fill_point(lo, hi)
     method = ("||C||_2 <= ||C||_F <= sqrt(lambda_max(M^T M)) ||qdot||, branch and bound of "
               "lambda_max(M^T M) over the joints it depends on (Taylor-vertex form)")
+    quantity = "max sqrt(lambda_max(G))"
     if structural_zero(f):
-        return ProvenResult(attained=0.0, upper=0.0, witness=fill, gap=0.0, boxes_processed=0,
-                            time_s=0.0, status="converged", method=method, variables=(),
-                            quantity="max sqrt(lambda_max(G))")
+        return zero_result(fill, method, quantity)
     if len(variables) > MAX_GRAM_VARIABLES:
         return None
-    itv = IntervalFunction(f)
-    res = global_max(None, (lo[variables], hi[variables]), rel_gap=2 * rel_gap,
-                     max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-                     upper_bound=FORMS[GRAM_FORM].bounder(itv),
-                     evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
-                     record=record)
-    upper = _sqrt_up(max(res.upper, res.attained))
-    attained = float(np.sqrt(max(res.attained, 0.0)))
-    gap = (upper - attained) / max(attained, 1e-300)
-    return ProvenResult(attained=attained, upper=upper,
-                        witness=_embed(res.witness, variables, fill), gap=float(gap),
-                        boxes_processed=res.boxes_processed, time_s=res.time_s,
-                        status=res.status, method=method, cover=res.cover,
-                        variables=tuple(variables), quantity="max sqrt(lambda_max(G))")
+    return prove_sqrt_lambda_max(
+        f, (lo[variables], hi[variables]), variables, fill, method, quantity,
+        lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]), rel_gap, max_boxes,
+        max_time_s, seed, record)

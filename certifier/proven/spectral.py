@@ -15,7 +15,7 @@ polynomials in prismatic joints of the model, an entire function, so the Taylor-
 form ``sym_eig_upper_taylor2`` of :mod:`~robocert.certifier.proven.enclosures` bounds
 lambda_max(S) on boxes, and :func:`~robocert.certifier.globalopt.global_max` proves its
 maximum over (the joints S depends on) x theta.  gamma is the square root of that bound,
-rounded up (:func:`~robocert.certifier.proven.coriolis._sqrt_up`).  Unlike the Gram bound
+rounded up (:func:`~robocert.certifier.proven.coriolis.sqrt_upper`).  Unlike the Gram bound
 sqrt(lambda_max(M^T M)) (which bounds ||C||_F), nothing is lost where ||C||_2 < ||C||_F.
 
 Covering of the sphere (why every angle, the last one included, may be taken in
@@ -40,20 +40,23 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.globalopt import GlobalMaxResult, global_max
-from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.interval.rounding import PI_UP
-from robocert.certifier.proven.coriolis import _sqrt_up, coriolis_unfolding, structural_zero
-from robocert.certifier.proven.enclosures import FORMS
-from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _variables
+from robocert.certifier.proven.coriolis import (
+    GRAM_FORM,
+    coriolis_unfolding,
+    prove_sqrt_lambda_max,
+    structural_zero,
+    zero_result,
+)
+from robocert.certifier.proven.reduction import _check_box, _fill_point, _variables
 from robocert.certifier.proven.results import ProvenResult
 
 __all__ = ["ANGLE_HI", "SPECTRAL_FORM", "MAX_SPECTRAL_VARIABLES", "angle_box", "sphere_point",
-           "coriolis_spectral", "spectral_root", "cover_coordinates", "spectral_upper",
+           "coriolis_spectral", "spectral_root", "cover_coordinates",
            "prove_coriolis_spectral"]
 
 #: The enclosure form of the search (an upper bound of lambda_max(S) per box).
-SPECTRAL_FORM = "sym_eig_upper_taylor2"
+SPECTRAL_FORM = GRAM_FORM
 #: Upper end of every angle of the search box: the float after ``np.pi`` (which is below
 #: pi), so that [0, ANGLE_HI] holds [0, pi] (module docstring).
 ANGLE_HI = PI_UP
@@ -113,15 +116,6 @@ def cover_coordinates(variables: list[int] | tuple[int, ...], n: int) -> tuple[i
     return tuple(int(v) for v in variables) + tuple(n + k for k in range(n - 1))
 
 
-def spectral_upper(res: GlobalMaxResult) -> float:
-    """Proven gamma from the search of lambda_max(S): the square root, rounded up, of its
-    proven bound.  ``res.upper`` is the largest bound of a box left live (the search
-    stopped on its budget or its gap) or the incumbent, so it holds whether or not the
-    search converged; ``attained`` (a float eigenvalue at a point) is taken too, so that
-    the value is never below the witness's."""
-    return _sqrt_up(max(res.upper, res.attained))
-
-
 def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 30_000,
                             max_time_s: float | None = None, seed: int = 0,
                             record: bool = False) -> ProvenResult | None:
@@ -129,12 +123,13 @@ def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: i
     None when the search would span more than :data:`MAX_SPECTRAL_VARIABLES` dimensions.
 
     The search maximises lambda_max(S) to the relative gap ``2 rel_gap`` (gamma is its
-    square root).  ``upper`` (kg m^2) is the proven gamma (:func:`spectral_upper`), also
-    when ``status`` is ``"budget"`` (then the search did not reach the gap); ``attained``
-    is ||C(q, w)||_2 at the search's witness (``witness`` holds its q in full
-    coordinates; its unit w is not kept); ``variables`` are the joints of the search box,
-    whose last n - 1 coordinates are the angles (:func:`cover_coordinates` names all of
-    them); the cover (``record``) holds the bounds of lambda_max(S) over (joints, angles).
+    square root).  ``upper`` (kg m^2) is the proven gamma
+    (:func:`~robocert.certifier.proven.coriolis.sqrt_upper`), also when ``status`` is
+    ``"budget"`` (then the search did not reach the gap); ``attained`` is ||C(q, w)||_2 at
+    the search's witness (``witness`` holds its q in full coordinates; its unit w is not
+    kept); ``variables`` are the joints of the search box, whose last n - 1 coordinates are
+    the angles (:func:`cover_coordinates` names all of them); the cover (``record``) holds
+    the bounds of lambda_max(S) over (joints, angles).
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
@@ -154,24 +149,11 @@ def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: i
               "angles (Taylor-vertex form)")
     quantity = "max ||C(q, w)||_2 over unit w"
     if structural_zero(s):
-        return ProvenResult(attained=0.0, upper=0.0, witness=fill, gap=0.0, boxes_processed=0,
-                            time_s=0.0, status="converged", method=method, variables=(),
-                            quantity=quantity)
+        return zero_result(fill, method, quantity)
     root = spectral_root(lo, hi, variables, n)
     if root[0].size > MAX_SPECTRAL_VARIABLES:
         return None
-    res = global_max(None, root, rel_gap=2 * rel_gap, max_boxes=max_boxes,
-                     max_time_s=max_time_s, seed=seed,
-                     upper_bound=FORMS[SPECTRAL_FORM].bounder(IntervalFunction(s)),
-                     evaluate=lambda x: float(np.linalg.svd(np.asarray(c(x)),
-                                                            compute_uv=False)[0]) ** 2,
-                     record=record)
-    upper = spectral_upper(res)
-    attained = float(np.sqrt(max(res.attained, 0.0)))
-    witness = None if res.witness is None else res.witness[:len(variables)]
-    return ProvenResult(attained=attained, upper=upper,
-                        witness=_embed(witness, variables, fill),
-                        gap=float((upper - attained) / max(attained, 1e-300)),
-                        boxes_processed=res.boxes_processed, time_s=res.time_s,
-                        status=res.status, method=method, cover=res.cover,
-                        variables=tuple(variables), quantity=quantity)
+    return prove_sqrt_lambda_max(
+        s, root, variables, fill, method, quantity,
+        lambda x: float(np.linalg.svd(np.asarray(c(x)), compute_uv=False)[0]) ** 2, rel_gap,
+        max_boxes, max_time_s, seed, record)

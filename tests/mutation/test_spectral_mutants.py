@@ -9,7 +9,8 @@ where the mutated rule is wrong:
   end at least pi in ball arithmetic (python-flint arb), and the angles of random unit w
   with w_n >= 0, computed by the inverse of the parametrisation, inside the box (the
   mutants: the float ``np.pi`` as the upper end, and the last angle on [0, pi / 2]);
-* the proven bound of a search stopped by its budget (:func:`spectral_upper`): at least
+* the proven bound of a search stopped by its budget
+  (:func:`~robocert.certifier.proven.coriolis.sqrt_upper`, shared with the Gram search): at least
   the square root of the largest bound of the recorded cover (the boxes left live
   included) and the RR arm's closed form (the mutant: the attained value instead);
 * the rounding up of the square root (``_sqrt_up`` as the search and the checker import
@@ -26,6 +27,7 @@ import numpy as np
 import pytest
 
 import robocert.certifier.proof_check as proof_check
+import robocert.certifier.proven.coriolis as coriolis
 import robocert.certifier.proven.spectral as spectral
 from robocert.certifier.globalopt import GlobalMaxResult
 from robocert.dynamics import load_robot
@@ -76,13 +78,13 @@ def _budget_misses() -> int:
 
 
 def _sqrt_misses(rng: np.random.Generator) -> int:
-    """b whose square root, as the search (through spectral_upper) or the checker rounds
+    """b whose square root, as the search (through sqrt_upper) or the checker rounds
     it, is below sqrt(b) exactly."""
     misses = 0
     for b in rng.uniform(0.1, 10.0, 400):
         res = GlobalMaxResult(attained=0.0, upper=float(b), witness=None, gap=0.0,
                               boxes_processed=0, time_s=0.0, status="converged", method="")
-        for root in (spectral.spectral_upper(res), proof_check._sqrt_up(float(b))):
+        for root in (coriolis.sqrt_upper(res), proof_check._sqrt_up(float(b))):
             misses += int(Fraction(root) ** 2 < Fraction(float(b)))
     return misses
 
@@ -103,7 +105,7 @@ def _quarter(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _attained_only(res: GlobalMaxResult) -> float:
-    return spectral._sqrt_up(res.attained)
+    return coriolis._sqrt_up(res.attained)
 
 
 def _sqrt_nearest(x: float) -> float:
@@ -118,9 +120,9 @@ _MUTANTS = {
     "last angle on [0, pi / 2] (a quarter of the sphere)": (
         "covering", lambda mp: mp.setattr(spectral, "angle_box", _quarter)),
     "budget-limited search: the attained value instead of the live boxes' bound": (
-        "budget", lambda mp: mp.setattr(spectral, "spectral_upper", _attained_only)),
+        "budget", lambda mp: mp.setattr(coriolis, "sqrt_upper", _attained_only)),
     "square root rounded to nearest, not up": (
-        "sqrt", lambda mp: (mp.setattr(spectral, "_sqrt_up", _sqrt_nearest),
+        "sqrt", lambda mp: (mp.setattr(coriolis, "_sqrt_up", _sqrt_nearest),
                             mp.setattr(proof_check, "_sqrt_up", _sqrt_nearest))),
 }
 
