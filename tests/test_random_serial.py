@@ -130,6 +130,27 @@ def test_coriolis_gram_gamma_of_the_rr_arm():
         assert np.linalg.norm(robot.C(q, qd), 2) <= res.upper * np.linalg.norm(qd)
 
 
+def test_coriolis_gram_of_four_prismatic_joints(tmp_path):
+    """A 5-joint R-P-P-P-P arm (seed 4) whose G = M^T M depends on its four prismatic
+    joints only (a polynomial): searched although above MAX_GRAM_VARIABLES, it converges,
+    and its bound lies above Pinocchio's max ||C(q, qdot)||_F / ||qdot|| (the Frobenius
+    norm it bounds) within the gap, far below Theorem 2.1's."""
+    robot = load_robot(write_robot(robot_from_seed(4), tmp_path), compiled=False)
+    lo, hi = serial_box(robot)
+    res = prove_coriolis_gram(robot, (lo, hi), rel_gap=0.01)
+    assert res is not None and res.status == "converged"
+    assert res.variables == (1, 2, 3, 4) and not any(
+        robot.desc.links[k].revolute for k in res.variables)
+    model, n = pinocchio_model(robot.desc), robot.n
+
+    def frobenius(x: np.ndarray) -> float:
+        return float(np.linalg.norm(pin_coriolis(model, x[:n], x[n:]), "fro")
+                     / max(np.linalg.norm(x[n:]), 1e-12))
+    ref = multistart_max(frobenius, np.concatenate([lo, -np.ones(n)]),
+                         np.concatenate([hi, np.ones(n)]), samples=2000, starts=4)
+    assert ref <= res.upper <= 1.02 * ref
+
+
 def test_rotor_floor_within_the_gap_skips_the_sigma1_search():
     """PUMA 560: the smallest rotor inertia 0.179 kg m^2 is within 1 % of min lambda_min(D)
     (0.1796), so the sigma1 search stops after 3 boxes and the floor is the bound."""

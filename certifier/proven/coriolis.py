@@ -31,6 +31,7 @@ from robocert.certifier.proven.reduction import (
     reduced_christoffel,
 )
 from robocert.certifier.proven.results import ProvenResult
+from robocert.certifier.proven.taylor import MAX_VARIABLES
 
 __all__ = ["coriolis_unfolding", "coriolis_gram", "prove_coriolis_gram", "GRAM_FORM",
            "MAX_GRAM_VARIABLES", "structural_zero", "sqrt_upper", "zero_result",
@@ -38,9 +39,12 @@ __all__ = ["coriolis_unfolding", "coriolis_gram", "prove_coriolis_gram", "GRAM_F
 
 #: The enclosure form of the search (an upper bound of lambda_max(G) per box).
 GRAM_FORM = "sym_eig_upper_taylor2"
-#: G of more joints is not searched: the 2^m vertices and the m^2 Hessian blocks of the
-#: form on its degree-4 entries make a box cost too much (a 5-joint arm whose G depends on
-#: 4 joints needs minutes), and gamma comes from the other candidates.
+#: G of more joints is not searched, unless they are all prismatic: on the trigonometric
+#: entries of revolute joints the 2^m vertices and the m^2 Hessian blocks of the form make
+#: a box cost too much and the boxes many (5-joint arms whose G depends on 4 joints, 2 to 4
+#: of them revolute: 13 000-50 000 boxes in 45-60 s, gaps of 57 % to 12 times), and gamma
+#: comes from the other candidates; a G polynomial in 4 prismatic joints converges to 1 %
+#: in 700-900 boxes (0.4-0.5 s), its Taylor remainder being exact up to the quartic terms.
 MAX_GRAM_VARIABLES = 3
 
 
@@ -129,7 +133,8 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
                         max_time_s: float | None = None, seed: int = 0,
                         record: bool = False) -> ProvenResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
-    None when G depends on more than :data:`MAX_GRAM_VARIABLES` joints.
+    None when G depends on more than :data:`MAX_GRAM_VARIABLES` joints and one of them is
+    revolute (or more than the Taylor form's ``MAX_VARIABLES``).
 
     The search maximises lambda_max(G) to the relative gap ``2 rel_gap`` (gamma is its
     square root, so its gap is about half of that).  ``upper`` and ``attained`` are square
@@ -154,7 +159,8 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
     quantity = "max sqrt(lambda_max(G))"
     if structural_zero(f):
         return zero_result(fill, method, quantity)
-    if len(variables) > MAX_GRAM_VARIABLES:
+    revolute = [k for k in variables if robot.desc.links[k].revolute]
+    if len(variables) > MAX_GRAM_VARIABLES and (revolute or len(variables) > MAX_VARIABLES):
         return None
     return prove_sqrt_lambda_max(
         f, (lo[variables], hi[variables]), variables, fill, method, quantity,
