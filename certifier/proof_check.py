@@ -79,8 +79,13 @@ CHECK_STATUSES = ("confirmed", "failed", "no proof", "not proven")
 QUANTITY_OF = {"sigma1": "sigma1", "sigma2": "sigma2", "gamma": "gamma", "beta": "beta",
                "c4": "c4", **{local: base for base, local in LOCAL_NAMES.items()}}
 #: The enclosure form that bounds each quantity's boxes, and the function it encloses.
-_COVER_FORMS = {"sigma1": (EIG_FORMS["min"], "D"), "sigma2": (EIG_FORMS["max"], "D"),
-                "beta": ("sym_norm_upper_centred", "dg"), "c4": ("sym_norm_upper_centred", "dg")}
+#: The forms a proof of each quantity may name (the search's present form first, then the
+#: earlier ones, so that a certificate recorded before a form changed still checks), and the
+#: function they bound.
+_COVER_FORMS = {"sigma1": ((EIG_FORMS["min"], "sym_eig_lower_taylor2"), "D"),
+                "sigma2": ((EIG_FORMS["max"], "sym_eig_upper_taylor2"), "D"),
+                "beta": (("sym_norm_upper_centred",), "dg"),
+                "c4": (("sym_norm_upper_centred",), "dg")}
 #: Boxes per call when re-evaluating an enclosure.
 _CHUNK = 4096
 
@@ -297,12 +302,14 @@ def _cover_values(rec: CoverRecord, again: np.ndarray, limit: float, sense: int,
 
 def _check_search(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray],
                   claim: float, label: str, processes: int) -> str:
-    form_name, fun = _COVER_FORMS[proof.quantity]
+    accepted, fun = _COVER_FORMS[proof.quantity]
     if set(proof.covers) != {"search"}:
         raise _Failed(f"{label}: a branch-and-bound proof holds one cover, 'search'")
     f, variables = _matrix_problem(robot, fun)
     what = {"D": "the reduced D", "dg": "dg/dq"}[fun]
     rec = proof.covers["search"]
+    # a form not accepted is reported by _cover_structure against the present one
+    form_name = rec.form if rec.form in accepted else accepted[0]
     _cover_structure(rec, form_name, variables, box, what, label)
     again = _evaluate([(f, form_name, rec.cover.lo, rec.cover.hi)], processes)[0]
     extreme = _cover_values(rec, again, claim, proof.sense, label)

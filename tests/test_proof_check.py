@@ -257,6 +257,33 @@ def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, rp32_christoffel:
         assert (again / name).read_bytes() == (rp32 / name).read_bytes()
 
 
+def test_proofs_of_the_earlier_sigma_forms_still_check(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    """A certificate whose sigma covers name the forms the search used before
+    (``sym_eig_*_taylor2``, without the trigonometric Hessian) is confirmed, its covers
+    re-evaluated with the form they name; a form accepted for no quantity fails, named."""
+    from robocert.certifier.proven.inertia_gravity import EIG_FORMS
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(EIG_FORMS, "min", "sym_eig_lower_taylor2")
+        mp.setitem(EIG_FORMS, "max", "sym_eig_upper_taylor2")
+        (tmp_path / "old").mkdir()
+        old = _certify(tmp_path / "old", "rp_fig3_2.toml")
+    forms = {n: e["covers"]["search"]["form"] for n, e in _proofs(old).items()
+             if n in ("c1", "c2")}
+    assert forms == {"c1": "sym_eig_lower_taylor2", "c2": "sym_eig_upper_taylor2"}
+    code, out = _check(old, capsys)
+    assert code == 0, out
+    # the upper form named for the lower bound c1
+    bad = _copy(old, tmp_path / "bad")
+    _forge(bad, proofs=lambda p: p["c1"]["covers"]["search"].update(
+        form="sym_eig_upper_taylor2"))
+    code, out = _check(bad, capsys)
+    assert code == 1 and _failed("c1", out)
+    assert "the enclosure form 'sym_eig_upper_taylor2' does not bound the reduced D" in out
+
+
 # ---------------------------------------------------------------- forged: the mathematics
 def _edit(name: str, key: str, part: str, k: int,
           change: Callable[[np.ndarray], Any]) -> Callable[[dict[str, np.ndarray]], None]:

@@ -20,6 +20,13 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (the search of sigma1);
 * ``sym_eig_upper_taylor2`` (+1): lambda_max, the smaller of ``sym_eig_upper_centred`` and
   the Taylor-vertex bound's upper end (sigma2, and gamma from the Coriolis Gram matrix);
+* ``sym_eig_lower_taylor2_trig`` / ``sym_eig_upper_taylor2_trig`` (-1 / +1): the
+  ``taylor2`` forms with the Hessian enclosure of the remainder intersected with that of
+  the exact trigonometric-polynomial form of the matrix
+  (:meth:`~robocert.certifier.proven.trig_poly.TrigPoly.hessian`), when
+  :func:`~robocert.certifier.proven.trig_poly.trig_structure` proves the form on the
+  function's SX graph (otherwise exactly the ``taylor2`` forms).  The coefficients are
+  recomputed from the function each time the form is built, never read from a proof;
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -35,6 +42,7 @@ import numpy as np
 from robocert.certifier.globalopt import box_upper_bounds
 from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
 from robocert.certifier.proven.taylor import taylor_eig_bounds
+from robocert.certifier.proven.trig_poly import trig_poly
 
 __all__ = ["EnclosureForm", "FORMS", "form"]
 
@@ -56,20 +64,21 @@ def _eig_upper(itv: IntervalFunction) -> Bounder:
     return bound
 
 
-def _eig_lower_taylor(itv: IntervalFunction) -> Bounder:
-    centred = _eig_lower(itv)
+def _taylor(sense: int, trig: bool) -> Callable[[IntervalFunction], Bounder]:
+    """The Taylor-vertex forms: on each box the tighter of the centred bound and
+    :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (lambda_min for ``sense``
+    -1, lambda_max for +1), with the Hessian of the trigonometric form
+    (:func:`~robocert.certifier.proven.trig_poly.trig_poly`) when ``trig`` and it applies."""
+    def make(itv: IntervalFunction) -> Bounder:
+        centred = (_eig_lower if sense < 0 else _eig_upper)(itv)
+        poly = trig_poly(itv) if trig else None
+        hess = None if poly is None else poly.hessian
+        pick, end = (np.fmax, 0) if sense < 0 else (np.fmin, 1)
 
-    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        return np.fmax(centred(bl, bh), taylor_eig_bounds(itv, bl, bh)[0])
-    return bound
-
-
-def _eig_upper_taylor(itv: IntervalFunction) -> Bounder:
-    centred = _eig_upper(itv)
-
-    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        return np.fmin(centred(bl, bh), taylor_eig_bounds(itv, bl, bh)[1])
-    return bound
+        def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+            return pick(centred(bl, bh), taylor_eig_bounds(itv, bl, bh, hess)[end])
+        return bound
+    return make
 
 
 def _sym_norm_upper(itv: IntervalFunction) -> Bounder:
@@ -134,12 +143,21 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "larger of sym_eig_lower_centred and the second-order Taylor-vertex bound "
                   "(lambda_min is concave: the least over the box's vertices of "
                   "sym_eig_bounds of the linear part plus the interval Hessian remainder)",
-                  _eig_lower_taylor),
+                  _taylor(-1, False)),
     EnclosureForm("sym_eig_upper_taylor2", +1,
                   "smaller of sym_eig_upper_centred and the second-order Taylor-vertex bound "
                   "(lambda_max is convex: the largest over the box's vertices of "
                   "sym_eig_bounds of the linear part plus the interval Hessian remainder)",
-                  _eig_upper_taylor),
+                  _taylor(+1, False)),
+    EnclosureForm("sym_eig_lower_taylor2_trig", -1,
+                  "sym_eig_lower_taylor2 with the Hessian enclosure intersected with that of "
+                  "the exact trigonometric-polynomial form of the matrix (recomputed from the "
+                  "function: its structure proven on its SX graph, its coefficients enclosed "
+                  "on the grid), when the structure applies", _taylor(-1, True)),
+    EnclosureForm("sym_eig_upper_taylor2_trig", +1,
+                  "sym_eig_upper_taylor2 with the Hessian enclosure of the "
+                  "trigonometric-polynomial form intersected in, when it applies",
+                  _taylor(+1, True)),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

@@ -27,8 +27,14 @@ __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_
 
 #: The enclosure form of each eigenvalue search of D (:mod:`.enclosures`): the
 #: second-order Taylor-vertex bounds, which resolve a lambda_min(D) far below
-#: lambda_max(D) (the centred form converges only linearly in the box width).
-EIG_FORMS = {"min": "sym_eig_lower_taylor2", "max": "sym_eig_upper_taylor2"}
+#: lambda_max(D) (the centred form converges only linearly in the box width), with the
+#: Hessian of the remainder also enclosed through the exact trigonometric-polynomial form
+#: of D (:mod:`.trig_poly`) when its structure is proven on the SX graph (else the form is
+#: exactly ``sym_eig_lower_taylor2`` / ``sym_eig_upper_taylor2``).  Measured on random
+#: 4-variable arms (seeds 2, 3, 8), that Hessian enclosure is 3-7 times tighter than the
+#: natural one and the sigma1 search's lower bound after 150 s rises from -16.7, -13.4,
+#: -1.96 to -2.48, -8.72, -0.278; the PUMA's sigma2 search needs 555 boxes instead of 1755.
+EIG_FORMS = {"min": "sym_eig_lower_taylor2_trig", "max": "sym_eig_upper_taylor2_trig"}
 
 
 def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -184,10 +190,10 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
     Per box, the second-order Taylor-vertex bounds of
-    :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (forms
-    ``sym_eig_lower_taylor2`` and ``sym_eig_upper_taylor2`` of
-    :mod:`~robocert.certifier.proven.enclosures`, :data:`EIG_FORMS`); at a point the exact
-    eigenvalues.
+    :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` with the trigonometric
+    Hessian enclosure (forms ``sym_eig_lower_taylor2_trig`` and
+    ``sym_eig_upper_taylor2_trig`` of :mod:`~robocert.certifier.proven.enclosures`,
+    :data:`EIG_FORMS`); at a point the exact eigenvalues.
     The sigma1 search bisects boxes along their widest coordinate (relative to the search
     box), the sigma2 search along the largest :func:`jacobian_smear`: measured on random
     5-joint arms (``benchmarks/proofs_at_scale.py``), each needs several times fewer

@@ -28,6 +28,8 @@ of this bound and the centred one on each box.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
@@ -72,13 +74,21 @@ def remainder_enclosure(hl: np.ndarray, hh: np.ndarray, r: np.ndarray
     return rl, rh
 
 
-def taylor_eig_bounds(itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray
+#: An enclosure of the Hessian of every output over boxes: (lo, hi) of shape (N, m) ->
+#: (hl, hh) of shape (N, E, m, m) (entry e, variables k, l).
+HessianEnclosure = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def taylor_eig_bounds(itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray,
+                      hessian: HessianEnclosure | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """(lower bound of min lambda_min, upper bound of max lambda_max) of the symmetric
     matrix output of ``itv`` over each box (rows of ``lo``, ``hi``, shape (N, m)); -inf /
     +inf where an enclosure has no finite value, and on every box when ``itv`` holds an
     operation outside :data:`_ENTIRE` or more than :data:`MAX_VARIABLES` inputs.  See the
-    module docstring."""
+    module docstring.  ``hessian``: a second sound enclosure of the Hessian (such as
+    :meth:`~robocert.certifier.proven.trig_poly.TrigPoly.hessian`), intersected
+    with the natural one."""
     lo = np.atleast_2d(np.asarray(lo, dtype=float))
     hi = np.atleast_2d(np.asarray(hi, dtype=float))
     n_box, m = lo.shape
@@ -100,6 +110,9 @@ def taylor_eig_bounds(itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray
     hl, hh = itv.jacobian.jacobian.enclose(lo, hi)                # (N, m m E), (l, k, e)
     hl = hl.reshape(n_box, m, m, e).transpose(0, 3, 2, 1)
     hh = hh.reshape(n_box, m, m, e).transpose(0, 3, 2, 1)
+    if hessian is not None:
+        tl, th = hessian(lo, hi)
+        hl, hh = np.fmax(hl, tl), np.fmin(hh, th)
     rl, rh = remainder_enclosure(hl, hh, r)
     v = al.shape[1]
     # [A(v - c)] + [R] per vertex: the remainder is weighed by the eigenvectors of each
