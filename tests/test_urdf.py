@@ -22,8 +22,16 @@ RNG = np.random.default_rng(20261216)
 TOL = 1e-9
 
 
-def rel_err(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / max(np.linalg.norm(b), 1e-300))
+def rel_err(a: np.ndarray, b: np.ndarray, floor: float = 1e-300) -> float:
+    """||a - b|| / ||b||, with ||b|| taken as at least ``floor``."""
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / max(np.linalg.norm(b), floor))
+
+
+#: Norms below this (SI units; the random robots' masses and lengths are of order 1) are
+#: compared absolutely: a reference that vanishes carries the rounding noise of its own
+#: cancellations (Pinocchio's dg/dq of an arm whose gravity torques vanish comes out as
+#: up to 1e-15 where the model's is exactly 0).
+NOISE_FLOOR = 1.0
 
 
 def pin_quantities(model: pin.Model, q: np.ndarray, dq: np.ndarray):
@@ -45,9 +53,9 @@ def assert_matches_pinocchio(robot: SerialRobot, model: pin.Model, configs: int 
         q, dq = RNG.uniform(lower, upper), RNG.uniform(-2.0, 2.0, robot.n)
         dmat, cdq, grav, dgrav = pin_quantities(model, q, dq)
         assert rel_err(robot.D(q), dmat) < TOL
-        assert rel_err(robot.C(q, dq) @ dq, cdq) < TOL
-        assert rel_err(robot.g(q), grav) < TOL
-        assert rel_err(robot.dg(q), dgrav) < TOL
+        assert rel_err(robot.C(q, dq) @ dq, cdq, NOISE_FLOOR) < TOL
+        assert rel_err(robot.g(q), grav, NOISE_FLOOR) < TOL
+        assert rel_err(robot.dg(q), dgrav, NOISE_FLOOR) < TOL
 
 
 def panda_pinocchio() -> pin.Model:
