@@ -35,8 +35,9 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.interval.matrix import _mid_rad
 from robocert.certifier.interval.opcodes import _UNARY
-from robocert.certifier.interval.rounding import PI_UP, _dn, _up
+from robocert.certifier.interval.rounding import _U, PI_UP, _dn, _up
 from robocert.certifier.interval.scalar import _add, _div, _mul, _sq
 
 __all__ = ["MAX_DEGREE", "MAX_POLY_DEGREE", "MAX_TERMS", "TrigStructure", "trig_structure",
@@ -358,13 +359,6 @@ class TrigPoly:
         return res
 
 
-def _mid_rad(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A midpoint and a radius (rounded up) of intervals: [lo, hi] in [mid - rad, mid + rad]."""
-    mid = 0.5 * lo + 0.5 * hi
-    return mid, _up(np.maximum(_up(hi - mid), _up(mid - lo)))
-
-
-_U = 2.0 ** -53
 _TINY = 2.0 ** -1020
 
 
