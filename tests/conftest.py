@@ -1,4 +1,9 @@
-"""Shared fixtures: paths of the bundled examples and a per-session compile cache."""
+"""Shared fixtures: paths of the bundled examples and a per-session compile cache.
+
+Property tests draw their examples deterministically (the hypothesis profile ``default``:
+same checkout, same examples, no example database), so a run of the suite is reproducible;
+``ROBOCERT_HYPOTHESIS=explore`` draws new examples on every run and keeps the failing ones.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,11 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+settings.register_profile("default", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("ROBOCERT_HYPOTHESIS", "default"))
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "examples" / "robots"
