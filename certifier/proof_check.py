@@ -220,7 +220,8 @@ def _evaluate_task(task: tuple[str, str, np.ndarray, np.ndarray]) -> np.ndarray:
     text, form_name, lo, hi = task
     itv = IntervalFunction(ca.Function.deserialize(text))
     form = FORMS[form_name] if form_name in FORMS else DOMAIN_FORMS[form_name]
-    return np.concatenate([form.evaluate(itv, lo[s:s + _CHUNK], hi[s:s + _CHUNK])
+    bound = form.evaluator(itv)
+    return np.concatenate([bound(lo[s:s + _CHUNK], hi[s:s + _CHUNK])
                            for s in range(0, lo.shape[0], _CHUNK)])
 
 

@@ -116,16 +116,23 @@ class EnclosureForm:
             raise ValueError(f"form {self.name} bounds f itself; pass f to global_max")
         return self.make(itv)
 
-    def evaluate(self, itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    def evaluator(self, itv: IntervalFunction) -> Bounder:
         """The bound on each box (rows of ``lo``, ``hi``), computed as the search did:
         through :func:`~robocert.certifier.globalopt.box_upper_bounds`, negated twice
-        for a minimisation as :func:`~robocert.certifier.globalopt.global_min` does."""
+        for a minimisation as :func:`~robocert.certifier.globalopt.global_min` does.  The
+        per-box bound is built once (for the trigonometric forms that computes the
+        coefficients), so the returned function may be called on many chunks of boxes."""
         if self.make is None:
-            return box_upper_bounds(lo, hi, f=itv, centered=True)
+            return lambda lo, hi: box_upper_bounds(lo, hi, f=itv, centered=True)
         bound = self.make(itv)
         if self.sense > 0:
-            return box_upper_bounds(lo, hi, upper_bound=bound)
-        return -box_upper_bounds(lo, hi, upper_bound=lambda a, b: -np.asarray(bound(a, b)))
+            return lambda lo, hi: box_upper_bounds(lo, hi, upper_bound=bound)
+        return lambda lo, hi: -box_upper_bounds(
+            lo, hi, upper_bound=lambda a, b: -np.asarray(bound(a, b)))
+
+    def evaluate(self, itv: IntervalFunction, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """:meth:`evaluator` of ``itv`` on the boxes (rows of ``lo``, ``hi``)."""
+        return self.evaluator(itv)(lo, hi)
 
 
 #: Every form by name.
