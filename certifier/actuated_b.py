@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from robocert.certifier.actuated_cover import BranchCover, refine
+from robocert.certifier.actuated_cover import ROW_CHUNK, BranchCover, in_row_chunks, refine
 from robocert.certifier.branch_inverse import PsiEnclosure
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.interval.rounding import _dn, _up
@@ -99,10 +99,19 @@ def _box_b_upper(psi: PsiEnclosure, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     return np.where(np.isfinite(mag).all(axis=1), out, np.inf)
 
 
-def cell_b_upper(psi: PsiEnclosure, lo: np.ndarray, hi: np.ndarray, grow: float = 0.0
-                 ) -> np.ndarray:
+def cell_b_upper(psi: PsiEnclosure, lo: np.ndarray, hi: np.ndarray, grow: float = 0.0,
+                 rows: int = ROW_CHUNK) -> np.ndarray:
     """Proven ``max ||d[psi_q']_ij / dq'||_2`` on each box of q' and within 2-norm distance
-    ``grow`` (rad / m) of it (the two forms of the module docstring), (n_boxes, n', n')."""
+    ``grow`` (rad / m) of it (the two forms of the module docstring), (n_boxes, n', n').
+
+    The boxes are bounded ``rows`` at a time (each on its own: bitwise the numbers of one
+    evaluation of all), so that the interval temporaries do not grow with the cells."""
+    return in_row_chunks(lambda a, b: _cell_b_block(psi, a, b, grow), lo, hi, rows=rows)
+
+
+def _cell_b_block(psi: PsiEnclosure, lo: np.ndarray, hi: np.ndarray, grow: float
+                  ) -> np.ndarray:
+    """:func:`cell_b_upper` on one block of boxes."""
     b0 = _box_b_upper(psi, lo, hi)
     if grow <= 0.0:
         return b0
@@ -112,8 +121,14 @@ def cell_b_upper(psi: PsiEnclosure, lo: np.ndarray, hi: np.ndarray, grow: float 
     return np.fmin(_box_b_upper(psi, glo, ghi), np.where(np.isnan(ball), np.inf, ball))
 
 
-def gradient_norms(psi: PsiEnclosure, points: np.ndarray) -> np.ndarray:
-    """``||d[psi_q']_ij / dq'||_2`` at points (N, n'), shape (N, n', n') (floats)."""
+def gradient_norms(psi: PsiEnclosure, points: np.ndarray, rows: int = ROW_CHUNK
+                   ) -> np.ndarray:
+    """``||d[psi_q']_ij / dq'||_2`` at points (N, n'), shape (N, n', n') (floats), ``rows``
+    points at a time (bitwise the numbers of one evaluation of all)."""
+    return in_row_chunks(lambda p: _norms_block(psi, p), np.atleast_2d(points), rows=rows)
+
+
+def _norms_block(psi: PsiEnclosure, points: np.ndarray) -> np.ndarray:
     d = psi.derivative_points(points)                     # (N, k, i, j)
     return np.sqrt(np.sum(d * d, axis=1))
 

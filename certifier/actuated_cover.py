@@ -15,7 +15,10 @@ is n-dimensional whatever n' is.  This module samples and bounds it through q on
   c1 = max ||psi_q'^{-1}||_2 on the branch (Definition 5.1; psi_q' of eq. 4.6), bounding
   the inverse on X x P (:func:`robocert.certifier.branch_inverse.inverse_norm_upper`),
   bisecting the cells whose bound is
-  above the best sampled value and enclosing p on the halves by contraction.
+  above the best sampled value and enclosing p on the halves by contraction;
+* :func:`in_row_chunks`: the per-cell bounds evaluated :data:`ROW_CHUNK` cells at a time
+  (bitwise the same numbers, memory bounded whatever the number of cells), by the search
+  and by the proof check alike.
 
 The result covers the branch of the reference over the box of q (optionally only its part
 inside a box of the passive coordinates: the cells dropped because their branch misses it
@@ -34,6 +37,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,11 +50,40 @@ from robocert.dynamics.sigma import newton_batch, newton_continuation
 
 __all__ = ["BranchSample", "BranchCover", "C1Bound", "sample_branch", "cover_branch",
            "restrict_cover", "refine", "prove_c1_actuated", "inverse_norm_upper",
-           "PsiEnclosure", "grid_counts", "CUT_CONTRACTIONS"]
+           "PsiEnclosure", "grid_counts", "CUT_CONTRACTIONS", "ROW_CHUNK", "in_row_chunks"]
 
 #: Krawczyk steps of the contraction of X x (P ∩ box) by which :func:`restrict_cover`
 #: drops a cell (an empty result: its branch has no point in the box).
 CUT_CONTRACTIONS = 3
+#: Rows (cells, boxes or points) per evaluation of the per-row bounds of an actuated
+#: cover (:func:`in_row_chunks`), so that their temporaries do not grow with the cells:
+#: about 120 kB per cell for the b_ij of the spatial Delta (n' = 9) within a growth
+#: (:func:`robocert.certifier.actuated_b.cell_b_upper`), 250 MB a chunk.
+ROW_CHUNK = 2048
+#: Cells x grid points per step of the search of each cell's nearest grid point in
+#: :func:`cover_branch` (about 100 MB per temporary of 3 actuated coordinates).
+_NEAR_PAIRS = 1 << 22
+
+
+def in_row_chunks(fn: Callable[..., Any], *arrays: np.ndarray, rows: int = ROW_CHUNK,
+                  mapper: Callable[[Callable[..., Any], list[tuple[np.ndarray, ...]]],
+                                   list[Any]] | None = None) -> Any:
+    """``fn(*arrays)`` evaluated on at most ``rows`` rows (leading axis) at a time, its
+    outputs (an array or a tuple of arrays) concatenated along the rows.
+
+    When ``fn`` bounds each row on its own (the interval enclosures and point evaluations
+    of the cells here), the numbers are bitwise those of one call, and the temporaries
+    are those of ``rows`` rows.  ``mapper(fn, chunks)`` evaluates ``fn`` on each chunk
+    (a tuple of row blocks of the arrays) and returns the outputs in order (default: one
+    after the other in this process)."""
+    n = arrays[0].shape[0]
+    if n <= rows:
+        return fn(*arrays)
+    chunks = [tuple(a[s:s + rows] for a in arrays) for s in range(0, n, rows)]
+    parts = [fn(*c) for c in chunks] if mapper is None else mapper(fn, chunks)
+    if isinstance(parts[0], tuple):
+        return tuple(np.concatenate(part) for part in zip(*parts, strict=True))
+    return np.concatenate(parts)
 
 
 # ------------------------------------------------------------------------------ samples
@@ -271,8 +304,10 @@ def cover_branch(robot: Any, lower: Any, upper: Any, cell_width: float,
                            reference=reference)
     # start of each cell: the sampled point nearest to its centre
     centre = 0.5 * (lo + hi)
-    near = np.argmin(np.linalg.norm(centre[:, None, :] - sample.q_full[None, :, :n], axis=2),
-                     axis=1)
+    grid = sample.q_full[None, :, :n]
+    near = in_row_chunks(lambda c: np.argmin(np.linalg.norm(c[:, None, :] - grid, axis=2),
+                                             axis=1),
+                         centre, rows=max(1, _NEAR_PAIRS // max(1, grid.shape[1])))
     start = sample.q_full[near, n:]
     done: list[tuple[np.ndarray, ...]] = []
     failed = 0
@@ -459,7 +494,8 @@ def prove_c1_actuated(robot: Any, lower: Any, upper: Any, rel_gap: float = 0.01,
     inv = np.where(keep, sample.inv_norm, -np.inf)
     best = int(np.argmax(inv))
     incumbent, witness = float(inv[best]), sample.q_full[best]
-    ub = inverse_norm_upper(psi, encloser, cover)
+    ub = in_row_chunks(lambda rows: inverse_norm_upper(psi, encloser, cover.rows(rows)),
+                       np.arange(len(cover)))
     processed = len(cover)
     store: list[BranchCover] = []
     values: list[np.ndarray] = []             # the bounds of each block of the store

@@ -51,7 +51,12 @@ from typing import Any
 import numpy as np
 
 from robocert.certifier.actuated_b import cell_b_upper
-from robocert.certifier.actuated_cover import CUT_CONTRACTIONS, BranchCover
+from robocert.certifier.actuated_cover import (
+    CUT_CONTRACTIONS,
+    ROW_CHUNK,
+    BranchCover,
+    in_row_chunks,
+)
 from robocert.certifier.branch_exclusion import RULES, phi_p_regular
 from robocert.certifier.branch_inverse import PsiEnclosure, inverse_norm_upper
 from robocert.certifier.interval import norm2_upper_nonneg
@@ -69,8 +74,8 @@ from robocert.certifier.proven.closed_chain import b_entry_squares
 
 __all__ = ["ActuatedChecker"]
 
-#: Boxes per evaluation (bounds the memory of the interval arrays).
-_CHUNK = 2048
+#: Boxes per evaluation (bounds the memory of the interval arrays), as in the search.
+_CHUNK = ROW_CHUNK
 #: What each rule of the exclusion asks, for messages.
 _RULE_TESTS = {"inside": "S (or S ∩ K(X', S)) is not inside the cell's U",
                "excluded": "the enclosure of phi on X' x S contains 0",
@@ -137,27 +142,22 @@ class ActuatedChecker:
         self._branch: dict[str, tuple[str, Any]] = {}
 
     def _rows(self, fn: Any, *arrays: np.ndarray) -> Any:
-        """``fn(*arrays)`` evaluated on :data:`_CHUNK` rows at a time, in
-        :attr:`processes` forked workers when more than one (each row is bounded on its
-        own, so the numbers are those of one call), its outputs (an array or a tuple of
-        them) concatenated."""
-        n = arrays[0].shape[0]
-        if n <= _CHUNK:
-            return fn(*arrays)
-        chunks = [tuple(a[s:s + _CHUNK] for a in arrays) for s in range(0, n, _CHUNK)]
-        if self.processes > 1:
-            _TASK[:] = [fn]
-            try:
-                with ProcessPoolExecutor(min(self.processes, len(chunks)),
-                                         mp_context=get_context("fork")) as pool:
-                    parts = list(pool.map(_run_task, chunks))
-            finally:
-                _TASK.clear()
-        else:
-            parts = [fn(*c) for c in chunks]
-        if isinstance(parts[0], tuple):
-            return tuple(np.concatenate(part) for part in zip(*parts, strict=True))
-        return np.concatenate(parts)
+        """``fn(*arrays)`` evaluated on :data:`_CHUNK` rows at a time
+        (:func:`~robocert.certifier.actuated_cover.in_row_chunks`), in :attr:`processes`
+        forked workers when more than one (each row is bounded on its own, so the numbers
+        are those of one call), its outputs (an array or a tuple of them) concatenated."""
+        return in_row_chunks(fn, *arrays, rows=_CHUNK,
+                             mapper=self._forked if self.processes > 1 else None)
+
+    def _forked(self, fn: Any, chunks: list[tuple[np.ndarray, ...]]) -> list[Any]:
+        """``fn`` on each chunk, in :attr:`processes` forked workers, outputs in order."""
+        _TASK[:] = [fn]
+        try:
+            with ProcessPoolExecutor(min(self.processes, len(chunks)),
+                                     mp_context=get_context("fork")) as pool:
+                return list(pool.map(_run_task, chunks))
+        finally:
+            _TASK.clear()
 
     @property
     def psi(self) -> PsiEnclosure:
