@@ -48,6 +48,7 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.domain import certificate_proven, realtime_constants
+from robocert.certifier.exact_compare import product_at_most, quotient_down
 from robocert.certifier.gains import (
     PD_CONDITION,
     check_pd_gravity,
@@ -62,6 +63,7 @@ from robocert.certifier.guarantee import (
     map_condition,
     without_exact_model,
 )
+from robocert.certifier.realtime_radii import certified_rate
 from robocert.certifier.verification_map import MapSpeedAlong
 from robocert.dynamics.signals import Signals
 from robocert.errors import ControllerGainError, ModelError
@@ -343,19 +345,20 @@ class InverseDynamics(Controller):
                     "||qdot_d|| <= R(K) / T_i on every piece of the reference, R(K) the "
                     f"radius of the map that bounds it (eq. 5.23), ||qdot_d|| from "
                     f"{along.source}; tightest piece: {along.where}")
-            values.update(r=r, r_over_T_i=r / float(T_i), restarts_covered=restarts)
+            values.update(r=r, r_over_T_i=quotient_down(r, float(T_i)),
+                          restarts_covered=restarts)
         else:
-            values.update(m_cert=m_cert, r=r, r_over_T_i=r / float(T_i),
+            values.update(m_cert=m_cert, r=r, r_over_T_i=quotient_down(r, float(T_i)),
                           restarts_covered=restarts)
             holds = m >= m_cert
             if qdot_peak is not None:
                 values["qdot_peak"] = float(qdot_peak)
-                holds = holds and qdot_peak <= r / T_i * (1 + 1e-12)
+                holds = holds and product_at_most(qdot_peak, T_i, r)
                 cond += (f"max ||qdot_d|| <= r / T_i, ||qdot_d|| from {qdot_source} "
                          "(Theorem 5.2, eq. 5.23)")
             else:
                 values["Ti_max"] = ti_max
-                holds = holds and T_i <= ti_max * (1 + 1e-12)
+                holds = holds and _period_within(domain, float(T_i), ti_max, r, restarts)
                 cond += ("T_i <= Ti_max = r / ||qdot||max, ||qdot||max assumed by the "
                          "certificate (Theorem 5.2, eq. 5.23)")
         if restarts and along is None:
@@ -377,6 +380,18 @@ class InverseDynamics(Controller):
 
     def gains(self) -> dict[str, Any]:
         return {"Kp": self.Kp, "Kd": self.Kd}
+
+
+def _period_within(domain: dict[str, Any], T_i: float, ti_max: float, r: float,
+                   restarts: bool) -> bool:
+    """Eq. 5.23 with the certificate's assumed ||qdot||max, decided exactly: T_i
+    ||qdot||max <= r when the certificate was given ||qdot||max (its Ti_max = r /
+    ||qdot||max is then rounded to nearest, possibly above the exact quotient), else
+    T_i <= Ti_max, the T_i it was given (the assumed speed is r / Ti_max exactly)."""
+    if domain.get("given") == "qdot_max":
+        qdot_max = certified_rate(domain, "qdot_max", "certificate.json", restarts)
+        return bool(product_at_most(T_i, qdot_max, r))
+    return T_i <= ti_max
 
 
 class TomeiAdaptivePD(Controller):

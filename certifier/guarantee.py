@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from robocert.certifier.exact_compare import product_at_most, quotient_down
 from robocert.certifier.verification_map import MapSpeedAlong
 from robocert.errors import CertificateError, ControllerGainError
 
@@ -122,10 +123,12 @@ def without_exact_model(guarantee: Guarantee, unmodelled: Unmodelled | None,
 def map_condition(along: MapSpeedAlong, T_i: float, m: int, values: dict[str, Any]) -> bool:
     """Eqs. 5.23-5.24 against a speed map (Theorem 5.2K): the tightest piece's speed <= its
     radius / T_i and m >= the largest m(K) of the cells holding the reference; the numbers
-    go into ``values`` (rad/s, and the cell's index)."""
-    limit = along.radius / T_i
+    go into ``values`` (rad/s, and the cell's index). The speed is compared exactly
+    (speed T_i <= radius, :func:`~robocert.certifier.exact_compare.product_at_most`, no
+    slack); the limit recorded is the largest float at most radius / T_i."""
+    limit = quotient_down(along.radius, T_i)
     values.update({"m_required": along.m_required, "qdot_peak": along.peak,
                    "qdot_tightest": along.speed, "qdot_limit_tightest": limit,
                    "cell_tightest": along.cell})
     ok_m = along.m_required is not None and m >= along.m_required
-    return bool(ok_m and along.speed <= limit * (1 + 1e-12))
+    return bool(ok_m and product_at_most(along.speed, T_i, along.radius))

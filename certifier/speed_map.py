@@ -41,8 +41,9 @@ share faces). For a cell K:
   Any box containing D'_K has entrywise b_ij >= those attained on D'_K, and ||.|| is
   monotone on non-negative matrices, so c2(K) >= c2a(K) and hence
   r'(K) <= r'_0(K) = g(K) - e. The inequality r'(K) <= g(K) - e, the only property of
-  the growth the proof uses, is also checked in floating point (else the cell is not
-  proven).
+  the growth the proof uses, is also checked, exactly (else the cell is not proven); g(K)
+  is the float sum r'_0(K) + e rounded up and G(K) is rounded outward, so the rounding
+  never makes them smaller than the real numbers the proof needs.
 * r'(K) = zeta1 / (c1(K) c2(K)) (eq. 5.16), r(K) = zeta1 (1 - zeta1) / (c1(K)^2 c2(K))
   (eq. 5.19), m(K) the smallest integer >= ln(e (1 - zeta1) / (c1(K) r(K))) / ln zeta1
   (eq. 5.24, at least 1), and r*(K), m*(K) of
@@ -203,6 +204,8 @@ import numpy as np
 from robocert.certifier.domain import B_REL_GAP, FEASIBLE_TOL, certify_domain
 from robocert.certifier.domain_certificate import DomainCertificate
 from robocert.certifier.domain_spec import Box, DomainSpec
+from robocert.certifier.exact_compare import sum_at_most
+from robocert.certifier.interval.rounding import _dn, _up
 from robocert.certifier.manifold import revolute_mask, sample_manifold
 from robocert.certifier.proven import prove_b, prove_c1
 from robocert.certifier.realtime_radii import iterations, radii, restart_radii
@@ -408,8 +411,10 @@ def certify_cell(robot: Any, spec: DomainSpec, cert: DomainCertificate, lo: np.n
         return _unproven(lo, hi, box, c1_att, c2a, c1, None,
                          c1_status + "; c2: no positive attained ||B|| on the cell, so no "
                          "growth r'_0 >= r' (not proven)", passive)
-    growth = spec.zeta1 / (c1 * c2a) + spec.e
-    grown = box.grown(growth)
+    # rounded up and outward: r' <= growth - e and G(K) containing K x P_K grown by the
+    # growth are then exact (speed_map_checks re-checks both without slack)
+    growth = float(_up(spec.zeta1 / (c1 * c2a) + spec.e))
+    grown = Box(_dn(box.lower - growth), _up(box.upper + growth))
     bm = prove_b(robot, (grown.lower, grown.upper), rel_gap=B_REL_GAP, seed=spec.seed)
     c2_att = max(float(bm.c2.attained), c2a)
     if not _b_proven(bm):
@@ -422,7 +427,7 @@ def certify_cell(robot: Any, spec: DomainSpec, cert: DomainCertificate, lo: np.n
     if inside and cert.c2.proven:
         c2 = min(c2, float(cert.c2.value))
     r_prime, _, r = radii(c1, c2, spec.zeta1)
-    if r_prime > growth - spec.e:
+    if not sum_at_most(r_prime, spec.e, growth):
         return _unproven(lo, hi, grown, c1_att, c2_att, c1, c2,
                          c1_status + f"; r' = {r_prime:.4g} exceeds the growth r'_0 = "
                          f"{growth - spec.e:.4g} (not proven)", passive)

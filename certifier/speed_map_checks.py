@@ -27,6 +27,15 @@ from typing import Any
 
 import numpy as np
 
+from robocert.certifier.exact_compare import (
+    at_most_sum,
+    box_distance_lower,
+    margin_upper,
+    product_at_most,
+    quotient_down,
+    sum_at_most,
+    worst_speed,
+)
 from robocert.certifier.realtime_radii import iterations, radii, restart_radii
 from robocert.certifier.speed_map_result import SpeedMap
 from robocert.certifier.verification_result import Check
@@ -34,7 +43,7 @@ from robocert.dynamics.references import Reference, SampledReference
 from robocert.errors import CertificateError, StageFileError
 from robocert.provenance import StageDoc
 
-__all__ = ["certificate_speed_map", "recheck_speed_map",
+__all__ = ["certificate_speed_map", "recheck_speed_map", "cell_in_box", "c2_box_holds",
            "map_reference_checks", "same_number", "same_restart", "RECHECK_RTOL",
            "REFERENCE_IN_DOMAIN",
            "REFERENCE_SPEED", "SPEED_MAP_ITERATIONS"]
@@ -197,13 +206,28 @@ def _covered(lo: np.ndarray, hi: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray
     return bool(hit.all())
 
 
+def cell_in_box(lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
+                upper: np.ndarray) -> bool:
+    """Whether [lo, hi] is a box (lo < hi) inside [lower, upper], exactly (no slack: the
+    map's cells are cut from the box by linspace and midpoints, which stay inside it)."""
+    return bool(np.all(lo < hi) and np.all(lo >= lower) and np.all(hi <= upper))
+
+
+def c2_box_holds(c2_lo: np.ndarray, c2_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 growth: float) -> bool:
+    """Whether the box [c2_lo, c2_hi] contains [lo, hi] grown by ``growth`` on every side
+    (rad / m), decided exactly: c2_lo <= lo - growth and hi + growth <= c2_hi as real
+    numbers (the builder rounds the grown box outward, so it passes)."""
+    return bool(np.all(at_most_sum(c2_lo, lo, -float(growth)))
+                and np.all(sum_at_most(hi, float(growth), c2_hi)))
+
+
 def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str, Any],
                   lower: np.ndarray, upper: np.ndarray, c2_lower: np.ndarray,
                   c2_upper: np.ndarray, g_c1: float, g_c2: float) -> None:
     """One cell of :func:`recheck_speed_map`."""
     lo, hi = cell.vector("lower", n), cell.vector("upper", n)
-    if not (np.all(lo < hi) and np.all(lo >= lower[:n] - 1e-12)
-            and np.all(hi <= upper[:n] + 1e-12)):
+    if not cell_in_box(lo, hi, lower[:n], upper[:n]):
         raise cell.fail("lower", "the cell is not a box inside the actuated box of D'")
     proven = cell.boolean("proven")
     restart = cell.section("restart")
@@ -245,11 +269,10 @@ def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str
                               "certify again")
     growth = cell.number("growth", positive=True)
     p_lo, p_hi = _passive(cell, n, lower, upper)
-    box_lo = np.concatenate([lo, p_lo]) - growth
-    box_hi = np.concatenate([hi, p_hi]) + growth
     c2_lo = cell.vector("c2_box.lower", lower.size)
     c2_hi = cell.vector("c2_box.upper", lower.size)
-    if not (np.all(c2_lo <= box_lo + 1e-12) and np.all(c2_hi >= box_hi - 1e-12)):
+    if not c2_box_holds(c2_lo, c2_hi, np.concatenate([lo, p_lo]), np.concatenate([hi, p_hi]),
+                        growth):
         raise cell.fail("c2_box", "does not contain the cell x P_K grown by its growth; "
                                   "certify again")
     inside = bool(np.all(c2_lo >= c2_lower) and np.all(c2_hi <= c2_upper))
@@ -257,7 +280,7 @@ def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str
         raise cell.fail("c2", f"{c2!r} exceeds the global c2 = {g_c2!r} over a box inside "
                               "the global c2's box; certify again")
     r_prime, _, r = radii(c1, c2, zeta1)
-    if r_prime > growth - e:
+    if not sum_at_most(r_prime, e, growth):          # r' <= growth - e, exactly
         raise cell.fail("growth", f"r' = {r_prime!r} exceeds growth - e = {growth - e!r}, so "
                                   "the ball of Lemma 5.2K leaves the box of c2; certify again")
     m, _ = iterations(c1, r, zeta1, e)
@@ -274,13 +297,14 @@ def _recheck_cell(cell: StageDoc, n: int, zeta1: float, e: float, glob: dict[str
 
 def _moves(reference: Reference, tk: np.ndarray, ts: float, t_end: float
            ) -> tuple[np.ndarray, np.ndarray]:
-    """(speeds, d): ||qdot_d(t_k)|| and the chord speeds, and the most q_d moves in
-    [t_k, t_k + ts] (rad), per sample (for a sampled reference the largest slope of
-    its linear interpolation there, at least the speed and the chord)."""
+    """(speeds, rate): ||qdot_d(t_k)|| and the chord speeds, and the rate whose product
+    with ts is the most q_d moves in [t_k, t_k + ts] (rad/s), per sample (for a sampled
+    reference the largest slope of its linear interpolation there, at least the speed
+    and the chord)."""
     qd, dqd, _ = reference.at(tk)
     speeds = np.linalg.norm(dqd, axis=1)
     if not isinstance(reference, SampledReference):
-        return speeds, speeds * ts
+        return speeds, speeds
     qk = reference.at(np.append(tk, tk[-1] + ts))[0]
     chords = np.linalg.norm(np.diff(qk, axis=0), axis=1) / ts
     seg = np.linalg.norm(np.diff(reference.q, axis=0), axis=1) / np.diff(reference.t)
@@ -289,7 +313,7 @@ def _moves(reference: Reference, tk: np.ndarray, ts: float, t_end: float
                    0, seg.size - 1)
     slope = np.array([float(np.max(seg[a:max(a, b) + 1])) for a, b in zip(first, last,
                                                                           strict=True)])
-    return np.maximum(speeds, chords), np.maximum(np.maximum(speeds, chords), slope) * ts
+    return np.maximum(speeds, chords), np.maximum(np.maximum(speeds, chords), slope)
 
 
 def map_reference_checks(robot: Any, reference: Reference, tk: np.ndarray, ts: float,
@@ -299,25 +323,25 @@ def map_reference_checks(robot: Any, reference: Reference, tk: np.ndarray, ts: f
     qf = reference.q_full_at(robot, tk)
     bound = smap.local_bounds(qf, restarts)
     ends = np.minimum(bound, np.append(bound[1:], bound[-1]))
-    speeds, d = _moves(reference, tk, ts, t_end)
-    limits = ends / T_i
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(speeds > 0.0, speeds / limits, 0.0)
-    k = int(np.argmax(ratio))
-    ok_speed = bool(ratio[k] <= 1.0 + 1e-12)
+    speeds, rate = _moves(reference, tk, ts, t_end)
+    k, ok_speed = worst_speed(speeds, ends, T_i)
     radii_text = "r*(K)" if restarts else "r(K)"
     checks = {REFERENCE_SPEED: Check(
-        float(speeds[k]), ok_speed, limit=float(limits[k]), kind="guarantee",
+        float(speeds[k]), ok_speed, limit=float(quotient_down(ends[k], T_i)),
+        kind="guarantee",
         condition=(f"||qdot_d|| of the reference flown, at the simulator's samples (1 / f_s "
                    f"= {ts:g} s), <= L(q'_d) / T_i of the certificate's speed map ({radii_text}"
-                   ", Theorem 5.2K); value and limit at the sample of the largest ratio, "
-                   f"t = {float(tk[k]):.6g} s" + ("" if ok_speed else ": exceeded")))}
+                   ", Theorem 5.2K), decided exactly; value and limit (rounded down) at "
+                   + ("the sample of the largest ratio" if ok_speed else
+                      "the first sample that exceeds it")
+                   + f", t = {float(tk[k]):.6g} s" + ("" if ok_speed else ": exceeded")))}
     c1, zeta1, e = float(cert["c1"]["value"]), float(cert["zeta1"]), float(cert["e"])
     lower = np.asarray(cert["domain"]["lower"], float)
     upper = np.asarray(cert["domain"]["upper"], float)
-    margin = c1 * d / (1.0 - zeta1) + e
-    worst = np.min(np.minimum(qf - lower, upper - qf), axis=1)
-    far = d > bound * (1.0 + 1e-12)
+    d = rate * ts
+    margin = margin_upper(c1, rate, ts, zeta1, e)      # outward: the comparison is sound
+    worst = box_distance_lower(qf, lower, upper)
+    far = ~np.asarray(product_at_most(rate, ts, bound))     # d_k <= L(q'_d(t_k)), exactly
     j = int(np.argmax(far)) if far.any() else int(np.argmin(worst - margin))
     ok_box = bool(not far.any() and np.all(worst >= margin))
     text = ("at every sample t_k the margin c1 d_k / (1 - zeta1) + e (rad; d_k the "

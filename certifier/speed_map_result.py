@@ -25,12 +25,12 @@ from robocert.io import to_jsonable
 __all__ = ["SpeedCell", "SpeedMap", "box_distance", "TOUCH_RTOL"]
 
 #: A cell counts as touched by a point when its distance is at most R (1 + TOUCH_RTOL)
-#: plus TOUCH_ATOL: counting more cells only lowers the bound, so the slack is safe.
+#: plus TOUCH_ATOL (rad). Counting more cells only lowers the bound L(q) (a minimum over
+#: them), so the slack is in the conservative direction, and it is needed: the distance
+#: is computed with rounding and may come out above the exact one, which without slack
+#: would drop a cell at exactly R(K) and give a larger L(q) than the rule.
 TOUCH_RTOL = 1e-9
 TOUCH_ATOL = 1e-12
-#: A point whose actuated coordinates leave the actuated box of D' by more than this gets
-#: no speed (rad / m).
-DOMAIN_ATOL = 1e-12
 #: Radius keys of a ``restart`` block that JSON writes as null when infinite.
 _RESTART_INF = ("r_prime", "r", "qdot_max", "Ti_max", "f_i_min")
 
@@ -276,7 +276,7 @@ class SpeedMap:
         """The cell whose radius fixes :meth:`local_bound` at ``x`` (None outside D')."""
         q = self._actuated(x)
         lo, hi = self.domain.lower[:self.n], self.domain.upper[:self.n]
-        if np.any(q < lo - DOMAIN_ATOL) or np.any(q > hi + DOMAIN_ATOL):
+        if np.any(q < lo) or np.any(q > hi):         # outside D' (exact): no speed
             return None
         best, best_r = None, math.inf
         for k, cell in enumerate(self.cells):
@@ -309,7 +309,7 @@ class SpeedMap:
         touch = dist <= radius[None] * (1 + TOUCH_RTOL) + TOUCH_ATOL
         out = np.min(np.where(touch, radius[None], np.inf), axis=1)
         dlo, dhi = self.domain.lower[:self.n], self.domain.upper[:self.n]
-        inside = np.all((q >= dlo - DOMAIN_ATOL) & (q <= dhi + DOMAIN_ATOL), axis=1)
+        inside = np.all((q >= dlo) & (q <= dhi), axis=1)
         return np.where(inside, out, 0.0)
 
     def local_speed(self, x: Any, restarts: bool = False) -> float:

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from robocert.certifier import controllers as ctl
+from robocert.certifier.exact_compare import quotient_down, worst_speed
 from robocert.certifier.verification_result import (
     POST_RUN_SPEED,
     Check,
@@ -131,19 +132,27 @@ def _sigma_ti(setup: Setup) -> float | None:
 
 def _post_run_map(res: SimulationResult, setup: Setup) -> Check:
     """eq. 5.23 after the run against a speed map: ||qdot|| <= L(q) / T_i at every
-    recorded sample, L at the flown state (Theorem 5.2K); value and limit at the sample
-    of the largest ratio."""
+    recorded sample, L at the flown state (Theorem 5.2K), decided exactly (no slack);
+    value and limit (L / T_i rounded down) at the first sample that breaks it, else at
+    the sample of the largest ratio."""
     assert setup.speed_map is not None
     ti = _sigma_ti(setup)
     assert ti is not None
     speeds = np.linalg.norm(res.dq, axis=1)
-    limits = setup.speed_map.local_bounds(res.q, setup.speed_map_restarts) / ti
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(speeds > 0.0, speeds / limits, 0.0)
-    k = int(np.argmax(ratio))
-    ok = bool(ratio[k] <= 1.0 + 1e-12)
-    return Check(float(speeds[k]), ok, limit=float(limits[k]), kind="guarantee",
+    bounds = setup.speed_map.local_bounds(res.q, setup.speed_map_restarts)
+    k, ok = worst_speed(speeds, bounds, ti)
+    return Check(float(speeds[k]), ok, limit=float(quotient_down(bounds[k], ti)),
+                 kind="guarantee",
                  condition=_POST_RUN_MAP_CONDITION + f"; at t = {float(res.t[k]):.6g} s")
+
+
+def _post_run_peak(res: SimulationResult, setup: Setup) -> Check:
+    """eq. 5.23 after the run: max ||qdot|| over the recorded samples <= ``qdot_limit``,
+    with no slack (``qdot_limit`` is r / T_i rounded down, so this is the exact rule)."""
+    assert setup.qdot_limit is not None
+    peak = float(np.max(np.linalg.norm(res.dq, axis=1)))
+    return Check(peak, bool(peak <= setup.qdot_limit), limit=setup.qdot_limit,
+                 kind="guarantee", condition=_POST_RUN_CONDITION)
 
 
 def verify_setup(setup: Setup) -> Verification:
@@ -175,12 +184,9 @@ def verify_setup(setup: Setup) -> Verification:
         if not check.holds:
             holds = False
     elif setup.qdot_limit is not None:
-        peak = float(np.max(np.linalg.norm(res.dq, axis=1)))
-        ok = bool(peak <= setup.qdot_limit * (1 + 1e-12))
-        measured.checks[POST_RUN_SPEED] = Check(peak, ok, limit=setup.qdot_limit,
-                                                kind="guarantee",
-                                                condition=_POST_RUN_CONDITION)
-        if not ok:
+        check = _post_run_peak(res, setup)
+        measured.checks[POST_RUN_SPEED] = check
+        if not check.holds:
             holds = False
     sigma = setup.sim_options.get("sigma")
     return Verification(

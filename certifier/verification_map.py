@@ -29,6 +29,7 @@ Units: rad (m for prismatic coordinates), s, rad/s.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -98,10 +99,15 @@ def _m_required(smap: SpeedMap, restarts: bool, q: np.ndarray) -> int | None:
 
 
 def _worst(speed: np.ndarray, radius: np.ndarray) -> int:
-    """The piece of the largest speed / radius (a moving piece with radius 0: infinite)."""
+    """The piece of the largest speed / radius (a moving piece with radius 0: infinite);
+    pieces whose rounded ratios tie are ordered by their exact ratios (rounding is
+    monotone, so only ties can hide the larger one)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(speed > 0.0, speed / radius, 0.0)
-    return int(np.argmax(ratio))
+    top = np.flatnonzero(ratio == ratio.max())
+    if top.size > 1 and np.isfinite(ratio.max()) and ratio.max() > 0.0:
+        return int(max(top, key=lambda i: Fraction(float(speed[i])) / Fraction(float(radius[i]))))
+    return int(top[0])
 
 
 def map_speed_along(smap: SpeedMap, restarts: bool, reference: Reference, t_end: float,

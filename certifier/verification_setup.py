@@ -34,6 +34,12 @@ import numpy as np
 
 from robocert.certifier import controllers as ctl
 from robocert.certifier.domain import realtime_constants
+from robocert.certifier.exact_compare import (
+    box_distance_lower,
+    margin_upper,
+    product_at_most,
+    quotient_down,
+)
 from robocert.certifier.gains import certified_value
 from robocert.certifier.realtime_radii import (
     iterations,
@@ -79,7 +85,9 @@ class Setup:
     """Everything a verification run needs, parsed from a task (or built in Python).
 
     ``qdot_limit`` (rad/s): r / T_i of the domain certificate when the guarantee rests on
-    Theorem 5.2; the simulated ||qdot|| is checked against it after the run (eq. 5.23).
+    Theorem 5.2, rounded down to a float (so a float speed is at most it exactly when it
+    is at most the exact r / T_i); the simulated ||qdot|| is checked against it after the
+    run (eq. 5.23), with no slack.
     ``reference_checks``: checks of the reference against the certificate made before
     the run (:func:`reference_checks`, kind ``guarantee``); one that fails puts the run
     outside the guarantee.
@@ -326,7 +334,8 @@ def condition_inputs(robot: Any, controller: ctl.Controller, reference: Referenc
         bounds.update(T_i=sigma.T_i if sigma else None, m=sigma.m if sigma else None,
                       domain=dom, qdot_peak=peak, qdot_source=source)
         if dom is not None and sigma is not None:
-            qdot_limit = realtime_constants(dom, certificate_path)[2] / sigma.T_i
+            qdot_limit = quotient_down(realtime_constants(dom, certificate_path)[2],
+                                       float(sigma.T_i))
     return ConditionInputs(bounds, note, qdot_limit, smap, restarts)
 
 
@@ -537,7 +546,7 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
     if smap is not None:
         return map_reference_checks(robot, reference, tk, ts, t_end, cert, smap, restarts,
                                      float(T_i), m)
-    limit = r / float(T_i)
+    limit = quotient_down(r, float(T_i))     # a float speed <= limit iff <= r / T_i exactly
     speeds = np.linalg.norm(dqd, axis=1)
     peak = float(np.max(speeds))
     where = f"||qdot_d|| at t = {float(tk[int(np.argmax(speeds))]):.6g} s"
@@ -553,7 +562,7 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
         v_ref = max(float(np.max(seg[inside])) if np.any(inside) else 0.0, peak)
     else:
         v_ref = peak
-    ok_speed = bool(peak <= limit * (1.0 + 1e-12))
+    ok_speed = bool(peak <= limit)
     checks = {REFERENCE_SPEED: Check(
         peak, ok_speed, limit=limit, kind="guarantee",
         condition=("max ||qdot_d|| of the reference flown, at the simulator's samples "
@@ -563,19 +572,19 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
     lower = np.asarray(cert["domain"]["lower"], float)
     upper = np.asarray(cert["domain"]["upper"], float)
     d = v_ref * ts
-    margin = c1 * d / (1.0 - zeta1) + e
+    margin = float(margin_upper(c1, v_ref, ts, zeta1, e))   # rounded outward: sound
     qf = reference.q_full_at(robot, tk)
-    slack = np.minimum(qf - lower, upper - qf)          # distance to the box, per coordinate
-    worst = np.min(slack, axis=1)
+    worst = box_distance_lower(qf, lower, upper)      # distance to the box, rounded down
     k = int(np.argmin(worst))
-    ok_box = bool(d <= r and worst[k] >= margin)
+    ok_box = bool(product_at_most(v_ref, ts, r) and worst[k] >= margin)   # d <= r exactly
     text = (f"the margin c1 d / (1 - zeta1) + e (rad; d = {d:.4g} rad, the reference's "
             "largest move between the simulator's samples; Lemma 5.1) <= the smallest "
             "distance of q'_d(t_k) to the boundary of D' over those samples (Theorem 5.1)")
     if not ok_box:
         text += (f"; at t = {float(tk[k]):.6g} s q'_d = {np.round(qf[k], 6).tolist()} is "
                  f"{float(worst[k]):.4g} from the box's boundary"
-                 + (f", and d exceeds r = {r:.4g}" if d > r else ""))
+                 + (f", and d exceeds r = {r:.4g}" if not product_at_most(v_ref, ts, r)
+                    else ""))
     checks[REFERENCE_IN_DOMAIN] = Check(float(margin), ok_box, limit=float(worst[k]),
                                         kind="guarantee", condition=text)
     return checks

@@ -54,10 +54,9 @@ __all__ = ["SpeedLimit", "interval_boxes", "V_MAX_FROM_SPEED_MAP", "TOUCH_ATOL"]
 
 #: ``v_max_from`` of a plan whose speed bound comes from a speed map.
 V_MAX_FROM_SPEED_MAP = "speed map"
-#: Absolute slack (rad) by which a cell counts as touched (more cells: a smaller bound).
+#: Absolute slack (rad) by which a cell counts as touched (more cells: a smaller bound, so
+#: the slack is conservative; it covers the rounding of the computed box distance).
 TOUCH_ATOL = 1e-12
-#: Slack (rad) by which a box may leave the actuated box of D' before it gets no speed.
-_DOMAIN_ATOL = 1e-12
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,7 +148,7 @@ class SpeedLimit:
         rad = cand[np.arange(len(lo)), cell]
         dlo = self.speed_map.domain.lower[:self.n]
         dhi = self.speed_map.domain.upper[:self.n]
-        inside = np.all((lo >= dlo - _DOMAIN_ATOL) & (hi <= dhi + _DOMAIN_ATOL), axis=1)
+        inside = np.all((lo >= dlo) & (hi <= dhi), axis=1)   # exact: no speed outside D'
         ok = inside & np.isfinite(rad)
         rad = np.where(ok, rad, 0.0)
         cell = np.where(ok, cell, -1)
