@@ -195,9 +195,9 @@ def test_inverse_dynamics_theorem_5_2() -> None:
         in exact.note
 
 
-def _two_cell_map() -> SpeedMap:
-    """Cells q1 in [-1, 0] (r*(K) = 0.004 rad, m* = 7) and [0, 1] (0.01 rad, m* = 9) of
-    the box [-1, 1]^2, global r* = 0.003 rad (m* = 6): R(K) = 0.004 and 0.01 rad."""
+def _two_cell_map(r2: float = 0.01) -> SpeedMap:
+    """Cells q1 in [-1, 0] (r*(K) = 0.004 rad, m* = 7) and [0, 1] (``r2`` rad, m* = 9) of
+    the box [-1, 1]^2, global r* = 0.003 rad (m* = 6): R(K) = 0.004 and r2 rad."""
     def cell(lo: float, hi: float, r: float, m: int) -> SpeedCell:
         box = Box(np.array([lo, -1.0]), np.array([hi, 1.0]))
         return SpeedCell(box.lower, box.upper, 2.0, 2.0, 1.0, 1.0, box.grown(0.1), 0.1, 0.1,
@@ -205,7 +205,7 @@ def _two_cell_map() -> SpeedMap:
 
     return SpeedMap("test", (2, 1), Box(-np.ones(2), np.ones(2)), 2, 0.5, 1e-3, 1e-3, 0.003,
                     6, {"valid": True, "r": 0.003, "m": 6}, 2.0, 1.0, True,
-                    (cell(-1.0, 0.0, 0.004, 7), cell(0.0, 1.0, 0.01, 9)), 0.0)
+                    (cell(-1.0, 0.0, 0.004, 7), cell(0.0, 1.0, r2, 9)), 0.0)
 
 
 def _crossing_rule(q1: np.ndarray) -> np.ndarray:

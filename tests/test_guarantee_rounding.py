@@ -22,7 +22,6 @@ import numpy as np
 import pytest
 
 from robocert.certifier.controllers import InverseDynamics
-from robocert.certifier.domain_spec import Box
 from robocert.certifier.exact_compare import (
     at_most_sum,
     box_distance_lower,
@@ -33,7 +32,6 @@ from robocert.certifier.exact_compare import (
 )
 from robocert.certifier.guarantee import map_condition
 from robocert.certifier.speed_map_checks import c2_box_holds, cell_in_box
-from robocert.certifier.speed_map_result import SpeedCell, SpeedMap
 from robocert.certifier.verification import _post_run_map, _post_run_peak
 from robocert.certifier.verification_map import MAP_SPEED_SAMPLED, MapSpeedAlong
 from robocert.certifier.verification_setup import (
@@ -43,6 +41,7 @@ from robocert.certifier.verification_setup import (
 )
 from robocert.dynamics import load_robot
 from robocert.dynamics.references import Reference
+from tests.test_controllers import _two_cell_map
 
 ROBOTS = Path(__file__).resolve().parents[1] / "examples" / "robots"
 
@@ -70,18 +69,6 @@ def _ratio(a: float, b: float) -> float:
     return _largest_at_most(Fraction(a) / Fraction(b))
 
 
-def _two_cell_map() -> SpeedMap:
-    """Cells q1 in [-1, 0] (R = 0.004 rad) and [0, 1] (R = R_MAP) of [-1, 1]^2."""
-    def cell(lo: float, hi: float, r: float, m: int) -> SpeedCell:
-        box = Box(np.array([lo, -1.0]), np.array([hi, 1.0]))
-        return SpeedCell(box.lower, box.upper, 2.0, 2.0, 1.0, 1.0, box.grown(0.1), 0.1, 0.1,
-                         r, m, {"valid": True, "r": r, "m": m}, True, "test")
-
-    return SpeedMap("test", (2, 1), Box(-np.ones(2), np.ones(2)), 2, 0.5, 1e-3, 1e-3, 0.003,
-                    6, {"valid": True, "r": 0.003, "m": 6}, 2.0, 1.0, True,
-                    (cell(-1.0, 0.0, 0.004, 7), cell(0.0, 1.0, R_MAP, 9)), 0.0)
-
-
 class _Ramp(Reference):
     """q_d(t) = (0.5 + v t, 0) on a robot whose q' is q (||qdot_d|| = v exactly: in
     binary floating point sqrt(fl(v^2)) = v)."""
@@ -107,7 +94,7 @@ def _cert(speed_map: bool) -> dict[str, Any]:
                             "Ti_max": T_I, "restart": restart,
                             "domain": {"lower": [-1.0, -1.0], "upper": [1.0, 1.0]}}
     if speed_map:
-        cert["speed_map"] = _two_cell_map().to_dict()
+        cert["speed_map"] = _two_cell_map(R_MAP).to_dict()
     return cert
 
 
@@ -133,7 +120,7 @@ def _post_setup(**kw: Any) -> SimpleNamespace:
     return SimpleNamespace(sim_options={"sigma": SimpleNamespace(T_i=T_I)}, **kw)
 
 
-_SMAP = _two_cell_map()
+_SMAP = _two_cell_map(R_MAP)
 _CELL_LO, _CELL_HI, _GROW = np.array([0.3, -0.3]), np.array([0.7, 0.35]), 0.11
 
 #: (rule, decide(value) -> holds, value at the sound limit, direction that breaks it)
