@@ -111,15 +111,21 @@ class _Failed(Exception):
     """A proof that does not hold (the message names the bound and, where one, the box)."""
 
 
-def _box_text(lo: np.ndarray, hi: np.ndarray, variables: tuple[int, ...]) -> str:
-    return ", ".join(f"q{v + 1} in [{float(a)!r}, {float(b)!r}]"
+def _box_text(lo: np.ndarray, hi: np.ndarray, variables: tuple[int, ...],
+              joints: int | None = None) -> str:
+    """The box as "q2 in [lo, hi], ..." (coordinate v is joint v + 1; with ``joints`` =
+    n, a coordinate n + k is the hyperspherical angle t(k+1) of the spectral search)."""
+    def name(v: int) -> str:
+        return f"q{v + 1}" if joints is None or v < joints else f"t{v - joints + 1}"
+    return ", ".join(f"{name(v)} in [{float(a)!r}, {float(b)!r}]"
                      for v, a, b in zip(variables, lo, hi, strict=True))
 
 
 # ----------------------------------------------------------------------------- tiling
 def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   variables: tuple[int, ...],
-                  start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> str | None:
+                  start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                  joints: int | None = None) -> str | None:
     """Why the boxes (rows of ``lo``, ``hi``) do not tile the root box exactly, or None.
 
     Exact (no tolerance): the root is cut at the float midpoint ``0.5 lo + 0.5 hi`` of a
@@ -142,6 +148,9 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
             the cells partition the root; each box must lie in its cell, and the boxes of
             every cell must tile it as above.
     """
+    def box(a: np.ndarray, b: np.ndarray) -> str:
+        return _box_text(a, b, variables, joints)
+
     root_lo = np.asarray(root_lo, dtype=float)
     root_hi = np.asarray(root_hi, dtype=float)
     n_boxes = lo.shape[0]
@@ -149,8 +158,8 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
         | (lo < root_lo).any(axis=1) | (hi > root_hi).any(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        return (f"leaf {i} ({_box_text(lo[i], hi[i], variables)}) is empty or not inside "
-                f"W ({_box_text(root_lo, root_hi, variables)})")
+        return (f"leaf {i} ({box(lo[i], hi[i])}) is empty or not inside "
+                f"W ({box(root_lo, root_hi)})")
     cell_lo, cell_hi = root_lo[None, :], root_hi[None, :]
     leaf = np.arange(n_boxes)
     cell = np.zeros(n_boxes, dtype=int)
@@ -160,19 +169,19 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
         if out.any():
             i = int(np.flatnonzero(out)[0])
             c = int(cell[i])
-            return (f"leaf {i} ({_box_text(lo[i], hi[i], variables)}) is not inside its cell "
-                    f"{_box_text(cell_lo[c], cell_hi[c], variables)}")
+            return (f"leaf {i} ({box(lo[i], hi[i])}) is not inside its cell "
+                    f"{box(cell_lo[c], cell_hi[c])}")
     while leaf.size:
         n_cells = cell_lo.shape[0]
         count = np.bincount(cell, minlength=n_cells)
         if (count == 0).any():
             c = int(np.flatnonzero(count == 0)[0])
-            return (f"no leaf covers the box {_box_text(cell_lo[c], cell_hi[c], variables)} "
+            return (f"no leaf covers the box {box(cell_lo[c], cell_hi[c])} "
                     "(a hole in the cover)")
         equal = (lo[leaf] == cell_lo[cell]).all(axis=1) & (hi[leaf] == cell_hi[cell]).all(axis=1)
         if (equal & (count[cell] > 1)).any():
             c = int(cell[equal & (count[cell] > 1)][0])
-            return (f"the box {_box_text(cell_lo[c], cell_hi[c], variables)} is a leaf and "
+            return (f"the box {box(cell_lo[c], cell_hi[c])} is a leaf and "
                     f"also holds {count[c] - 1} other leaves (overlapping leaves)")
         leaf, cell = leaf[~equal], cell[~equal]
         if not leaf.size:
@@ -194,10 +203,10 @@ def tiling_defect(root_lo: np.ndarray, root_hi: np.ndarray, lo: np.ndarray, hi: 
             mine = leaf[cell == c]
             if mine.size == 1:
                 i = int(mine[0])
-                return (f"leaf {i} ({_box_text(lo[i], hi[i], variables)}) covers only part "
-                        f"of the box {_box_text(c_lo[c], c_hi[c], variables)} (a hole in the "
+                return (f"leaf {i} ({box(lo[i], hi[i])}) covers only part "
+                        f"of the box {box(c_lo[c], c_hi[c])} (a hole in the "
                         "cover)")
-            return (f"the leaves in the box {_box_text(c_lo[c], c_hi[c], variables)} overlap "
+            return (f"the leaves in the box {box(c_lo[c], c_hi[c])} overlap "
                     "or are not a bisection of it (a leaf crosses each midpoint)")
         axis = np.argmax(ok, axis=1)
         rows = np.arange(rows_n)
@@ -277,7 +286,7 @@ def _cover_structure(rec: CoverRecord, form_name: str, variables: list[int],
 
 
 def _cover_values(rec: CoverRecord, again: np.ndarray, limit: float, sense: int,
-                  label: str) -> float:
+                  label: str, joints: int | None = None) -> float:
     """The re-evaluated enclosures ``again`` are the recorded ones and within ``limit``;
     returns the cover's proven bound (their extreme).
 
@@ -289,14 +298,14 @@ def _cover_values(rec: CoverRecord, again: np.ndarray, limit: float, sense: int,
     differ = np.flatnonzero(again != c.bound)
     if differ.size:
         i = int(differ[0])
-        raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var)}): recorded "
+        raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var, joints)}): recorded "
                       f"enclosure value {float(c.bound[i])!r}, re-evaluated "
                       f"{float(again[i])!r}")
     beyond = np.flatnonzero(~(sense * (limit - again) >= 0))
     if beyond.size:
         i = int(beyond[np.argmax(sense * again[beyond])])
         word = "exceeds" if sense > 0 else "is below"
-        raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var)}): enclosure "
+        raise _Failed(f"{label}: leaf {i} ({_box_text(c.lo[i], c.hi[i], var, joints)}): enclosure "
                       f"{float(again[i])!r} {word} the claimed bound {float(limit)!r}")
     return float(again.max() if sense > 0 else again.min())
 
@@ -404,15 +413,16 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     c = rec.cover
     root = spectral_root(box[0], box[1], variables, n)
     if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
-        raise _Failed(f"{label}: the cover's root box ({_box_text(c.root_lo, c.root_hi, coords)})"
-                      f" is not W times the angle box ({_box_text(root[0], root[1], coords)})")
-    defect = tiling_defect(root[0], root[1], c.lo, c.hi, coords)
+        raise _Failed(f"{label}: the cover's root box "
+                      f"({_box_text(c.root_lo, c.root_hi, coords, n)}) is not W times the "
+                      f"angle box ({_box_text(root[0], root[1], coords, n)})")
+    defect = tiling_defect(root[0], root[1], c.lo, c.hi, coords, joints=n)
     if defect is not None:
-        angles = ", ".join(f"q{n + k + 1} the angle t{k + 1}" for k in range(n - 1))
-        raise _Failed(f"{label}: the leaves do not tile W times the angle box ({angles}): "
-                      f"{defect}")
+        angles = "t1" if n == 2 else f"t1 to t{n - 1}"
+        raise _Failed(f"{label}: the leaves do not tile W times the angle box ({angles}: the "
+                      f"angles of the unit qdot): {defect}")
     again = _evaluate([(f, SPECTRAL_FORM, c.lo, c.hi)], processes)[0]
-    extreme = _cover_values(rec, again, np.inf, +1, label)
+    extreme = _cover_values(rec, again, np.inf, +1, label, joints=n)
     root_value = _sqrt_up(extreme)
     if not root_value <= claim:
         raise _Failed(f"{label}: sqrt of the largest leaf bound ({root_value!r}) is above the "

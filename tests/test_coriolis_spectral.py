@@ -159,7 +159,8 @@ def test_certificate_proof_round_trip_and_forgeries(rr_cert, tmp_path, capsys) -
     edits = {
         "leaf": (_edit("gamma", "search", "hi", last,
                        lambda row: np.r_[row[0], np.nextafter(row[1], -np.inf)]),
-                 "the leaves do not tile W times the angle box (q3 the angle t1)"),
+                 "the leaves do not tile W times the angle box (t1: the angles of the unit "
+                 f"qdot): leaf {last} (q2 in ["),
         "value": (_edit("gamma", "search", "bound", 0,
                         lambda v: np.nextafter(v, -np.inf)), "recorded enclosure value"),
     }
