@@ -385,9 +385,11 @@ class InverseDynamics(Controller):
 def _period_within(domain: dict[str, Any], T_i: float, ti_max: float, r: float,
                    restarts: bool) -> bool:
     """Eq. 5.23 with the certificate's assumed ||qdot||max, decided exactly: T_i
-    ||qdot||max <= r when the certificate was given ||qdot||max (its Ti_max = r /
-    ||qdot||max is then rounded to nearest, possibly above the exact quotient), else
-    T_i <= Ti_max, the T_i it was given (the assumed speed is r / Ti_max exactly)."""
+    ||qdot||max <= r when the certificate was given ||qdot||max (decided from r itself,
+    so it holds for any stated Ti_max; the certificate's is the largest float at most
+    r / ||qdot||max, :func:`~robocert.certifier.realtime_radii.period_and_speed`, and the
+    two tests agree), else T_i <= Ti_max, the T_i it was given (its assumed speed
+    ||qdot||max is the largest float at most r / Ti_max)."""
     if domain.get("given") == "qdot_max":
         qdot_max = certified_rate(domain, "qdot_max", "certificate.json", restarts)
         return bool(product_at_most(T_i, qdot_max, r))

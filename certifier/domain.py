@@ -68,7 +68,10 @@ The certificate reports these as ``restart`` (r*, ||qdot||max = r* / T_i or
 Ti_max = r* / ||qdot||max, m*); the controller check of a real-time loop uses them.
 
 r decreases with c1 and c2, so r, T_i and m are computed from ``value`` (the proven
-upper bound when the proof succeeds, else the attained value with ``proven`` false).
+upper bound when the proof succeeds, else the attained value with ``proven`` false),
+every radius and period rounded down and m decided exactly
+(:mod:`robocert.certifier.realtime_radii`), so that the printed numbers satisfy the
+theorem as real numbers.
 The certificate's own ``proven`` is true only when c1 and c2 both are; otherwise it is
 issued as an estimate, marked so in certificate.json and report.md.
 
@@ -140,6 +143,7 @@ from robocert.certifier.proof_record_domain import (
 from robocert.certifier.realtime_radii import (
     certificate_proven,
     certified_rate,
+    frequency_min,
     iterations,
     period_and_speed,
     radii,
@@ -481,7 +485,7 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     qa, Ta, _ = period_and_speed(ra, spec.qdot_max, spec.Ti)
     ma, mba = iterations(c1.attained, ra, spec.zeta1, spec.e)
     attained = {"r_prime": ra_prime, "r": ra, "qdot_max": qa, "Ti_max": Ta,
-                "f_i_min": 1.0 / Ta, "m": ma, "m_bound": mba}
+                "f_i_min": frequency_min(Ta), "m": ma, "m_bound": mba}
     restart = restart_radii(c1.value, c2.value, spec.zeta1, spec.e, r0 + spec.e,
                             spec.qdot_max, spec.Ti)
     notes = []
@@ -507,7 +511,8 @@ def certify_domain(robot: Any, spec: DomainSpec) -> DomainCertificate:
     return DomainCertificate(
         robot=robot.name, domain=box, zeta1=spec.zeta1, e=spec.e, c1=c1, c2=c2, B=b_up,
         B_attained=b_att, c2_domain=c2_dom, B_domain=b_dom, c2_box=grown, zeta2=zeta2,
-        r_prime=r_prime, r=r, qdot_max=qdot_max, Ti_max=Ti_max, f_i_min=1.0 / Ti_max, m=m,
-        m_bound=m_bound, given=given, attained=attained, n_samples=len(sample.points),
+        r_prime=r_prime, r=r, qdot_max=qdot_max, Ti_max=Ti_max,
+        f_i_min=frequency_min(Ti_max), m=m, m_bound=m_bound, given=given, attained=attained,
+        n_samples=len(sample.points),
         time_s=time.perf_counter() - t0, timings=timings, centre=centre, notes=tuple(notes),
         revolute=revolute, restart=restart, proofs=proofs)

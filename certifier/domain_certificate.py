@@ -125,12 +125,16 @@ class DomainCertificate:
         c2_domain: ||B|| with the b_ij over D' itself (eq. 5.18 as printed).
         B_domain: those b_ij.
         c2_box: the box over which the b_ij of ``B`` hold.
-        r_prime, r: radii of eqs. 5.16 and 5.19 (rad).
+        r_prime, r: radii of eqs. 5.16 and 5.19 (rad), rounded down (lower bounds of the
+            exact values for the floats c1, c2, zeta1; :mod:`~robocert.certifier.realtime_radii`).
         qdot_max: admissible ||qdot|| (rad/s).
-        Ti_max: largest initiation period r / qdot_max (s).
-        f_i_min: smallest initiation frequency 1 / Ti_max (Hz).
-        m: iterations of eq. 5.3 (smallest integer satisfying eq. 5.24, at least 1).
-        m_bound: the right-hand side of eq. 5.24.
+        Ti_max: largest initiation period r / qdot_max (s), the largest float at most the
+            exact quotient (or the given T_i, qdot_max then the largest float <= r / T_i).
+        f_i_min: smallest initiation frequency 1 / Ti_max (Hz), rounded up.
+        m: iterations of eq. 5.3 (smallest integer satisfying eq. 5.24, at least 1, decided
+            exactly for the printed r).
+        m_bound: an upper bound of the right-hand side of eq. 5.24 (logarithms rounded
+            outward).
         given: ``"qdot_max"`` or ``"Ti"``, the one taken from the spec.
         attained: r', r, Ti_max, f_i_min, m recomputed from the attained c1, c2 (what a
             local optimum alone would claim; not certified unless equal to the values).

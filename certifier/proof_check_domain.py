@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from robocert.certifier.domain_certificate import DomainCertificate
+from robocert.certifier.exact_compare import sum_at_most
 from robocert.certifier.globalopt import _excluded
 from robocert.certifier.interval import IntervalFunction, norm2_upper_nonneg
 from robocert.certifier.proof_check import (
@@ -67,7 +68,13 @@ from robocert.certifier.proof_record_domain import (
     entry_key,
 )
 from robocert.certifier.proven.closed_chain import b_entry_squares
-from robocert.certifier.realtime_radii import iterations, period_and_speed, radii, restart_radii
+from robocert.certifier.realtime_radii import (
+    frequency_min,
+    iterations,
+    period_and_speed,
+    radii,
+    restart_radii,
+)
 
 __all__ = ["check_domain_proofs", "check_domain_bound", "check_radii"]
 
@@ -238,7 +245,7 @@ def check_radii(cert: DomainCertificate) -> BoundCheck:
     growth = _growth(cert)
     grown = cert.domain.grown(growth)
     again = {"r_prime": r_prime, "zeta2": zeta2, "r": r, "qdot_max": qdot_max,
-             "Ti_max": ti_max, "given": given, "f_i_min": 1.0 / ti_max, "m": m,
+             "Ti_max": ti_max, "given": given, "f_i_min": frequency_min(ti_max), "m": m,
              "m_bound": m_bound,
              "restart": restart_radii(c1, c2, zeta1, e, growth, qdot_in, ti_in)}
     try:
@@ -250,7 +257,7 @@ def check_radii(cert: DomainCertificate) -> BoundCheck:
         if not (np.array_equal(grown.lower, cert.c2_box.lower)
                 and np.array_equal(grown.upper, cert.c2_box.upper)):
             raise _Failed(f"radii: the box of c2 is not D' grown by r'_0 + e = {growth!r}")
-        if not r_prime + e <= growth:
+        if not sum_at_most(r_prime, e, growth):
             raise _Failed(f"radii: r' + e = {r_prime + e!r} exceeds the growth {growth!r} of "
                           "the box of c2 (the balls of Lemma 5.2 leave it)")
     except _Failed as exc:

@@ -13,8 +13,11 @@ r(K), m(K) and restart block computed from them. A consumer of the file
   m_max (:func:`map_reference_checks`, for
   :func:`robocert.certifier.verification_setup.reference_checks`).
 
-Numbers read from JSON are compared with their recomputation by :func:`same_number`
-(relative tolerance :data:`RECHECK_RTOL`; null stands for inf). Units: rad (m for
+Numbers read from JSON are compared with their recomputation by :func:`same_number`,
+exactly (JSON keeps floats to the last bit; null stands for inf): the radii are lower
+bounds and m an exact count (:mod:`robocert.certifier.realtime_radii`), so a stated value
+even one ulp above its recomputation would no longer be one. :data:`RECHECK_RTOL` is the
+slack of the comparisons of a bound with its attained value. Units: rad (m for
 prismatic coordinates), s, rad/s.
 """
 
@@ -77,13 +80,13 @@ def certificate_speed_map(cert: Mapping[str, Any] | None,
                              ) from None
 
 
-#: Relative tolerance of a stated number against its recomputation (JSON keeps floats
-#: exactly, so a certificate as written matches to the last bit).
+#: Relative slack of a bound against its attained value (c1 >= c1 attained, c2(K) <= the
+#: global c2, ...), where both come from separate computations.
 RECHECK_RTOL = 1e-9
 
 
 def same_number(stated: Any, want: float | int | bool) -> bool:
-    """Whether a number read from JSON (None: inf) is the recomputed ``want``."""
+    """Whether a number read from JSON (None: inf) is the recomputed ``want``, exactly."""
     if isinstance(want, bool) or isinstance(stated, bool):
         return stated is want
     if stated is None:
@@ -92,7 +95,7 @@ def same_number(stated: Any, want: float | int | bool) -> bool:
         return False
     if isinstance(want, float) and not math.isfinite(want):
         return False
-    return math.isclose(float(stated), float(want), rel_tol=RECHECK_RTOL, abs_tol=0.0)
+    return float(stated) == float(want)
 
 
 def same_restart(stated: Mapping[str, Any], want: Mapping[str, Any]) -> str | None:

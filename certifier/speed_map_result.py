@@ -312,10 +312,6 @@ class SpeedMap:
         inside = np.all((q >= dlo) & (q <= dhi), axis=1)
         return np.where(inside, out, 0.0)
 
-    def local_speed(self, x: Any, restarts: bool = False) -> float:
-        """L(q) / T_i (rad/s): the certified bound of ||qdot|| at ``x``."""
-        return self.local_bound(x, restarts) / self.Ti
-
     def to_dict(self) -> dict[str, Any]:
         """The ``speed_map`` block of certificate.json (JSON-ready; ``refinement`` only
         for an adaptive map)."""

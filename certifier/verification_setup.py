@@ -42,6 +42,7 @@ from robocert.certifier.exact_compare import (
 )
 from robocert.certifier.gains import certified_value
 from robocert.certifier.realtime_radii import (
+    frequency_min,
     iterations,
     period_and_speed,
     radii,
@@ -439,7 +440,7 @@ def recheck_domain_certificate(cert: Mapping[str, Any], path: str | Path = "cert
     derived: dict[str, Any] = {
         "r_prime": (r_prime, "eq. 5.16"), "zeta2": (zeta2, "eq. 5.22"), "r": (r, "eq. 5.19"),
         "qdot_max": (qdot_max, "eq. 5.23"), "Ti_max": (ti_max, "eq. 5.23"),
-        "f_i_min": (1.0 / ti_max, "1 / Ti_max"), "m": (m, "eq. 5.24"),
+        "f_i_min": (frequency_min(ti_max), "1 / Ti_max rounded up"), "m": (m, "eq. 5.24"),
         "m_bound": (m_bound, "eq. 5.24")}
     for key, (want, eq) in derived.items():
         if not _same(doc.lookup(key), want):
