@@ -411,8 +411,7 @@ def certify_cell(robot: Any, spec: DomainSpec, cert: DomainCertificate, lo: np.n
         return _unproven(lo, hi, box, c1_att, c2a, c1, None,
                          c1_status + "; c2: no positive attained ||B|| on the cell, so no "
                          "growth r'_0 >= r' (not proven)", passive)
-    # rounded up and outward: r' <= growth - e and G(K) containing K x P_K grown by the
-    # growth are then exact (speed_map_checks re-checks both without slack)
+    # rounded up and outward (module docstring): the exact re-checks then pass
     growth = float(_up(spec.zeta1 / (c1 * c2a) + spec.e))
     grown = Box(_dn(box.lower - growth), _up(box.upper + growth))
     bm = prove_b(robot, (grown.lower, grown.upper), rel_gap=B_REL_GAP, seed=spec.seed)

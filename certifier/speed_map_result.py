@@ -22,7 +22,7 @@ from robocert.certifier.json_fields import number as _num
 from robocert.certifier.json_fields import of_type as _typed
 from robocert.io import to_jsonable
 
-__all__ = ["SpeedCell", "SpeedMap", "box_distance", "TOUCH_RTOL"]
+__all__ = ["SpeedCell", "SpeedMap", "box_distance", "TOUCH_RTOL", "TOUCH_ATOL"]
 
 #: A cell counts as touched by a point when its distance is at most R (1 + TOUCH_RTOL)
 #: plus TOUCH_ATOL (rad). Counting more cells only lowers the bound L(q) (a minimum over

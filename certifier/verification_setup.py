@@ -577,15 +577,15 @@ def reference_checks(robot: Any, reference: Reference, t_end: float, f_s: float,
     qf = reference.q_full_at(robot, tk)
     worst = box_distance_lower(qf, lower, upper)      # distance to the box, rounded down
     k = int(np.argmin(worst))
-    ok_box = bool(product_at_most(v_ref, ts, r) and worst[k] >= margin)   # d <= r exactly
+    d_within = bool(product_at_most(v_ref, ts, r))                       # d <= r exactly
+    ok_box = d_within and bool(worst[k] >= margin)
     text = (f"the margin c1 d / (1 - zeta1) + e (rad; d = {d:.4g} rad, the reference's "
             "largest move between the simulator's samples; Lemma 5.1) <= the smallest "
             "distance of q'_d(t_k) to the boundary of D' over those samples (Theorem 5.1)")
     if not ok_box:
         text += (f"; at t = {float(tk[k]):.6g} s q'_d = {np.round(qf[k], 6).tolist()} is "
                  f"{float(worst[k]):.4g} from the box's boundary"
-                 + (f", and d exceeds r = {r:.4g}" if not product_at_most(v_ref, ts, r)
-                    else ""))
+                 + ("" if d_within else f", and d exceeds r = {r:.4g}"))
     checks[REFERENCE_IN_DOMAIN] = Check(float(margin), ok_box, limit=float(worst[k]),
                                         kind="guarantee", condition=text)
     return checks

@@ -47,16 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from robocert.certifier.speed_map_result import TOUCH_RTOL, SpeedMap
+from robocert.certifier.speed_map_result import TOUCH_ATOL, TOUCH_RTOL, SpeedMap
 from robocert.errors import CertificateError
 
 __all__ = ["SpeedLimit", "interval_boxes", "V_MAX_FROM_SPEED_MAP", "TOUCH_ATOL"]
 
 #: ``v_max_from`` of a plan whose speed bound comes from a speed map.
 V_MAX_FROM_SPEED_MAP = "speed map"
-#: Absolute slack (rad) by which a cell counts as touched (more cells: a smaller bound, so
-#: the slack is conservative; it covers the rounding of the computed box distance).
-TOUCH_ATOL = 1e-12
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robocert.certifier.interval.rounding import PI_UP
+from robocert.certifier.proven.reduction import joint_range
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import CertificateError
 
@@ -37,13 +37,12 @@ class Workspace:
         """
         lo, hi, limited = [], [], []
         for k, link in enumerate(robot.desc.links):
-            if link.revolute:
-                lo.append(-PI_UP)   # the float box holds [-pi, pi] (np.pi is below pi)
-                hi.append(PI_UP)
-            elif link.limits is not None:
-                lo.append(link.limits[0])
-                hi.append(link.limits[1])
-                limited.append(k)
+            span = joint_range(link)
+            if span is not None:
+                lo.append(span[0])
+                hi.append(span[1])
+                if not link.revolute:
+                    limited.append(k)
             elif need_limits:
                 raise CertificateError(
                     f"{robot.desc.source}: prismatic joint {k + 1} ({link.name}) has no "

@@ -27,7 +27,7 @@ import numpy as np
 from robocert.certifier.interval.rounding import PI_UP
 from robocert.errors import CertificateError, IntervalError
 
-__all__ = ["serial_box", "reduced_inertia", "reduced_christoffel"]
+__all__ = ["serial_box", "joint_range", "reduced_inertia", "reduced_christoffel"]
 
 
 def serial_box(robot: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -39,17 +39,25 @@ def serial_box(robot: Any) -> tuple[np.ndarray, np.ndarray]:
     """
     lo, hi = [], []
     for k, link in enumerate(robot.desc.links):
-        if link.revolute:
-            lo.append(-PI_UP)   # the float box holds [-pi, pi] (np.pi is below pi)
-            hi.append(PI_UP)
-        elif link.limits is None:
+        span = joint_range(link)
+        if span is None:
             raise CertificateError(
                 f"prismatic joint {k + 1} ({link.name}) has no limits: a box over it must be "
                 "given explicitly")
-        else:
-            lo.append(float(link.limits[0]))
-            hi.append(float(link.limits[1]))
+        lo.append(span[0])
+        hi.append(span[1])
     return np.array(lo), np.array(hi)
+
+
+def joint_range(link: Any) -> tuple[float, float] | None:
+    """The range of one joint in the box W of eq. 1.4: [-pi, pi] for a revolute joint
+    (as the floats -PI_UP, PI_UP: np.pi is below pi), the limits of a prismatic one
+    (m), None for a prismatic joint without limits."""
+    if link.revolute:
+        return -PI_UP, PI_UP
+    if link.limits is None:
+        return None
+    return float(link.limits[0]), float(link.limits[1])
 
 
 def _check_box(box: tuple[Any, Any] | None, n: int, robot: Any) -> tuple[np.ndarray, np.ndarray]:
