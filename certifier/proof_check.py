@@ -82,8 +82,10 @@ QUANTITY_OF = {"sigma1": "sigma1", "sigma2": "sigma2", "gamma": "gamma", "beta":
 #: The forms a proof of each quantity may name (the search's present form first, then the
 #: earlier ones, so that a certificate recorded before a form changed still checks), and the
 #: function they bound.
-_COVER_FORMS = {"sigma1": ((EIG_FORMS["min"], "sym_eig_lower_taylor2"), "D"),
-                "sigma2": ((EIG_FORMS["max"], "sym_eig_upper_taylor2"), "D"),
+_COVER_FORMS = {"sigma1": ((EIG_FORMS["min"], "sym_eig_lower_taylor2_trig",
+                            "sym_eig_lower_taylor2"), "D"),
+                "sigma2": ((EIG_FORMS["max"], "sym_eig_upper_taylor2_trig",
+                            "sym_eig_upper_taylor2"), "D"),
                 "beta": (("sym_norm_upper_centred",), "dg"),
                 "c4": (("sym_norm_upper_centred",), "dg")}
 #: Boxes per call when re-evaluating an enclosure.

@@ -182,14 +182,16 @@ def test_cli_certify(tmp_path, capsys):
 # The RR certificate of examples/robots/rr.toml with default settings, as the code before
 # the certificate became a typed result wrote it (numbers from that version's file), but
 # gamma: the spectral search's bound of max ||C||_2 = 1.6445 m2 a1 lc2 (0.16 % above it),
-# which replaced the Coriolis Gram bound sqrt(3) m2 a1 lc2 = 0.909326673973661.
+# which replaced the Coriolis Gram bound sqrt(3) m2 a1 lc2 = 0.909326673973661; sigma1 and
+# sigma2: the matrix Bernstein bounds (2.3e-8 and 2.5e-10 from the attained values), which
+# replaced the Taylor-vertex bounds 0.07981732716825841 and 7.255142877403222.
 RR_REFERENCE = {
-    "sigma1": {"value": 0.07981732716825841, "attained": 0.07985714570137281,
-               "lower": 0.07981732716825841, "gap": 0.0004986220427073485,
+    "sigma1": {"value": 0.07985714386882586, "attained": 0.07985714570137281,
+               "lower": 0.07985714386882586, "gap": 2.2947814267931128e-08,
                "witness": [-0.06074141910079778, 0.0]},
-    "sigma2": {"value": 7.255142877403222, "attained": 7.255142854298626,
-               "upper": 7.255142877403222, "gap": 3.1845818782986957e-09,
-               "witness": [-2.4955351324495134, 0.0]},
+    "sigma2": {"value": 7.25514285613112, "attained": 7.255142854298626,
+               "upper": 7.25514285613112, "gap": 2.525786456887828e-10,
+               "witness": [-0.6857248396093998, 0.0]},
     "gamma": {"value": 0.8647170506364654, "attained": 0.8633575277170785,
               "formula": 0.9700735122479807, "upper": 0.8647170506364654,
               "gap": 0.0015746928424679426, "witness": [2.143583270462859, -1.570796326794379]},

@@ -14,7 +14,8 @@ import numpy as np
 from robocert.certifier.interval.environment import ensure_environment
 from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
 
-__all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds"]
+__all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds",
+           "cholesky_eig_lower"]
 
 
 def _gamma(k: int) -> float:
@@ -341,3 +342,90 @@ def sym_eig_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarr
     valid &= (ok & (eta < 1.0))[:, None] & np.isfinite(gl) & np.isfinite(gh)
     return (np.where(valid, np.maximum(lam_lo, gl), lam_lo),
             np.where(valid, np.minimum(lam_hi, gh), lam_hi))
+
+
+def _cholesky(a: np.ndarray) -> np.ndarray:
+    """Upper triangular R with R^T R ~ a for a batch (B, n, n) of symmetric matrices, in
+    floats (rows where a pivot is not positive hold NaN)."""
+    n = a.shape[-1]
+    r = np.zeros_like(a)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(n):
+            s = a[:, j, j] - np.einsum("bk,bk->b", r[:, :j, j], r[:, :j, j])
+            r[:, j, j] = np.sqrt(np.where(s > 0.0, s, np.nan))
+            if j + 1 < n:
+                t = a[:, j, j + 1:] - np.einsum("bk,bki->bi", r[:, :j, j], r[:, :j, j + 1:])
+                r[:, j, j + 1:] = t / r[:, j, j, None]
+    return r
+
+
+def _gram(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fl(R^T R) for a batch (B, n, n), summed over k in a fixed order, and a bound of its
+    error: |fl - exact|_ij <= gamma_n sum_k |r_ki| |r_kj| <= gamma_n sqrt(c_i c_j), c_i =
+    sum_k r_ki^2 (Cauchy-Schwarz; c_i is the computed diagonal, made an upper bound by the
+    sum factor, plus the underflow of n products)."""
+    n = r.shape[-1]
+    prod = r[:, 0, :, None] * r[:, 0, None, :]
+    for k in range(1, n):
+        prod = prod + r[:, k, :, None] * r[:, k, None, :]
+    idx = np.arange(n)
+    c = _up(np.sqrt(_up(prod[:, idx, idx] * _sum_factor(n) + _eta(n))))
+    return prod, _up(_up(_gamma(n) * _up(c[:, :, None] * c[:, None, :])) + _eta(n))
+
+
+def _row_sum_up(m: np.ndarray) -> np.ndarray:
+    """Upper bound of max_i sum_j m_ij (m >= 0, shape (B, n, n)): ||M||_2 for symmetric M
+    with |M| <= m (the spectral radius is at most the largest row sum)."""
+    n = m.shape[-1]
+    return _up(m.sum(axis=-1).max(axis=-1) * _sum_factor(n) + _eta(n))
+
+
+#: The Cholesky factor of :func:`cholesky_eig_lower` is taken at the float lambda_min less
+#: this times the largest row sum of |A_c|: room for the rounding of the factorisation.
+#: Soundness does not rest on it (the residual is bounded whatever R is).
+CHOLESKY_SHIFT = 2.0 ** -32
+
+
+def cholesky_eig_lower(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Lower bound of lambda_min(A) over the symmetric matrices ``lo <= A <= hi`` (B, n, n).
+
+    For any real matrix R, R^T R is positive semidefinite, so for A_c - s I = R^T R + E
+    (A_c the float midpoint, s a float) Weyl's inequality gives lambda_min(A_c) >= s -
+    ||E||_2, and lambda_min(A) >= lambda_min(A_c) - ||A - A_c||_2.  R is the float Cholesky
+    factor of fl(A_c - s I) with s = lambda_min(A_c) in floats (``eigvalsh``) less
+    :data:`CHOLESKY_SHIFT` times the largest row sum of |A_c|, so
+    ||E|| is of the order of the rounding; it is bounded rigorously, whatever R is:
+    E = (fl(A_c - s I) - fl(R^T R)) + (fl(R^T R) - R^T R) + (A_c - s I - fl(A_c - s I)),
+    the first term by its computed magnitude times (1 + 2u), the second by gamma_n |R|^T
+    |R| (Higham 3.5; by Cauchy-Schwarz, :func:`_gram`) and the third by 2u on the
+    diagonal; each 2-norm by the largest row sum.  Matrices whose factorisation breaks
+    down give -inf.  One ``eigvalsh`` and one factorisation per matrix: several times
+    cheaper than :func:`sym_eig_bounds` and as tight at its lower end for an isolated
+    lambda_min.
+    """
+    ensure_environment()
+    lo, hi = _symmetrised(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+    with np.errstate(invalid="ignore", over="ignore"):
+        ac, rad = _mid_rad(lo, hi)
+    return cholesky_lower_mid_rad(ac, rad)
+
+
+def cholesky_lower_mid_rad(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
+    """:func:`cholesky_eig_lower` of the symmetric matrices within ``rad`` of the
+    symmetric float matrices ``ac`` (both (B, n, n), rad >= 0)."""
+    ensure_environment()
+    with np.errstate(invalid="ignore", over="ignore"):
+        size = _row_sum_up(np.abs(ac))
+        finite = np.isfinite(ac).all(axis=(-2, -1)) & np.isfinite(rad).all(axis=(-2, -1))
+        lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))[:, 0]
+        s = _dn(lam - _up(size * CHOLESKY_SHIFT))
+        n = ac.shape[-1]
+        shifted = ac.copy()
+        idx = np.arange(n)
+        shifted[:, idx, idx] = ac[:, idx, idx] - s[:, None]
+        r = _cholesky(shifted)
+        prod, prod_rad = _gram(r)
+        e = _up(_up(np.abs(shifted - prod) * (1.0 + 2.0 * _U)) + prod_rad)
+        e[:, idx, idx] = _up(e[:, idx, idx] + np.abs(shifted[:, idx, idx]) * (2.0 * _U))
+        bound = _dn(s - _up(_row_sum_up(e) + _row_sum_up(rad)))
+    return np.where(finite & np.isfinite(bound), bound, -_INF)

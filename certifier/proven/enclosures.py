@@ -27,6 +27,11 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   :func:`~robocert.certifier.proven.trig_poly.trig_structure` proves the form on the
   function's SX graph (otherwise exactly the ``taylor2`` forms).  The coefficients are
   recomputed from the function each time the form is built, never read from a proof;
+* ``sym_eig_lower_bernstein`` / ``sym_eig_upper_bernstein`` (-1 / +1): lambda_min /
+  lambda_max from the matrix Bernstein coefficients of the half-angle form of the
+  trigonometric-polynomial matrix
+  (:func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound`; the sigma searches),
+  on boxes where it applies, else the ``taylor2_trig`` forms;
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -41,8 +46,10 @@ import numpy as np
 
 from robocert.certifier.globalopt import box_upper_bounds
 from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
+from robocert.certifier.proven.bernstein import MAX_TERMS as BERNSTEIN_MAX_TERMS
+from robocert.certifier.proven.bernstein import bernstein_eig_bound
 from robocert.certifier.proven.taylor import taylor_eig_bounds
-from robocert.certifier.proven.trig_poly import trig_poly
+from robocert.certifier.proven.trig_poly import MAX_TERMS, TrigPoly, trig_poly
 
 __all__ = ["EnclosureForm", "FORMS", "form"]
 
@@ -64,19 +71,47 @@ def _eig_upper(itv: IntervalFunction) -> Bounder:
     return bound
 
 
-def _taylor(sense: int, trig: bool) -> Callable[[IntervalFunction], Bounder]:
-    """The Taylor-vertex forms: on each box the tighter of the centred bound and
+def _taylor_bounder(itv: IntervalFunction, sense: int, poly: TrigPoly | None) -> Bounder:
+    """On each box the tighter of the centred bound and
     :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` (lambda_min for ``sense``
-    -1, lambda_max for +1), with the Hessian of the trigonometric form
-    (:func:`~robocert.certifier.proven.trig_poly.trig_poly`) when ``trig`` and it applies."""
+    -1, lambda_max for +1), with the Hessian of ``poly`` when given."""
+    centred = (_eig_lower if sense < 0 else _eig_upper)(itv)
+    hess = None if poly is None else poly.hessian
+    pick, end = (np.fmax, 0) if sense < 0 else (np.fmin, 1)
+
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        return pick(centred(bl, bh), taylor_eig_bounds(itv, bl, bh, hess)[end])
+    return bound
+
+
+def _taylor(sense: int, trig: bool) -> Callable[[IntervalFunction], Bounder]:
+    """The Taylor-vertex forms (:func:`_taylor_bounder`), with the Hessian of the
+    trigonometric form (:func:`~robocert.certifier.proven.trig_poly.trig_poly`) when
+    ``trig`` and it applies."""
+    return lambda itv: _taylor_bounder(itv, sense, trig_poly(itv) if trig else None)
+
+
+def _bernstein(sense: int) -> Callable[[IntervalFunction], Bounder]:
+    """The matrix Bernstein forms: on each box the bound of
+    :func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound` where it applies (the
+    trigonometric structure proven with at most
+    :data:`~robocert.certifier.proven.bernstein.MAX_TERMS` terms, and the box's angle sides
+    below 2 pi / 3), the ``taylor2_trig`` form on the other boxes (its Hessian from the
+    same coefficients when they have at most
+    :data:`~robocert.certifier.proven.trig_poly.MAX_TERMS` terms)."""
     def make(itv: IntervalFunction) -> Bounder:
-        centred = (_eig_lower if sense < 0 else _eig_upper)(itv)
-        poly = trig_poly(itv) if trig else None
-        hess = None if poly is None else poly.hessian
-        pick, end = (np.fmax, 0) if sense < 0 else (np.fmin, 1)
+        poly = trig_poly(itv, max_terms=BERNSTEIN_MAX_TERMS)
+        hess = poly if poly is not None and poly.terms <= MAX_TERMS else None
+        fallback = _taylor_bounder(itv, sense, hess)
 
         def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-            return pick(centred(bl, bh), taylor_eig_bounds(itv, bl, bh, hess)[end])
+            out = np.full(bl.shape[0], -np.inf if sense < 0 else np.inf)
+            if poly is not None:
+                out = bernstein_eig_bound(poly, bl, bh, sense)
+            rest = ~np.isfinite(out)
+            if rest.any():
+                out[rest] = fallback(bl[rest], bh[rest])
+            return out
         return bound
     return make
 
@@ -165,6 +200,15 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "sym_eig_upper_taylor2 with the Hessian enclosure of the "
                   "trigonometric-polynomial form intersected in, when it applies",
                   _taylor(+1, True)),
+    EnclosureForm("sym_eig_lower_bernstein", -1,
+                  "lower end of the matrix Bernstein bound of the half-angle form of the "
+                  "trigonometric-polynomial matrix (min over the coefficients of "
+                  "lambda_min(P_alpha) / w_alpha, recomputed from the function) where it "
+                  "applies, else sym_eig_lower_taylor2_trig", _bernstein(-1)),
+    EnclosureForm("sym_eig_upper_bernstein", +1,
+                  "upper end of the same matrix Bernstein bound (max of lambda_max(P_alpha) "
+                  "/ w_alpha) where it applies, else sym_eig_upper_taylor2_trig",
+                  _bernstein(+1)),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

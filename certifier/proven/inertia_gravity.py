@@ -17,24 +17,26 @@ import numpy as np
 
 from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
 from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.proven.bernstein import MAX_HALF_WIDTH
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
+from robocert.certifier.proven.trig_poly import trig_structure
 from robocert.dynamics.serial import PARAMS_PER_LINK
 
 __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear",
-           "EIG_FORMS"]
+           "bernstein_first", "EIG_FORMS"]
 
-#: The enclosure form of each eigenvalue search of D (:mod:`.enclosures`): the
-#: second-order Taylor-vertex bounds, which resolve a lambda_min(D) far below
-#: lambda_max(D) (the centred form converges only linearly in the box width), with the
-#: Hessian of the remainder also enclosed through the exact trigonometric-polynomial form
-#: of D (:mod:`.trig_poly`) when its structure is proven on the SX graph (else the form is
-#: exactly ``sym_eig_lower_taylor2`` / ``sym_eig_upper_taylor2``).  Measured on random
-#: 4-variable arms (seeds 2, 3, 8), that Hessian enclosure is 3-7 times tighter than the
-#: natural one and the sigma1 search's lower bound after 150 s rises from -16.7, -13.4,
-#: -1.96 to -2.48, -8.72, -0.278; the PUMA's sigma2 search needs 555 boxes instead of 1755.
-EIG_FORMS = {"min": "sym_eig_lower_taylor2_trig", "max": "sym_eig_upper_taylor2_trig"}
+#: The enclosure form of each eigenvalue search of D (:mod:`.enclosures`): the matrix
+#: Bernstein bounds of the half-angle form of D (:mod:`.bernstein`) on boxes whose angle
+#: sides are below 2 pi / 3, when D's trigonometric structure is proven on the SX graph
+#: (:mod:`.trig_poly`), and the second-order Taylor-vertex bounds with the trigonometric
+#: Hessian on the other boxes.  Measured on the random 4-variable arms of seeds 2, 3 and 8,
+#: whose sigma1 the Taylor-vertex search did not prove (-4.5 on seed 2 after 32 000 boxes):
+#: on 0.8 rad boxes about the minimiser of seed 2 the Bernstein bound is 0.275 (sampled
+#: 0.295) where the Taylor-vertex one is -18.9, and the three searches converge at a 0.35-
+#: 0.64 % gap in 2 500-5 700 boxes.
+EIG_FORMS = {"min": "sym_eig_lower_bernstein", "max": "sym_eig_upper_bernstein"}
 
 
 def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -172,7 +174,28 @@ def _eig_search(task: tuple[str, str, np.ndarray, np.ndarray, dict[str, Any]]
                           **opts)
     return global_max(None, (lo, hi), upper_bound=FORMS[EIG_FORMS["max"]].bounder(itv),
                       evaluate=lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]),
-                      split_score=jacobian_smear(itv), **opts)
+                      split_score=bernstein_first(itv, jacobian_smear(itv)), **opts)
+
+
+def bernstein_first(itv: IntervalFunction, score: Callable[[np.ndarray, np.ndarray],
+                                                           np.ndarray]
+                    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``score`` with every angle side wider than the Bernstein form allows (2
+    :data:`~.bernstein.MAX_HALF_WIDTH`) split first, widest first: the search by
+    ``score`` alone may leave a side at 2 pi, and the box without the form.  Measured on
+    the UR5's sigma2 (5 angles): the smear alone ended at 12.68 against 5.00 attained
+    after 10 751 boxes."""
+    structure = trig_structure(itv.f)
+    if structure is None:
+        return score
+    angle = np.array(structure.angle, dtype=bool)
+    limit = 2.0 * MAX_HALF_WIDTH
+
+    def wrapped(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        width = hi - lo
+        wide = angle[None, :] & (width > limit)
+        return np.where(wide, 1e100 * width, score(lo, hi))
+    return wrapped
 
 
 def _sampled_min(f: ca.Function, box: tuple[np.ndarray, np.ndarray], seed: int,
@@ -189,11 +212,13 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                        record: bool = False) -> InertiaEigs:
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
-    Per box, the second-order Taylor-vertex bounds of
+    Per box, the matrix Bernstein bounds of
+    :func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound` where they apply, else
+    the second-order Taylor-vertex bounds of
     :func:`~robocert.certifier.proven.taylor.taylor_eig_bounds` with the trigonometric
-    Hessian enclosure (forms ``sym_eig_lower_taylor2_trig`` and
-    ``sym_eig_upper_taylor2_trig`` of :mod:`~robocert.certifier.proven.enclosures`,
-    :data:`EIG_FORMS`); at a point the exact eigenvalues.
+    Hessian enclosure (forms ``sym_eig_lower_bernstein`` and ``sym_eig_upper_bernstein``
+    of :mod:`~robocert.certifier.proven.enclosures`, :data:`EIG_FORMS`); at a point the
+    exact eigenvalues.
     The sigma1 search bisects boxes along their widest coordinate (relative to the search
     box), the sigma2 search along the largest :func:`jacobian_smear`: measured on random
     5-joint arms (``benchmarks/proofs_at_scale.py``), each needs several times fewer
@@ -233,8 +258,9 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     else:
         r1, r2 = (_eig_search(t) for t in tasks)
     fill = _fill_point(lo, hi)
-    method = ("branch and bound over the joints the reduced D depends on; second-order "
-              "Taylor-vertex bound of the eigenvalues of D per box")
+    method = ("branch and bound over the joints the reduced D depends on; matrix Bernstein "
+              "bound of the half-angle form of D per box (second-order Taylor-vertex bound "
+              "where it does not apply)")
     # global_min returns its proven lower bound in the field ``upper``
     lower, gap, status, method1 = min(r1.upper, r1.attained), r1.gap, r1.status, method
     raised = floor is not None and floor > lower

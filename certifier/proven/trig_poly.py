@@ -233,6 +233,9 @@ class TrigPoly:
 
     def __init__(self, itv: IntervalFunction, structure: TrigStructure) -> None:
         self.structure = structure
+        #: contracted terms per output (the product of the kept modes)
+        self.terms = _terms(structure)
+        self.sparsity = itv.f.sparsity_out(0)
         degree = structure.degree
         self.angle = structure.angle
         self.d = tuple(int(v) for v in degree.max(axis=0)) if degree.size else ()
@@ -412,13 +415,17 @@ def _contract_axis(cl: np.ndarray, ch: np.ndarray, wl: np.ndarray, wh: np.ndarra
 MAX_TERMS = 1024
 
 
-def trig_poly(itv: IntervalFunction) -> TrigPoly | None:
+def trig_poly(itv: IntervalFunction, max_terms: int = MAX_TERMS) -> TrigPoly | None:
     """The :class:`TrigPoly` of ``itv`` when its structure is proven and it has at most
-    :data:`MAX_TERMS` contracted terms per output (else None)."""
+    ``max_terms`` contracted terms per output (else None)."""
     structure = trig_structure(itv.f)
-    if structure is None:
+    if structure is None or _terms(structure) > max_terms:
         return None
+    return TrigPoly(itv, structure)
+
+
+def _terms(structure: TrigStructure) -> int:
+    """The contracted terms per output: the product over the variables of the kept modes."""
     d = structure.degree.max(axis=0) if structure.degree.size else np.zeros(0, dtype=int)
-    terms = np.prod([2 * min(int(k), _KEPT_DEGREE) + 1 if a else int(k) + 1
-                     for a, k in zip(structure.angle, d, strict=True)])
-    return TrigPoly(itv, structure) if terms <= MAX_TERMS else None
+    return int(np.prod([2 * min(int(k), _KEPT_DEGREE) + 1 if a else int(k) + 1
+                        for a, k in zip(structure.angle, d, strict=True)]))

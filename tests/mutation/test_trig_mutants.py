@@ -23,9 +23,6 @@ limits MAX_DEGREE / MAX_POLY_DEGREE (cost limits: a larger angle grid is exact t
 
 from __future__ import annotations
 
-import inspect
-import sys
-import types
 from fractions import Fraction
 
 import casadi as ca
@@ -35,6 +32,7 @@ import pytest
 import robocert.certifier.proven.trig_poly as tp
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.interval.rounding import _dn, _up
+from tests.mutation import mutant_namespace
 
 _x = ca.SX.sym("x", 3)
 
@@ -122,17 +120,8 @@ def test_trig_range_mutants(monkeypatch: pytest.MonkeyPatch, name: str, mutant) 
 
 
 def _mutant_module(old: str, new: str) -> dict:
-    """The namespace of a copy of :mod:`trig_poly` with the source text ``old`` (present
-    once) replaced (registered in ``sys.modules`` while it runs, for its dataclass)."""
-    src = inspect.getsource(tp)
-    assert src.count(old) == 1, old
-    mod = types.ModuleType("trig_poly_mutant")
-    sys.modules[mod.__name__] = mod
-    try:
-        exec(compile(src.replace(old, new), tp.__file__, "exec"), mod.__dict__)
-    finally:
-        del sys.modules[mod.__name__]
-    return mod.__dict__
+    """A copy of :mod:`trig_poly` with the source text ``old`` replaced."""
+    return mutant_namespace(tp, (old, new))
 
 
 def _reconstructs(ns: dict, expr: ca.SX) -> bool:

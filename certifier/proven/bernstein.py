@@ -1,0 +1,320 @@
+"""Matrix Bernstein bounds of the eigenvalues of a trigonometric-polynomial matrix on boxes.
+
+A symmetric matrix function D of proven :class:`~.trig_poly.TrigStructure` is, on a box, a
+rational function of the tangent half-angles: for an angle x_k on [c_k - h_k, c_k + h_k]
+write x_k = c_k + theta_k and t_k = tan(theta_k / 2) in [-tau_k, tau_k], tau_k >= tan(h_k /
+2) (h_k < pi).  With d_k the degree kept in x_k,
+
+    (1 + t^2)^d cos(n theta) + i (1 + t^2)^d sin(n theta) = (1 + i t)^(2 n) (1 + t^2)^(d - n),
+
+so (1 + t_k^2)^(d_k) times every basis function of x_k is a polynomial of degree 2 d_k in
+t_k (the rotation by c_k, cos(n x) = cos(n c) cos(n theta) - sin(n c) sin(n theta), mixes
+the two of frequency n).  In u_k = t_k / tau_k in [-1, 1] each polynomial is written in the
+Bernstein basis of degree 2 d_k on [-1, 1]; a polynomial variable x_k in [lo_k, hi_k] (a
+prismatic offset, degree d_k <= 2) directly in that of degree d_k on [lo_k, hi_k].  Then,
+for every q of the box,
+
+    W(t) D(q) = P(t) = sum_alpha B_alpha(u) P_alpha,   W(t) = prod_k (1 + t_k^2)^(d_k)
+              = sum_alpha B_alpha(u) w_alpha,
+
+with B_alpha >= 0 the tensor-product Bernstein polynomials (they sum to 1), P_alpha the
+matrix Bernstein coefficients and w_alpha those of W.  If every w_alpha > 0 and s w_alpha
+<= lambda_min(P_alpha) for every alpha, then P(t) - s W(t) I = sum_alpha B_alpha (P_alpha -
+s w_alpha I) is positive semidefinite, so lambda_min(D(q)) >= s, and in the same way
+lambda_max(D(q)) <= max_alpha lambda_max(P_alpha) / w_alpha (the Bernstein bound of a
+matrix polynomial, here of the half-angle form).  Unlike a Taylor form it needs no
+remainder: its corner coefficients are W D at the box's vertices, and the others approach
+the values of W D as the box shrinks, quadratically in its width.
+
+The coefficients of D in the product basis are the interval coefficients of
+:class:`~.trig_poly.TrigPoly` (modes up to frequency 2; the modes of frequency 3, zero when
+the structural degree 3 is a true degree 2, are bounded in magnitude as there and their sum
+moves every eigenvalue by at most its row-sum norm).  Each one-variable transform (the
+rotation, the integer polynomials, the powers of tau and the exact rational Bernstein
+matrix) is enclosed in interval arithmetic; the float coefficients are contracted with the
+float transforms one variable after the other, and one bound of the error of every
+coefficient of a box is carried along (:func:`_contract`).  Each P_alpha is then a float
+matrix within that bound of the exact one, and its extreme eigenvalue is bounded by a
+shifted Cholesky factorisation with a rigorous residual
+(:func:`~robocert.certifier.interval.matrix.cholesky_eig_lower`).  Boxes with a side of
+2 pi / 3 or more in an angle give no bound (-inf / +inf): there the weights approach 0
+(at a side of pi one of them is 0).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from math import comb
+
+import casadi as ca
+import numpy as np
+
+from robocert.certifier.interval.matrix import _mid_rad, cholesky_lower_mid_rad
+from robocert.certifier.interval.opcodes import _UNARY
+from robocert.certifier.interval.rounding import _U, _dn, _up
+from robocert.certifier.interval.scalar import _add, _div, _mul, _sq
+from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
+
+__all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "bernstein_eig_bound"]
+
+_SIN = _UNARY[ca.OP_SIN]
+_COS = _UNARY[ca.OP_COS]
+_TAN = _UNARY[ca.OP_TAN]
+
+#: Largest half-width h of an angle's side for which the form is used (tau = tan(h / 2)
+#: <= tan(pi / 6) = 0.577): wider sides make the weights w_alpha small or negative.
+MAX_HALF_WIDTH = float(np.pi) / 3.0
+
+
+def _float_enclosure(x: Fraction) -> tuple[float, float]:
+    """[lo, hi]: the floats next to the rational x (equal when x is a float)."""
+    f = float(x)
+    if Fraction(f) == x:
+        return f, f
+    return (f, float(np.nextafter(f, np.inf))) if Fraction(f) < x else \
+        (float(np.nextafter(f, -np.inf)), f)
+
+
+def _bernstein_matrix(deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of the exact matrix K with b = K a: the Bernstein coefficients b_i of
+    p(u) = sum_j a_j u^j on u in [-1, 1], p = sum_i b_i C(deg, i) s^i (1 - s)^(deg - i),
+    u = 2 s - 1."""
+    k = [[Fraction(0)] * (deg + 1) for _ in range(deg + 1)]
+    for j in range(deg + 1):
+        # u^j = sum_m C(j, m) 2^m s^m (-1)^(j - m); s^m = sum_(i >= m) C(i, m) / C(deg, m) B_i
+        for m in range(j + 1):
+            a = Fraction(comb(j, m) * 2 ** m * (-1) ** (j - m))
+            for i in range(m, deg + 1):
+                k[i][j] += a * Fraction(comb(i, m), comb(deg, m))
+    enc = np.array([[_float_enclosure(v) for v in row] for row in k])
+    return enc[..., 0], enc[..., 1]
+
+
+def _half_angle_polys(d: int) -> np.ndarray:
+    """Integer matrix (2 d + 1, 2 d + 1): column 0 the t-coefficients of (1 + t^2)^d,
+    columns 2 n - 1 and 2 n those of (1 + t^2)^d cos(n theta) and (1 + t^2)^d sin(n theta)
+    (real and imaginary parts of (1 + i t)^(2 n) (1 + t^2)^(d - n))."""
+    out = np.zeros((2 * d + 1, 2 * d + 1))
+    one_t2 = np.polynomial.Polynomial([1, 0, 1])
+    for n in range(d + 1):
+        re = np.polynomial.Polynomial([1])
+        im = np.polynomial.Polynomial([0])
+        for _ in range(2 * n):     # (re + i im) (1 + i t)
+            re, im = re - im * np.polynomial.Polynomial([0, 1]), \
+                im + re * np.polynomial.Polynomial([0, 1])
+        re, im = re * one_t2 ** (d - n), im * one_t2 ** (d - n)
+        cols = [(0, re)] if n == 0 else [(2 * n - 1, re), (2 * n, im)]
+        for col, p in cols:
+            c = p.coef
+            out[: c.size, col] = c
+    return out
+
+
+def _imatmul(al: np.ndarray, ah: np.ndarray, bl: np.ndarray, bh: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Interval product of (N or 1, r, s) and (N or 1, s, t) interval matrices."""
+    n = max(al.shape[0], bl.shape[0])
+    cl = np.zeros((n, al.shape[1], bl.shape[2]))
+    ch = np.zeros_like(cl)
+    for j in range(al.shape[2]):
+        pl, ph = _mul(al[:, :, j, None], ah[:, :, j, None], bl[:, None, j, :], bh[:, None, j, :])
+        cl, ch = _add(cl, ch, pl, ph)
+    return cl, ch
+
+
+def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ml, mh, ok): the interval matrix (N, 2 d + 1, 2 d + 1) from the coefficients of one
+    angle's basis 1, cos x, sin x, ... to the Bernstein coefficients of (1 + t^2)^d times
+    the function in u (module docstring), and whether the box's side allows the form."""
+    n_box = lo.shape[0]
+    c = 0.5 * (lo + hi)
+    h = _up(np.maximum(_up(hi - c), _up(c - lo)))
+    ok = h <= MAX_HALF_WIDTH
+    h = np.where(ok, h, 0.0)
+    tau = _TAN(_dn(0.5 * h), _up(0.5 * h))[1]        # tau >= tan(h / 2)
+    # powers tau^j, j = 0 .. 2d (exact values of the float tau, enclosed)
+    deg = 2 * d
+    pl, ph = np.ones((n_box, deg + 1)), np.ones((n_box, deg + 1))
+    for j in range(1, deg + 1):
+        pl[:, j], ph[:, j] = _mul(pl[:, j - 1], ph[:, j - 1], tau, tau)
+    poly = _half_angle_polys(d)                           # t-monomial j x theta-mode
+    kl, kh = _bernstein_matrix(deg)
+    # G = K diag(tau^j) poly: (N, deg+1, 2d+1)
+    sl, sh = _mul(pl[:, :, None], ph[:, :, None], poly[None], poly[None])
+    gl, gh = _imatmul(kl[None], kh[None], sl, sh)
+    # R(c): x-mode coefficients -> theta-mode coefficients
+    rl = np.zeros((n_box, deg + 1, deg + 1))
+    rh = np.zeros_like(rl)
+    rl[:, 0, 0] = rh[:, 0, 0] = 1.0
+    for n in range(1, d + 1):
+        xl, xh = _dn(n * c), _up(n * c)
+        cl, ch = _COS(xl, xh)
+        snl, snh = _SIN(xl, xh)
+        i, j = 2 * n - 1, 2 * n
+        # theta-cos coefficient: a_c cos(nc) + a_s sin(nc); theta-sin: -a_c sin(nc) + a_s cos(nc)
+        rl[:, i, i], rh[:, i, i] = cl, ch
+        rl[:, i, j], rh[:, i, j] = snl, snh
+        rl[:, j, i], rh[:, j, i] = -snh, -snl
+        rl[:, j, j], rh[:, j, j] = cl, ch
+    ml, mh = _imatmul(gl, gh, rl, rh)
+    return ml, mh, ok
+
+
+def _poly_transform(d: int, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The interval matrix (N, d + 1, d + 1) from the coefficients of 1, x, x^2 to the
+    Bernstein coefficients of degree d on [lo, hi]."""
+    n_box = lo.shape[0]
+    ml, mh = np.zeros((n_box, d + 1, d + 1)), np.zeros((n_box, d + 1, d + 1))
+    ml[:, :, 0] = mh[:, :, 0] = 1.0
+    if d == 1:
+        ml[:, 0, 1] = mh[:, 0, 1] = lo
+        ml[:, 1, 1] = mh[:, 1, 1] = hi
+    elif d == 2:
+        ml[:, 0, 1] = mh[:, 0, 1] = lo
+        ml[:, 1, 1], mh[:, 1, 1] = _dn(0.5 * (lo + hi)), _up(0.5 * (lo + hi))
+        ml[:, 2, 1] = mh[:, 2, 1] = hi
+        ml[:, 0, 2], mh[:, 0, 2] = _sq(lo, lo)
+        ml[:, 1, 2], mh[:, 1, 2] = _mul(lo, lo, hi, hi)
+        ml[:, 2, 2], mh[:, 2, 2] = _sq(hi, hi)
+    return ml, mh
+
+
+#: The form is used on matrices of at most this many trigonometric terms per entry (5
+#: angles of degree 2, the UR5): the Bernstein coefficient matrices per box are as many.
+#: Measured on the Panda (6 angles, 15 625 terms): 0.3 s per box, and 4 096 boxes before
+#: every side is below 2 pi / 3; after 1 560 s its sigma searches stood at -47.7 and 53.3
+#: (5 119 boxes each), looser than the Taylor-vertex form, so it is not used there.
+MAX_TERMS = 5 ** 5
+
+#: gamma_n = n u / (1 - n u) rounded up, and the factor F with exact <= F * computed for a
+#: float sum of n non-negative terms, for the transforms' sizes.
+_GAMMA = {n: float(_up(_up(n * _U) / _dn(1.0 - n * _U))) for n in range(1, 8)}
+_SUM = {n: float(_up(1.0 / _dn(1.0 - _GAMMA[n]))) for n in range(1, 8)}
+
+#: At most this many coefficient matrices (boxes times Bernstein coefficients) per pass:
+#: the boxes are bounded in chunks (each box's bound does not depend on the others).
+PASS_MATRICES = 1 << 15
+
+
+def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int
+                        ) -> np.ndarray:
+    """For ``sense`` -1 a lower bound (N,) of lambda_min(D(q)), for +1 an upper bound of
+    lambda_max(D(q)), over every q of each box (rows of ``lo``, ``hi``), by the module
+    docstring; -inf / +inf where the form does not apply."""
+    sizes = [2 * poly._kept[k] + 1 if poly.angle[k] else poly._kept[k] + 1
+             for k in poly._order]
+    step = max(1, PASS_MATRICES // int(np.prod(sizes)))
+    parts = [_bound_chunk(poly, lo[i:i + step], hi[i:i + step], sense, sizes)
+             for i in range(0, lo.shape[0], step)]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def _bound_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
+                 sizes: list[int]) -> np.ndarray:
+    n_box = lo.shape[0]
+    mid, err, wl, wh, ok = _contract(poly, lo, hi)
+    # mid: (N, J_last, ..., J_first, E distinct); the weights are indexed first variable
+    # outermost: reordered to mid's order
+    wl, wh = _reverse_index(wl, sizes), _reverse_index(wh, sizes)
+    ok &= (wl > 0.0).all(axis=1)
+    n_coef = wl.shape[1]
+    dm = _gather(poly, mid.reshape(n_box * n_coef, -1))
+    dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
+    if not np.array_equal(dm, np.swapaxes(dm, -1, -2)):
+        # only symmetric members: entries (i, j) and (j, i) enclose the same number
+        sl, sh = _dn(dm - dr), _up(dm + dr)
+        dm, dr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
+                          np.minimum(sh, np.swapaxes(sh, -1, -2)))
+    if sense < 0:
+        low = cholesky_lower_mid_rad(dm, dr).reshape(n_box, n_coef)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = _div(low, low, wl, wh)[0].min(axis=1)
+        return np.where(ok, _dn(bound - _tail_norm(poly, lo, hi)), -np.inf)
+    high = (-cholesky_lower_mid_rad(-dm, dr)).reshape(n_box, n_coef)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = _div(high, high, wl, wh)[1].max(axis=1)
+    return np.where(ok, _up(bound + _tail_norm(poly, lo, hi)), np.inf)
+
+
+def _row_norm(t: np.ndarray) -> np.ndarray:
+    """Upper bound (N,) of the largest row sum of t >= 0 (N, J, n)."""
+    n = t.shape[-1]
+    return _up(t.sum(axis=-1).max(axis=-1) * _SUM[n] + _TINY)
+
+
+def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(Y, err, wl, wh, ok): the float Bernstein coefficients Y (N, J_last, ..., J_first,
+    E distinct) of every box, a bound err (N,) of |Y - P| over all of them (P the exact
+    coefficients), the enclosures of the weights (first variable outermost) and whether
+    every angle's side allows the form.
+
+    Each variable's step is Y_k = fl(Y_(k-1) x_k T^_k), one gemm per box (a left operand
+    broadcast over the boxes would take numpy's loop without BLAS), with the float
+    transform T^_k within rho_k of the exact T_k.  With ||.|| the largest magnitude,
+    a^_k and a_k the largest row sums of |T^_k| and |T^_k| + rho_k, p_k that of rho_k and
+    gamma_k that of the dot products of n_k terms (any order), the error E_k = Y_k - Z_k
+    (Z_k the exact contraction of the exact coefficients) satisfies
+    ||E_k|| <= gamma_k b_(k-1) a^_k + b_(k-1) p_k + ||E_(k-1)|| a_k, with b_k = (1 +
+    gamma_k) b_(k-1) a^_k >= ||Y_k||, b_0 = ||c^|| and ||E_0|| the coefficients' radius;
+    every step is rounded up, plus 2^-1020 for underflow."""
+    n_box = lo.shape[0]
+    mid = poly._cmid[None]
+    beta = np.full(n_box, float(np.abs(mid).max()))
+    err = np.full(n_box, float(np.max(poly._crad)))
+    wl, wh = np.ones((n_box, 1)), np.ones((n_box, 1))
+    ok = np.ones(n_box, dtype=bool)
+    for k in poly._order:
+        if poly.angle[k]:
+            tl, th, good = _angle_transform(poly._kept[k], lo[:, k], hi[:, k])
+            ok &= good
+        else:
+            tl, th = _poly_transform(poly._kept[k], lo[:, k], hi[:, k])
+        # weights: the images of the constant mode, multiplied over the variables
+        wl, wh = _mul(wl[:, :, None], wh[:, :, None], tl[:, None, :, 0], th[:, None, :, 0])
+        wl, wh = wl.reshape(n_box, -1), wh.reshape(n_box, -1)
+        tm, tr = _mid_rad(tl, th)
+        n = tm.shape[-1]
+        g = _GAMMA[n]
+        a_hat = _row_norm(np.abs(tm))
+        a = _row_norm(_up(np.abs(tm) + tr))
+        p = _row_norm(tr)
+        shape = mid.shape[1:-1]
+        left = np.ascontiguousarray(np.broadcast_to(
+            mid.reshape(mid.shape[0], -1, n), (n_box, int(np.prod(shape)), n)))
+        out = np.matmul(left, np.swapaxes(tm, 1, 2))
+        err = _up(_up(_up(g * _up(beta * a_hat)) + _up(beta * p)) + _up(err * a)) + _TINY
+        beta = _up(_up(beta * a_hat) * (1.0 + g))
+        # the new Bernstein axis first, so that the next variable's modes come last
+        mid = np.moveaxis(out.reshape((n_box,) + shape + (-1,)), -1, 1)
+    return mid, err, wl, wh, ok
+
+
+def _gather(poly: TrigPoly, v: np.ndarray) -> np.ndarray:
+    """The dense matrices (B, n, n) of values (B, E distinct) of the distinct entries."""
+    sp = poly.sparsity
+    n = sp.size1()
+    index = np.full(n * n, v.shape[1])              # structural zeros: an appended column
+    rows, cols = np.asarray(sp.row(), dtype=int), np.asarray(sp.get_col(), dtype=int)
+    index[rows * n + cols] = np.asarray(poly._entry).ravel()
+    return np.concatenate([v, np.zeros((v.shape[0], 1))], 1)[:, index].reshape(-1, n, n)
+
+
+def _reverse_index(w: np.ndarray, sizes: list[int]) -> np.ndarray:
+    """w (N, prod sizes) indexed (j_0, j_1, ...) -> the same values indexed (..., j_1, j_0)."""
+    n = w.shape[0]
+    t = w.reshape((n,) + tuple(sizes))
+    return t.transpose((0,) + tuple(range(len(sizes), 0, -1))).reshape(n, -1)
+
+
+def _tail_norm(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Upper bound (N,) of ||T(q)||_2 over each box, T the modes of frequency above the
+    kept degree: the largest row sum of the entries' magnitude bounds."""
+    m = lo.shape[1]
+    t = poly._tail((0,) * m, lo, hi)                           # (N, E distinct)
+    if not t.any():
+        return np.zeros(lo.shape[0])
+    dense = _gather(poly, t)
+    rows = np.abs(dense).sum(axis=2)
+    return _up(rows.max(axis=1) * (1.0 + 4.0 * dense.shape[2] * _U))

@@ -1,0 +1,160 @@
+"""Mutation tests of the matrix Bernstein bound (:mod:`robocert.certifier.proven.bernstein`)
+and of the shifted-Cholesky eigenvalue bound
+(:func:`robocert.certifier.interval.matrix.cholesky_eig_lower`), against dense sampling.
+
+Each test runs a copy of the module whose source has one rule rewritten and asserts that a
+check finds the result wrong:
+
+* Bernstein: the bound of the modes of frequency 3 dropped (a matrix with cos^3 x); the
+  sign of the rotation by the box centre flipped; the half-angle tangent replaced by the
+  half-angle itself (the form then covers a smaller box); the width limit raised to 3.5
+  rad together with the check that every weight is positive (with the check alone the
+  bound stays sound: shown too);
+* Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
+  factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
+  residual kept the bound stays sound: the residual is bounded whatever R is, shown too).
+
+Not killed, and why: the rounding terms of the Cholesky residual (the product's gamma_n
+|R|^T |R|, the factor 1 + 2u of the computed residual, the diagonal's rounding of A - s I,
+the outward rounding of the row sums and of the final s - ||E||) and of the Bernstein
+transforms (the outward ends of tau, of the rotation's cos / sin, of the weights'
+quotient).  Each is of the order of u times the size of the matrix; with the shift taken
+2^-50 above the float lambda_min, 1 400 random factorisations gave no bound above the
+exact lambda_min (A - L I checked positive semidefinite in rationals) with any one of the
+residual terms removed: the residual computed in floats already exceeds the deficit.
+They are kept because the theorem in the docstring needs them.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import robocert.certifier.interval.matrix as mx
+import robocert.certifier.proven.bernstein as bern
+from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.proven.reduction import _matrix_problem, serial_box
+from robocert.certifier.proven.trig_poly import trig_poly
+from robocert.dynamics import load_robot
+from tests.mutation import mutant_namespace
+from tests.random_serial import robot_from_seed, write_robot
+from tests.test_bernstein import _boxes, _sampled
+
+
+def _cubic() -> ca.Function:
+    x = ca.SX.sym("x", 2)
+    c, s = ca.cos(x[0]), ca.sin(x[0])
+    m = ca.vertcat(ca.horzcat(2 + 2 * c * c * c + 0.5 * ca.cos(x[1]), 0.3 * s),
+                   ca.horzcat(0.3 * s, 2 + s * s * s * ca.cos(x[1])))
+    return ca.Function("m", [x], [m])
+
+
+@pytest.fixture(scope="module")
+def probes(tmp_path_factory: pytest.TempPathFactory) -> list:
+    """(D, TrigPoly, boxes) of random arm 2 (boxes of 0.3-2 rad about random centres, and
+    boxes of 3.4 rad) and of the cubic matrix."""
+    robot = load_robot(write_robot(robot_from_seed(2), tmp_path_factory.mktemp("arm")),
+                       compiled=False)
+    f, variables = _matrix_problem(robot, "D")
+    lo, hi = serial_box(robot)
+    box = (lo[variables], hi[variables])
+    out = []
+    for fun, b in ((f, box), (_cubic(), (np.full(2, -3.0), np.full(2, 3.0)))):
+        centre = np.random.default_rng(7).uniform(b[0], b[1])
+        rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.3, 1.0, 2.0))]
+        wide_lo, wide_hi = _boxes(centre, b, 0.5, 8, 9)
+        wide_lo[:, 0] = centre[0] - 1.7
+        wide_hi[:, 0] = centre[0] + 1.7
+        rows.append((wide_lo, wide_hi))
+        lo_all = np.concatenate([r[0] for r in rows])
+        hi_all = np.concatenate([r[1] for r in rows])
+        out.append((fun, trig_poly(IntervalFunction(fun)), lo_all, hi_all,
+                    _sampled(fun, lo_all, hi_all, 300)))
+    return out
+
+
+def _sound(ns: dict, probes: list) -> bool:
+    """Whether ``bernstein_eig_bound`` of ``ns`` is below (above) the sampled least
+    (largest) eigenvalue on every probe box."""
+    for _, poly, lo, hi, (smin, smax) in probes:
+        low = ns["bernstein_eig_bound"](poly, lo, hi, -1)
+        high = ns["bernstein_eig_bound"](poly, lo, hi, +1)
+        if (low > smin).any() or (high < smax).any():
+            return False
+    return True
+
+
+_BERNSTEIN_MUTANTS = {
+    "tail-dropped": ("_dn(bound - _tail_norm(poly, lo, hi))", "_dn(bound)"),
+    "rotation-sign": ("rl[:, j, i], rh[:, j, i] = -snh, -snl",
+                      "rl[:, j, i], rh[:, j, i] = snl, snh"),
+    "no-tangent": ("tau = _TAN(_dn(0.5 * h), _up(0.5 * h))[1]", "tau = _dn(0.5 * h)"),
+    "limit-and-weights": ("ok &= (wl > 0.0).all(axis=1)", "ok &= True"),
+}
+
+
+def test_bernstein_unmutated_is_sound(probes: list) -> None:
+    """The module as it is, and with the width limit raised (its positive-weight check
+    then rejects the wide boxes): sound on every probe."""
+    assert _sound(vars(bern), probes)
+    raised = mutant_namespace(bern, ("MAX_HALF_WIDTH = float(np.pi) / 3.0",
+                                     "MAX_HALF_WIDTH = 3.5"))
+    assert _sound(raised, probes)
+
+
+@pytest.mark.parametrize("key", list(_BERNSTEIN_MUTANTS))
+def test_bernstein_mutants(probes: list, key: str) -> None:
+    ns = mutant_namespace(bern, _BERNSTEIN_MUTANTS[key])
+    if key == "limit-and-weights":
+        ns["MAX_HALF_WIDTH"] = 3.5
+    assert not _sound(ns, probes)
+
+
+def _interval_probe(ns: dict) -> bool:
+    """Whether ``cholesky_eig_lower`` of ``ns`` is below lambda_min of every sampled
+    symmetric member of random interval matrices, and of indefinite point matrices, also
+    when the factorisation is taken a quarter of the matrix's size above the float
+    lambda_min (where it breaks down)."""
+    rng = np.random.default_rng(4)
+    ac = rng.normal(size=(30, 4, 4))
+    ac = ac @ np.swapaxes(ac, 1, 2) + 0.1 * np.eye(4)
+    rad = np.abs(rng.normal(size=(30, 4, 4))) * 0.05
+    rad = rad + np.swapaxes(rad, 1, 2)
+    q, _ = np.linalg.qr(rng.normal(size=(30, 4, 4)))
+    indefinite = (q * rng.uniform(-5, 5, (30, 1, 4))) @ np.swapaxes(q, 1, 2)
+    indefinite = 0.5 * (indefinite + np.swapaxes(indefinite, 1, 2))
+    for shift in (ns["CHOLESKY_SHIFT"], -0.25):
+        ns["CHOLESKY_SHIFT"] = shift
+        for m in (indefinite, ac):
+            if (ns["cholesky_eig_lower"](m, m) > np.linalg.eigvalsh(m)[:, 0] + 1e-12).any():
+                return False
+    ns["CHOLESKY_SHIFT"] = mx.CHOLESKY_SHIFT
+    low = ns["cholesky_eig_lower"](ac - rad, ac + rad)
+    for _ in range(40):
+        sign = rng.choice([-1.0, 1.0], size=(30, 4, 4))
+        sign = np.triu(sign) + np.triu(sign, 1).transpose(0, 2, 1)
+        if (np.linalg.eigvalsh(ac + sign * rad)[:, 0] < low).any():
+            return False
+    return True
+
+
+_BREAKDOWN = ("np.sqrt(np.where(s > 0.0, s, np.nan))", "np.sqrt(np.abs(s))")
+_RESIDUAL = ("e = _up(_up(np.abs(shifted - prod) * (1.0 + 2.0 * _U)) + prod_rad)",
+             "e = prod_rad")
+
+
+def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
+    """As it is, and with a breakdown accepted (the residual of the wrong factor then
+    lowers the bound): sound."""
+    assert _interval_probe(mutant_namespace(mx))
+    assert _interval_probe(mutant_namespace(mx, _BREAKDOWN))
+
+
+def test_cholesky_mutants() -> None:
+    """The interval radius dropped, or a breakdown accepted with the residual dropped."""
+    no_rad = mutant_namespace(mx, ("_up(_row_sum_up(e) + _row_sum_up(rad))",
+                                   "_up(_row_sum_up(e))"))
+    assert not _interval_probe(no_rad)
+    both = mutant_namespace(mx, _BREAKDOWN, _RESIDUAL)
+    assert not _interval_probe(both)
