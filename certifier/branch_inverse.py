@@ -23,6 +23,7 @@ from robocert.certifier.interval import (
     norm2_upper,
     norm2_upper_nonneg,
 )
+from robocert.certifier.interval.matrix import interval_matmul
 from robocert.certifier.interval.rounding import _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul, _sub
 from robocert.certifier.krawczyk import (
@@ -95,17 +96,6 @@ class PsiEnclosure:
         return vals.reshape(len(pts), nf, nf, nf).transpose(0, 1, 3, 2)
 
 
-def _interval_matmul(al: np.ndarray, ah: np.ndarray, bl: np.ndarray, bh: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Enclosure of ``A B`` for interval matrices (nb, m, k) and (nb, k, c)."""
-    sl, sh = _mul(al[:, :, 0, None], ah[:, :, 0, None], bl[:, None, 0, :], bh[:, None, 0, :])
-    for k in range(1, al.shape[-1]):
-        pl, ph = _mul(al[:, :, k, None], ah[:, :, k, None], bl[:, None, k, :],
-                      bh[:, None, k, :])
-        sl, sh = _add(sl, sh, pl, ph)
-    return sl, sh
-
-
 def _rho_enclosure(encloser: PassiveEnclosure, lo: np.ndarray, hi: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Enclosure of rho_p = dp/dq = -phi_p^{-1} phi_a (eq. 4.9) on boxes of q', (nb, m, n).
@@ -122,7 +112,7 @@ def _rho_enclosure(encloser: PassiveEnclosure, lo: np.ndarray, hi: np.ndarray
     y = _inverse_or_nan(0.5 * jl + 0.5 * jh)
     with np.errstate(invalid="ignore", over="ignore"):
         r0 = -np.matmul(y, 0.5 * al + 0.5 * ah)
-        pl, ph = _interval_matmul(jl, jh, r0, r0)
+        pl, ph = interval_matmul(jl, jh, r0, r0)
         resl, resh = _add(al, ah, pl, ph)
         zl, zh = _point_times_interval_matrix(y, resl, resh)
         zl, zh = -zh, -zl

@@ -232,15 +232,20 @@ def test_no_bound_beyond_the_width_limit(arm) -> None:
     assert np.isfinite(low).all() and (low <= _sampled(f, lo, hi)[0]).all()
 
 
-def test_frequency_three_is_bounded() -> None:
-    """[[2 + 2 cos^3 x + 0.5 cos y, 0.3 sin x], [0.3 sin x, 2 + sin^3 x cos y]]: degree 3
-    in x (cos^3 x = (3 cos x + cos 3x) / 4: a tail of frequency 3, bounded in magnitude):
-    below the samples on every box."""
+def cubic_matrix() -> ca.Function:
+    """[[2 + 2 cos^3 x + 0.5 cos y, 0.3 sin x], [0.3 sin x, 2 + sin^3 x cos y]]."""
     x = ca.SX.sym("x", 2)
     c, s = ca.cos(x[0]), ca.sin(x[0])
     m = ca.vertcat(ca.horzcat(2 + 2 * c * c * c + 0.5 * ca.cos(x[1]), 0.3 * s),
                    ca.horzcat(0.3 * s, 2 + s * s * s * ca.cos(x[1])))
-    f = ca.Function("m", [x], [m])
+    return ca.Function("m", [x], [m])
+
+
+def test_frequency_three_is_bounded() -> None:
+    """[[2 + 2 cos^3 x + 0.5 cos y, 0.3 sin x], [0.3 sin x, 2 + sin^3 x cos y]]: degree 3
+    in x (cos^3 x = (3 cos x + cos 3x) / 4: a tail of frequency 3, bounded in magnitude):
+    below the samples on every box."""
+    f = cubic_matrix()
     poly = trig_poly(IntervalFunction(f))
     assert poly is not None and poly.d[0] == 3
     lo, hi = _boxes(np.zeros(2), (np.full(2, -3.0), np.full(2, 3.0)), 1.0, 40, 3)

@@ -13,9 +13,10 @@ import numpy as np
 
 from robocert.certifier.interval.environment import ensure_environment
 from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
+from robocert.certifier.interval.scalar import _add, _mul
 
 __all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds",
-           "cholesky_eig_lower"]
+           "cholesky_eig_lower", "interval_matmul"]
 
 
 def _gamma(k: int) -> float:
@@ -32,6 +33,18 @@ def _sum_factor(k: int) -> float:
 def _eta(k: int) -> float:
     """Absolute bound of underflow in k products (half a subnormal ulp each, doubled)."""
     return k * 2.0**-1073
+
+
+def interval_matmul(al: np.ndarray, ah: np.ndarray, bl: np.ndarray, bh: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of ``A B`` for interval matrices (nb, m, k) and (nb, k, c) (a leading
+    size 1 broadcasts), each product and sum rounded outward."""
+    sl, sh = _mul(al[:, :, 0, None], ah[:, :, 0, None], bl[:, None, 0, :], bh[:, None, 0, :])
+    for k in range(1, al.shape[-1]):
+        pl, ph = _mul(al[:, :, k, None], ah[:, :, k, None], bl[:, None, k, :],
+                      bh[:, None, k, :])
+        sl, sh = _add(sl, sh, pl, ph)
+    return sl, sh
 
 
 def _matmul_up_nonneg(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -44,15 +44,22 @@ shifted Cholesky factorisation with a rigorous residual
 from __future__ import annotations
 
 from fractions import Fraction
+from functools import cache
 from math import comb
 
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.interval.matrix import _mid_rad, cholesky_lower_mid_rad
+from robocert.certifier.interval.matrix import (
+    _gamma,
+    _mid_rad,
+    _row_sum_up,
+    cholesky_lower_mid_rad,
+    interval_matmul,
+)
 from robocert.certifier.interval.opcodes import _UNARY
 from robocert.certifier.interval.rounding import _U, _dn, _up
-from robocert.certifier.interval.scalar import _add, _div, _mul, _sq
+from robocert.certifier.interval.scalar import _div, _mul, _sq
 from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
 
 __all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "bernstein_eig_bound"]
@@ -75,6 +82,7 @@ def _float_enclosure(x: Fraction) -> tuple[float, float]:
         (float(np.nextafter(f, -np.inf)), f)
 
 
+@cache
 def _bernstein_matrix(deg: int) -> tuple[np.ndarray, np.ndarray]:
     """Enclosure of the exact matrix K with b = K a: the Bernstein coefficients b_i of
     p(u) = sum_j a_j u^j on u in [-1, 1], p = sum_i b_i C(deg, i) s^i (1 - s)^(deg - i),
@@ -90,6 +98,7 @@ def _bernstein_matrix(deg: int) -> tuple[np.ndarray, np.ndarray]:
     return enc[..., 0], enc[..., 1]
 
 
+@cache
 def _half_angle_polys(d: int) -> np.ndarray:
     """Integer matrix (2 d + 1, 2 d + 1): column 0 the t-coefficients of (1 + t^2)^d,
     columns 2 n - 1 and 2 n those of (1 + t^2)^d cos(n theta) and (1 + t^2)^d sin(n theta)
@@ -108,18 +117,6 @@ def _half_angle_polys(d: int) -> np.ndarray:
             c = p.coef
             out[: c.size, col] = c
     return out
-
-
-def _imatmul(al: np.ndarray, ah: np.ndarray, bl: np.ndarray, bh: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Interval product of (N or 1, r, s) and (N or 1, s, t) interval matrices."""
-    n = max(al.shape[0], bl.shape[0])
-    cl = np.zeros((n, al.shape[1], bl.shape[2]))
-    ch = np.zeros_like(cl)
-    for j in range(al.shape[2]):
-        pl, ph = _mul(al[:, :, j, None], ah[:, :, j, None], bl[:, None, j, :], bh[:, None, j, :])
-        cl, ch = _add(cl, ch, pl, ph)
-    return cl, ch
 
 
 def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray
@@ -142,7 +139,7 @@ def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray
     kl, kh = _bernstein_matrix(deg)
     # G = K diag(tau^j) poly: (N, deg+1, 2d+1)
     sl, sh = _mul(pl[:, :, None], ph[:, :, None], poly[None], poly[None])
-    gl, gh = _imatmul(kl[None], kh[None], sl, sh)
+    gl, gh = interval_matmul(kl[None], kh[None], sl, sh)
     # R(c): x-mode coefficients -> theta-mode coefficients
     rl = np.zeros((n_box, deg + 1, deg + 1))
     rh = np.zeros_like(rl)
@@ -157,7 +154,7 @@ def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray
         rl[:, i, j], rh[:, i, j] = snl, snh
         rl[:, j, i], rh[:, j, i] = -snh, -snl
         rl[:, j, j], rh[:, j, j] = cl, ch
-    ml, mh = _imatmul(gl, gh, rl, rh)
+    ml, mh = interval_matmul(gl, gh, rl, rh)
     return ml, mh, ok
 
 
@@ -186,11 +183,6 @@ def _poly_transform(d: int, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray,
 #: every side is below 2 pi / 3; after 1 560 s its sigma searches stood at -47.7 and 53.3
 #: (5 119 boxes each), looser than the Taylor-vertex form, so it is not used there.
 MAX_TERMS = 5 ** 5
-
-#: gamma_n = n u / (1 - n u) rounded up, and the factor F with exact <= F * computed for a
-#: float sum of n non-negative terms, for the transforms' sizes.
-_GAMMA = {n: float(_up(_up(n * _U) / _dn(1.0 - n * _U))) for n in range(1, 8)}
-_SUM = {n: float(_up(1.0 / _dn(1.0 - _GAMMA[n]))) for n in range(1, 8)}
 
 #: At most this many coefficient matrices (boxes times Bernstein coefficients) per pass:
 #: the boxes are bounded in chunks (each box's bound does not depend on the others).
@@ -237,12 +229,6 @@ def _bound_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
     return np.where(ok, _up(bound + _tail_norm(poly, lo, hi)), np.inf)
 
 
-def _row_norm(t: np.ndarray) -> np.ndarray:
-    """Upper bound (N,) of the largest row sum of t >= 0 (N, J, n)."""
-    n = t.shape[-1]
-    return _up(t.sum(axis=-1).max(axis=-1) * _SUM[n] + _TINY)
-
-
 def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(Y, err, wl, wh, ok): the float Bernstein coefficients Y (N, J_last, ..., J_first,
@@ -276,10 +262,10 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
         wl, wh = wl.reshape(n_box, -1), wh.reshape(n_box, -1)
         tm, tr = _mid_rad(tl, th)
         n = tm.shape[-1]
-        g = _GAMMA[n]
-        a_hat = _row_norm(np.abs(tm))
-        a = _row_norm(_up(np.abs(tm) + tr))
-        p = _row_norm(tr)
+        g = _gamma(n)
+        a_hat = _row_sum_up(np.abs(tm))
+        a = _row_sum_up(_up(np.abs(tm) + tr))
+        p = _row_sum_up(tr)
         shape = mid.shape[1:-1]
         left = np.ascontiguousarray(np.broadcast_to(
             mid.reshape(mid.shape[0], -1, n), (n_box, int(np.prod(shape)), n)))

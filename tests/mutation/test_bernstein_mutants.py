@@ -27,7 +27,6 @@ They are kept because the theorem in the docstring needs them.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -39,15 +38,7 @@ from robocert.certifier.proven.trig_poly import trig_poly
 from robocert.dynamics import load_robot
 from tests.mutation import mutant_namespace
 from tests.random_serial import robot_from_seed, write_robot
-from tests.test_bernstein import _boxes, _sampled
-
-
-def _cubic() -> ca.Function:
-    x = ca.SX.sym("x", 2)
-    c, s = ca.cos(x[0]), ca.sin(x[0])
-    m = ca.vertcat(ca.horzcat(2 + 2 * c * c * c + 0.5 * ca.cos(x[1]), 0.3 * s),
-                   ca.horzcat(0.3 * s, 2 + s * s * s * ca.cos(x[1])))
-    return ca.Function("m", [x], [m])
+from tests.test_bernstein import _boxes, _sampled, cubic_matrix
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +51,7 @@ def probes(tmp_path_factory: pytest.TempPathFactory) -> list:
     lo, hi = serial_box(robot)
     box = (lo[variables], hi[variables])
     out = []
-    for fun, b in ((f, box), (_cubic(), (np.full(2, -3.0), np.full(2, 3.0)))):
+    for fun, b in ((f, box), (cubic_matrix(), (np.full(2, -3.0), np.full(2, 3.0)))):
         centre = np.random.default_rng(7).uniform(b[0], b[1])
         rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.3, 1.0, 2.0))]
         wide_lo, wide_hi = _boxes(centre, b, 0.5, 8, 9)
