@@ -15,7 +15,8 @@
   negative there), and no bound on boxes wider than its limit;
 * a function with a true frequency 3 (bounded in magnitude, not contracted): the bound
   stays below the samples;
-* each box's bound is bitwise the same alone, in a batch and in chunks.
+* each box's bound is bitwise the same alone, in a batch and in chunks;
+* the sigma2 split puts wide angle sides first only where the form applies.
 """
 
 from __future__ import annotations
@@ -269,3 +270,24 @@ def test_bound_does_not_depend_on_the_batch(arm) -> None:
     finally:
         bern.PASS_MATRICES = old
     assert np.array_equal(together, alone) and np.array_equal(together, chunked)
+
+
+def test_wide_sides_split_first_only_where_the_form_applies() -> None:
+    """The sigma2 split score puts angle sides wider than 2 pi / 3 first (widest first) on
+    a matrix the form applies to, and is left as it is above its term limit (cos^2 of six
+    angles: 5^6 terms)."""
+    from robocert.certifier.proven.inertia_gravity import bernstein_first
+
+    def score(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        return np.ones_like(lo)
+
+    wrapped = bernstein_first(IntervalFunction(cubic_matrix()), score)
+    lo, hi = np.array([[-3.0, -0.5]]), np.array([[3.0, 0.5]])
+    assert wrapped(lo, hi)[0, 0] == 1e100 * 6.0 and wrapped(lo, hi)[0, 1] == 1.0
+    x = ca.SX.sym("x", 6)
+    prod = ca.cos(x[0]) ** 2
+    for k in range(1, 6):
+        prod = prod * ca.cos(x[k]) ** 2
+    big = IntervalFunction(ca.Function("m", [x], [ca.vertcat(
+        ca.horzcat(2 + prod, 0), ca.horzcat(0, 2 - prod))]))
+    assert bernstein_first(big, score) is score

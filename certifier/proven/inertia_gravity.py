@@ -18,10 +18,11 @@ import numpy as np
 from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.bernstein import MAX_HALF_WIDTH
+from robocert.certifier.proven.bernstein import MAX_TERMS as BERNSTEIN_MAX_TERMS
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
-from robocert.certifier.proven.trig_poly import trig_structure
+from robocert.certifier.proven.trig_poly import trig_structure, trig_terms
 from robocert.dynamics.serial import PARAMS_PER_LINK
 
 __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear",
@@ -181,12 +182,13 @@ def bernstein_first(itv: IntervalFunction, score: Callable[[np.ndarray, np.ndarr
                                                            np.ndarray]
                     ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """``score`` with every angle side wider than the Bernstein form allows (2
-    :data:`~.bernstein.MAX_HALF_WIDTH`) split first, widest first: the search by
+    :data:`~.bernstein.MAX_HALF_WIDTH`) split first, widest first, when the form applies
+    to the matrix (at most :data:`~.bernstein.MAX_TERMS` terms): the search by
     ``score`` alone may leave a side at 2 pi, and the box without the form.  Measured on
     the UR5's sigma2 (5 angles): the smear alone ended at 12.68 against 5.00 attained
     after 10 751 boxes."""
     structure = trig_structure(itv.f)
-    if structure is None:
+    if structure is None or trig_terms(structure) > BERNSTEIN_MAX_TERMS:
         return score
     angle = np.array(structure.angle, dtype=bool)
     limit = 2.0 * MAX_HALF_WIDTH

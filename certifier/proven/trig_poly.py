@@ -41,7 +41,7 @@ from robocert.certifier.interval.rounding import _U, PI_UP, _dn, _up
 from robocert.certifier.interval.scalar import _add, _div, _mul, _sq
 
 __all__ = ["MAX_DEGREE", "MAX_POLY_DEGREE", "MAX_TERMS", "TrigStructure", "trig_structure",
-           "TrigPoly", "trig_poly"]
+           "trig_terms", "TrigPoly", "trig_poly"]
 
 #: Largest structural degree the form accepts in an angle (grids of 2 d + 1 angles) and in a
 #: polynomial variable.  D of a serial chain has degree <= 2 in each variable, but its SX
@@ -234,7 +234,7 @@ class TrigPoly:
     def __init__(self, itv: IntervalFunction, structure: TrigStructure) -> None:
         self.structure = structure
         #: contracted terms per output (the product of the kept modes)
-        self.terms = _terms(structure)
+        self.terms = trig_terms(structure)
         self.sparsity = itv.f.sparsity_out(0)
         degree = structure.degree
         self.angle = structure.angle
@@ -419,12 +419,12 @@ def trig_poly(itv: IntervalFunction, max_terms: int = MAX_TERMS) -> TrigPoly | N
     """The :class:`TrigPoly` of ``itv`` when its structure is proven and it has at most
     ``max_terms`` contracted terms per output (else None)."""
     structure = trig_structure(itv.f)
-    if structure is None or _terms(structure) > max_terms:
+    if structure is None or trig_terms(structure) > max_terms:
         return None
     return TrigPoly(itv, structure)
 
 
-def _terms(structure: TrigStructure) -> int:
+def trig_terms(structure: TrigStructure) -> int:
     """The contracted terms per output: the product over the variables of the kept modes."""
     d = structure.degree.max(axis=0) if structure.degree.size else np.zeros(0, dtype=int)
     return int(np.prod([2 * min(int(k), _KEPT_DEGREE) + 1 if a else int(k) + 1
