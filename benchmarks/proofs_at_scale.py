@@ -7,7 +7,8 @@ certificate (:mod:`robocert.certifier.serial_certificate`; sigma1, sigma2, gamma
 local c1, c2, c3 outside class BD, beta or c4 outside class BGJ) is computed with the
 default :class:`~robocert.certifier.bounds.BoundOptions` and printed with its value, the
 attained extreme, the gap, whether it is proven, the argument it came from, the boxes of its
-branch and bound and its wall time (sigma1's time includes the two eigenvalue searches that
+branch and bound (of the search the value came from, else of the eigenvalue or Theorem 2.1
+search) and its wall time (sigma1's time includes the two eigenvalue searches that
 sigma2 reuses). A line is flagged FAIL when the bound is not proven, its gap exceeds
 ``--max-gap`` or the robot took longer than ``--limit`` seconds. Times are wall times on a
 shared machine: compare them only as ratios within one run.
@@ -84,7 +85,10 @@ def main() -> int:
                 gap = res.gap if res.gap is not None else float("nan")
                 bad = not res.proven or not gap <= args.max_gap
                 fails += bad
-                bnb = res.details.get("branch_and_bound", {})
+                # the search the value came from, else the Theorem 2.1 / eigenvalue one
+                src = res.details.get(res.details.get("value_from", ""))
+                bnb = src if isinstance(src, dict) and "boxes_processed" in src else \
+                    res.details.get("branch_and_bound", {})
                 print(f"  {name:7s} value {res.value:.6g}  attained {res.attained:.6g}  "
                       f"gap {100 * gap:6.2f} %  proven {res.proven!s:5s}  "
                       f"from {res.details.get('value_from', '-'):22s} "

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import heapq
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import casadi
@@ -238,6 +238,7 @@ def global_max(
     local_every: int = 10,
     record: bool = False,
     split_score: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    incumbents: Sequence[np.ndarray] = (),
 ) -> GlobalMaxResult:
     """Proven upper bound and attained value of ``max f(x)`` over a box (and ``g(x) = 0``).
 
@@ -267,6 +268,10 @@ def global_max(
             next along its coordinate of largest score (default: the smear of the centred
             form of f, else the widths scaled by the box).  It steers the search only; the
             bound and its proof do not depend on it.
+        incumbents: points (n,) offered as incumbents before the search (clipped to the
+            box; infeasible ones are ignored), such as a witness of a local solve of the
+            same problem: a high incumbent from the start prunes boxes early.  They steer
+            the search only.
 
     Returns:
         :class:`GlobalMaxResult`.
@@ -328,6 +333,10 @@ def global_max(
     if f is None and constraints is None:
         for x0 in starts:
             offer(x0)
+    for x0 in incumbents:
+        if np.size(x0) != n:
+            raise IntervalError(f"an incumbent must have {n} coordinates, got {np.size(x0)}")
+        offer(x0)
 
     scale = np.where(upper_box > lower, upper_box - lower, 1.0)
 

@@ -22,7 +22,10 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   (``coriolis_spectral``) the cover is over the joints of C^T C and the hyperspherical
   angles of unit qdot, its root W times [0, ANGLE_HI]^(n-1)
   (:mod:`robocert.certifier.proven.spectral`), and the square root of its largest bound,
-  rounded up, is within the claim;
+  rounded up, is within the claim; as the norm of the Christoffel pencil
+  (``coriolis_pencil``, :mod:`robocert.certifier.proven.pencil`) the cover is over the
+  joints of Gamma and the angles of unit y, on the same root, and its largest bound is
+  within the claim;
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -61,6 +64,7 @@ from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_prob
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.inertia_gravity import EIG_FORMS
+from robocert.certifier.proven.pencil import PENCIL_FORM, christoffel_pencil
 from robocert.certifier.proven.reduction import _matrix_problem
 from robocert.certifier.proven.spectral import (
     SPECTRAL_FORM,
@@ -395,23 +399,29 @@ def _check_gram(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray
 
 def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray],
                     claim: float, label: str, processes: int) -> str:
-    """gamma as the spectral norm: S = C^T C over (joints, hyperspherical angles) rebuilt
-    from the robot, the cover's root the joint part of W times the angle box
-    [0, ANGLE_HI]^(n-1) that holds the half sphere, its leaves tiling it and re-evaluated,
-    and the square root of the largest leaf bound, rounded up, within the claim."""
+    """gamma as the spectral norm: S = C^T C (``coriolis_spectral``) or the Christoffel
+    pencil Gamma (``coriolis_pencil``) over (joints, hyperspherical angles) rebuilt from the
+    robot, the cover's root the joint part of W times the angle box [0, ANGLE_HI]^(n-1)
+    that holds the half sphere, its leaves tiling it and re-evaluated, and the largest leaf
+    bound (for S its square root, rounded up) within the claim."""
     if set(proof.covers) != {"search"}:
         raise _Failed(f"{label}: a Coriolis spectral proof holds one cover, 'search'")
     n = robot.n
-    f, _, variables = coriolis_spectral(robot)
+    if proof.candidate == "coriolis_pencil":
+        f, variables = christoffel_pencil(robot)
+        form, what, value, unit = PENCIL_FORM, "||Gamma(q, y)||_2", float, "y"
+    else:
+        f, _, variables = coriolis_spectral(robot)
+        form, what, value, unit = SPECTRAL_FORM, "lambda_max(C^T C)", _sqrt_up, "qdot"
     rec = proof.covers["search"]
     coords = cover_coordinates(variables, n)
-    if rec.form != SPECTRAL_FORM:
+    if rec.form != form:
         raise _Failed(f"{label}: the enclosure form {rec.form!r} does not bound "
-                      f"lambda_max(C^T C) (expected {SPECTRAL_FORM!r})")
+                      f"{what} (expected {form!r})")
     if tuple(rec.variables) != coords:
-        raise _Failed(f"{label}: the cover spans coordinates {list(rec.variables)}, but C^T C "
-                      f"is a function of {list(coords)} (joints 0-based, then n + k for the "
-                      "angle t_{k+1})")
+        raise _Failed(f"{label}: the cover spans coordinates {list(rec.variables)}, but "
+                      f"{what} is a function of {list(coords)} (joints 0-based, then n + k for "
+                      "the angle t_{k+1})")
     c = rec.cover
     root = spectral_root(box[0], box[1], variables, n)
     if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
@@ -422,16 +432,17 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     if defect is not None:
         angles = "t1" if n == 2 else f"t1 to t{n - 1}"
         raise _Failed(f"{label}: the leaves do not tile W times the angle box ({angles}: the "
-                      f"angles of the unit qdot): {defect}")
-    again = _evaluate([(f, SPECTRAL_FORM, c.lo, c.hi)], processes)[0]
+                      f"angles of the unit {unit}): {defect}")
+    again = _evaluate([(f, form, c.lo, c.hi)], processes)[0]
     extreme = _cover_values(rec, again, np.inf, +1, label, joints=n)
-    root_value = _sqrt_up(extreme)
+    root_value = value(extreme)
+    word = "max" if value is float else "sqrt(max)"
     if not root_value <= claim:
-        raise _Failed(f"{label}: sqrt of the largest leaf bound ({root_value!r}) is above the "
+        raise _Failed(f"{label}: {word} of the leaf bounds ({root_value!r}) is above the "
                       f"claimed bound {claim!r}")
     return (f"{c.lo.shape[0]} leaves tile W over joints "
             f"{', '.join(f'q{v + 1}' for v in variables)} times the angles [0, pi]^{n - 1}; "
-            f"{SPECTRAL_FORM} of C^T C re-evaluated on each: sqrt(max) {root_value!r} <= "
+            f"{form} of {what} re-evaluated on each: {word} {root_value!r} <= "
             f"claimed {claim!r}")
 
 
@@ -470,7 +481,7 @@ def _check_kind(proof: BoundProof, robot: Any, ctx: BoundContext,
             proof.candidate == "coriolis_gram":
         return _check_gram(proof, robot, box, claim, label, processes)
     if proof.kind == "cover" and proof.quantity == "gamma" and \
-            proof.candidate == "coriolis_spectral":
+            proof.candidate in ("coriolis_spectral", "coriolis_pencil"):
         return _check_spectral(proof, robot, box, claim, label, processes)
     if proof.kind == "christoffel_covers" and proof.quantity == "gamma":
         return _check_christoffel(proof, robot, box, claim, label, processes)

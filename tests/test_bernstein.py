@@ -30,7 +30,7 @@ import pytest
 
 import robocert.certifier.proven.bernstein as bern
 from robocert.certifier.interval import IntervalFunction
-from robocert.certifier.interval.matrix import cholesky_eig_lower
+from robocert.certifier.interval.matrix import cholesky_bounds_mid_rad, cholesky_eig_lower
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.inertia_gravity import _psd_exact
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box
@@ -125,8 +125,9 @@ def _shifted(a: np.ndarray, s: float) -> list[list[Fraction]]:
 
 def test_cholesky_bound_is_exact_and_tight() -> None:
     """Random symmetric matrices, some with lambda_min 1e-6 of lambda_max and some
-    indefinite: A - L I is positive semidefinite in rationals, and L is within 1e-9 of
-    the float lambda_min times the size of A."""
+    indefinite: A - L I and U I - A are positive semidefinite in rationals (L the lower
+    bound, U the upper end of ``cholesky_bounds_mid_rad``), each within 1e-9 of the float
+    eigenvalue times the size of A."""
     rng = np.random.default_rng(3)
     mats = []
     for k in range(12):
@@ -137,25 +138,35 @@ def test_cholesky_bound_is_exact_and_tight() -> None:
         mats.append((q * lam) @ q.T)
     a = np.array([0.5 * (m + m.T) for m in mats])
     low = cholesky_eig_lower(a, a)
-    lam = np.linalg.eigvalsh(a)[:, 0]
+    lam = np.linalg.eigvalsh(a)
+    size = np.abs(a).sum(axis=2).max(axis=1)
     for m, bound in zip(a, low, strict=True):
         assert _psd_exact(_shifted(m, bound))
-    assert (np.abs(low - lam) <= 1e-9 * np.abs(a).sum(axis=2).max(axis=1)).all()
+    assert (np.abs(low - lam[:, 0]) <= 1e-9 * size).all()
+    # both ends from one eigvalsh: the same lower end, and U I - A positive semidefinite
+    both_low, both_high = cholesky_bounds_mid_rad(a, np.zeros_like(a))
+    np.testing.assert_array_equal(both_low, low)
+    for m, bound in zip(a, both_high, strict=True):
+        assert _psd_exact(_shifted(-m, -bound))
+    assert (np.abs(both_high - lam[:, -1]) <= 1e-9 * size).all()
 
 
 def test_cholesky_bound_of_interval_matrices() -> None:
-    """Members of [A_c - R, A_c + R] (corners, symmetric): lambda_min >= the bound; a
-    matrix with a NaN or an infinite end gives -inf."""
+    """Members of [A_c - R, A_c + R] (corners, symmetric): lambda_min >= the bound (and
+    lambda_max <= the upper end of ``cholesky_bounds_mid_rad``); a matrix with a NaN or an
+    infinite end gives -inf."""
     rng = np.random.default_rng(4)
     ac = rng.normal(size=(30, 4, 4))
     ac = ac @ np.swapaxes(ac, 1, 2) + 0.1 * np.eye(4)
     rad = np.abs(rng.normal(size=(30, 4, 4))) * 0.05
     rad = rad + np.swapaxes(rad, 1, 2)
     low = cholesky_eig_lower(ac - rad, ac + rad)
+    both_low, high = cholesky_bounds_mid_rad(ac, rad)
     for _ in range(40):
         sign = rng.choice([-1.0, 1.0], size=(30, 4, 4))
         sign = np.triu(sign) + np.triu(sign, 1).transpose(0, 2, 1)
-        assert (np.linalg.eigvalsh(ac + sign * rad)[:, 0] >= low).all()
+        lam = np.linalg.eigvalsh(ac + sign * rad)
+        assert (lam[:, 0] >= np.maximum(low, both_low)).all() and (lam[:, -1] <= high).all()
     bad = ac[:2].copy()
     bad[0, 1, 2] = bad[0, 2, 1] = np.nan
     bad[1, 0, 0] = np.inf
@@ -291,3 +302,15 @@ def test_wide_sides_split_first_only_where_the_form_applies() -> None:
     big = IntervalFunction(ca.Function("m", [x], [ca.vertcat(
         ca.horzcat(2 + prod, 0), ca.horzcat(0, 2 - prod))]))
     assert bernstein_first(big, score) is score
+
+
+def test_width_test_is_the_forms() -> None:
+    """``too_wide`` (the split rules' test) holds exactly where the angle transform
+    refuses the side, for sides a few ulps either way of 2 pi / 3 and far from it."""
+    limit = 2.0 * bern.MAX_HALF_WIDTH
+    widths = [limit * (1 + k * 2.0 ** -52) for k in range(-4, 5)] + [0.1, 2.0, 2.2, 6.3]
+    lo = np.repeat([-1.0, 0.0, 2.5], len(widths))
+    hi = lo + np.tile(widths, 3)
+    _, _, ok = bern._angle_transform(2, lo, hi)
+    np.testing.assert_array_equal(bern.too_wide(lo, hi), ~ok)
+    assert ok.any() and (~ok).any()

@@ -147,32 +147,40 @@ def rr_cert(tmp_path_factory: pytest.TempPathFactory):
     return _certify(tmp_path_factory.mktemp("rr_spectral"), "rr.toml")
 
 
-def test_certificate_proof_round_trip_and_forgeries(rr_cert, tmp_path, capsys) -> None:
-    code, text = _check(rr_cert, capsys)
+def leaf_and_value_forgeries(cert, tmp_path, capsys, candidate: str, unit: str) -> dict:
+    """The RR certificate ``cert`` checks, its gamma comes from ``candidate`` over (q2,
+    t1), and a one-ulp edit of its last leaf (the angle side) or of a recorded enclosure
+    value makes ``robocert check`` fail with the message of the angles of the unit
+    ``unit``; returns the gamma proof entry."""
+    code, text = _check(cert, capsys)
     assert code == 0, text
-    entry = _proofs(rr_cert)["gamma"]
-    assert entry["candidate"] == "coriolis_spectral" and entry["kind"] == "cover"
+    entry = _proofs(cert)["gamma"]
+    assert entry["candidate"] == candidate and entry["kind"] == "cover"
     cov = entry["covers"]["search"]
     assert cov["variables"] == [1, 2]   # q2, then the angle t1 (coordinate n + 0)
-    assert cov["root"]["upper"][1] == np.nextafter(np.pi, np.inf)
     last = cov["leaves"] - 1
     edits = {
         "leaf": (_edit("gamma", "search", "hi", last,
                        lambda row: np.r_[row[0], np.nextafter(row[1], -np.inf)]),
                  "the leaves do not tile W times the angle box (t1: the angles of the unit "
-                 f"qdot): leaf {last} (q2 in ["),
+                 f"{unit}): leaf {last} (q2 in ["),
         "value": (_edit("gamma", "search", "bound", 0,
                         lambda v: np.nextafter(v, -np.inf)), "recorded enclosure value"),
     }
     for what, (edit, message) in edits.items():
-        out = _copy(rr_cert, tmp_path / what)
+        out = _copy(cert, tmp_path / what)
         _forge(out, arrays=edit)
         code, text = _check(out, capsys)
         assert code == 1 and _failed("gamma", text) and message in text, (what, text)
+    return entry
+
+
+def test_certificate_proof_round_trip_and_forgeries(rr_cert, tmp_path, capsys) -> None:
+    entry = leaf_and_value_forgeries(rr_cert, tmp_path, capsys, "coriolis_spectral", "qdot")
+    assert entry["covers"]["search"]["root"]["upper"][1] == np.nextafter(np.pi, np.inf)
     # the angle root ending at the float np.pi (below pi, so not the half sphere)
     out = _copy(rr_cert, tmp_path / "root")
     _forge(out, proofs=lambda d: d["gamma"]["covers"]["search"]["root"]["upper"].__setitem__(
         1, np.pi))
     code, text = _check(out, capsys)
     assert code == 1 and _failed("gamma", text) and "is not W times the angle box" in text, text
-

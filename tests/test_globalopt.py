@@ -159,3 +159,29 @@ def test_split_score_steers_the_search_and_keeps_the_proof():
     assert tiling_defect(cover.root_lo, cover.root_hi, cover.lo, cover.hi, (0, 1)) is None
     np.testing.assert_array_equal(box_upper_bounds(cover.lo, cover.hi, upper_bound=natural),
                                   cover.bound)
+
+
+def test_incumbents_prune_early_and_keep_the_bound():
+    """f = sin(3 x0) + 0.01 cos(x1) over [-2, 2]^2, maximum 1.01 at x0 = pi / 6 + 2 k pi / 3,
+    x1 = 0: the maximiser offered as an incumbent is the witness from the start, so the
+    search reaches the gap in fewer boxes, with an upper bound that still holds; an
+    incumbent outside the box is clipped into it."""
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.sin(3 * x[0]) + 0.01 * ca.cos(x[1])])
+    itv = IntervalFunction(f)
+    kw = dict(upper_bound=lambda lo, hi: itv.enclose(lo, hi)[1][:, 0],
+              evaluate=lambda z: float(f(z)), rel_gap=1e-4, n_starts=1)
+    box = (-2.0 * np.ones(2), 2.0 * np.ones(2))
+    best = np.array([np.pi / 6, 0.0])
+    plain = global_max(None, box, **kw)
+    offered = global_max(None, box, incumbents=[best], **kw)
+    assert offered.attained == float(f(best)) and np.array_equal(offered.witness, best)
+    assert offered.boxes_processed < plain.boxes_processed
+    assert 1.01 <= offered.upper <= 1.01 * (1 + 1e-4) + 1e-12
+    # (-9, 0) clipped to (-2, 0): sin(-6) + 0.01 = 0.289, above the centres of the first
+    # split (0.151 at x0 = 1) and of the box (0.01)
+    outside = global_max(None, box, incumbents=[np.array([-9.0, 0.0])], max_boxes=3, **kw)
+    assert np.array_equal(outside.witness, [-2.0, 0.0])
+    assert outside.attained == pytest.approx(np.sin(-6.0) + 0.01, rel=1e-15)
+    with pytest.raises(IntervalError, match="an incumbent must have 2 coordinates, got 1"):
+        global_max(None, box, incumbents=[np.zeros(1)], **kw)

@@ -66,12 +66,13 @@ def rp32(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def rp32_christoffel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The same arm with gamma by Theorem 2.1 on proven Christoffel maxima (the Coriolis
-    Gram search, which is tighter on it, left out)."""
+    Gram and norm searches, which are tighter on it, left out)."""
     import robocert.certifier.bounds.gamma as gamma_bound
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(gamma_bound, "prove_coriolis_gram", lambda *args, **kwargs: None)
-        mp.setattr(gamma_bound, "prove_coriolis_spectral", lambda *args, **kwargs: None)
+        for search in ("prove_coriolis_gram", "prove_coriolis_spectral",
+                       "prove_coriolis_pencil"):
+            mp.setattr(gamma_bound, search, lambda *args, **kwargs: None)
         return _certify(tmp_path_factory.mktemp("rp32c"), "rp_fig3_2.toml")
 
 

@@ -267,6 +267,10 @@ CANDIDATE_METHODS = {
                          "over q and unit qdot (hyperspherical angles in [0, pi]^(n-1)) by "
                          "interval branch and bound (Taylor-vertex form; "
                          "robocert.certifier.proven.spectral)",
+    "coriolis_pencil": "||C(q, qdot)||_2 = max over unit y of ||sum_a y_a Gamma_a(q)||_2 "
+                       "||qdot|| with Gamma_a[i, b] = c_iba (symmetric), max over q and unit "
+                       "y (hyperspherical angles in [0, pi]^(n-1)) by interval branch and "
+                       "bound (matrix Bernstein form; robocert.certifier.proven.pencil)",
 }
 
 

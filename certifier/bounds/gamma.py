@@ -40,6 +40,7 @@ from robocert.certifier.proven.coriolis import (
     coriolis_unfolding,
     prove_coriolis_gram,
 )
+from robocert.certifier.proven.pencil import prove_coriolis_pencil
 from robocert.certifier.proven.spectral import prove_coriolis_spectral
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
@@ -146,8 +147,9 @@ def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray
 #: Box budget of the Coriolis Gram search, in Christoffel-symbol budgets
 #: (``bnb_christoffel_boxes``).
 GRAM_BOX_FACTOR = 5
-#: Box budget of the Coriolis spectral search, in the same units: a 4-dimensional search
-#: (joints and angles) reaches 1 % in 10 000-17 000 boxes (5-12 s).
+#: Box budget of the Coriolis spectral and pencil searches, in the same units: a
+#: 4-dimensional spectral search (joints and angles) reaches 1 % in 10 000-17 000 boxes
+#: (5-12 s); an 8-dimensional pencil search of a 5-joint arm in 2 000-3 200.
 SPECTRAL_BOX_FACTOR = 3
 
 
@@ -156,8 +158,11 @@ class GammaBound(Bound):
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
     and, when enabled, the branch-and-bound ones (Theorem 2.1 with proven Christoffel
     maxima, :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`, and the
-    spectral norm itself, :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`,
-    when its search is small enough)."""
+    spectral norm itself, as
+    :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral` and as the norm of
+    the Christoffel pencil, :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`,
+    each when its search is small enough and the bounds before it are not within the
+    gap)."""
 
     name = "gamma"
 
@@ -173,7 +178,8 @@ class GammaBound(Bound):
         if frob is not None:
             cands["frobenius_expansion"] = frob
         details.update(frob_info)
-        res = gram = spectral = None
+        res = gram = None
+        norms: dict[str, Any] = {}
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
                               max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
@@ -199,23 +205,30 @@ class GammaBound(Bound):
                     **bnb_details(gram, gram.upper),
                     "attained_is": "sqrt(lambda_max(M^T M)) at the witness (the Frobenius "
                                    "bound there), not a value of ||C||"}
-            # the spectral search is run only when it can gain: no bound goes below the
+            # the norm searches are run only when they can gain: no bound goes below the
             # attained max ||C||, and the others may already be within the gap of it
-            if min(cands.values()) > (1 + opt.bnb_rel_gap) * att["attained"]:
-                spectral = prove_coriolis_spectral(
-                    robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-                    max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes, seed=opt.seed,
-                    record=True)
-                ctx.progress("gamma spectral branch and bound")
-            if spectral is not None and spectral.cover is not None:
-                cands["coriolis_spectral"] = float(spectral.upper)
-                details["coriolis_spectral"] = {
-                    **bnb_details(spectral, spectral.upper),
-                    "attained_is": "||C(q, w)||_2 at the search's witness, unit w"}
+            witness = (np.array(att["witness"]), np.array(att["qdot"]))
+            for name, search, extra, attained_is in (
+                    ("coriolis_spectral", prove_coriolis_spectral, {},
+                     "||C(q, w)||_2 at the search's witness, unit w"),
+                    ("coriolis_pencil", prove_coriolis_pencil, {"witness": witness},
+                     "||sum_a y_a Gamma_a(q)||_2 at the search's witness, unit y (at most "
+                     "max ||C(q, w)||_2 over unit w there)")):
+                if min(cands.values()) <= (1 + opt.bnb_rel_gap) * att["attained"]:
+                    break
+                found = search(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                               max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes,
+                               seed=opt.seed, record=True, **extra)
+                ctx.progress(f"gamma {name.split('_')[1]} branch and bound")
+                if found is not None and found.cover is not None:
+                    norms[name] = found
+                    cands[name] = float(found.upper)
+                    details[name] = {**bnb_details(found, found.upper),
+                                     "attained_is": attained_is}
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
-        if best_name == "coriolis_spectral":
-            proof = spectral_proof("gamma", spectral, robot.n, best, ws)
+        if best_name in norms:
+            proof = spectral_proof("gamma", norms[best_name], robot.n, best, ws, best_name)
         elif best_name == "coriolis_gram":
             proof = gram_proof("gamma", gram, GRAM_FORM, best, ws)
         elif best_name == "branch_and_bound" and res is not None:

@@ -15,6 +15,7 @@ import numpy as np
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
+from robocert.certifier.proven.pencil import PENCIL_FORM
 from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
 
 __all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
@@ -70,18 +71,21 @@ def gram_proof(quantity: str, res: Any, form: str, value: float, ws: Workspace) 
                       covers={"search": CoverRecord(form, tuple(res.variables), res.cover)})
 
 
-def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace
-                   ) -> BoundProof:
+def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
+                   candidate: str = "coriolis_spectral") -> BoundProof:
     """The proof of gamma as the spectral norm (``res`` a recorded
     :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral` result of an
-    n-joint robot): the cover of lambda_max(C^T C) over (joints, hyperspherical angles),
-    its coordinates named by :func:`~robocert.certifier.proven.spectral.cover_coordinates`,
-    whose largest bound b has sqrt(b) (rounded up) at most ``value``."""
+    n-joint robot, or with ``candidate`` ``"coriolis_pencil"`` one of
+    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`): the cover over
+    (joints, hyperspherical angles), its coordinates named by
+    :func:`~robocert.certifier.proven.spectral.cover_coordinates`, whose largest bound b
+    (of lambda_max(C^T C), or of ||Gamma||) has sqrt(b) rounded up (or b) at most
+    ``value``."""
     if res.cover is None:
         raise ValueError("a Coriolis spectral result without its cover (record=True)")
-    return BoundProof(quantity, "coriolis_spectral", "cover", +1, float(value), _box(ws),
-                      covers={"search": CoverRecord(SPECTRAL_FORM,
-                                                    cover_coordinates(res.variables, n),
+    form = {"coriolis_spectral": SPECTRAL_FORM, "coriolis_pencil": PENCIL_FORM}[candidate]
+    return BoundProof(quantity, candidate, "cover", +1, float(value), _box(ws),
+                      covers={"search": CoverRecord(form, cover_coordinates(res.variables, n),
                                                     res.cover)})
 
 

@@ -16,7 +16,7 @@ from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul
 
 __all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds",
-           "cholesky_eig_lower", "interval_matmul"]
+           "cholesky_eig_lower", "cholesky_bounds_mid_rad", "interval_matmul"]
 
 
 def _gamma(k: int) -> float:
@@ -373,17 +373,19 @@ def _cholesky(a: np.ndarray) -> np.ndarray:
 
 
 def _gram(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """fl(R^T R) for a batch (B, n, n), summed over k in a fixed order, and a bound of its
-    error: |fl - exact|_ij <= gamma_n sum_k |r_ki| |r_kj| <= gamma_n sqrt(c_i c_j), c_i =
-    sum_k r_ki^2 (Cauchy-Schwarz; c_i is the computed diagonal, made an upper bound by the
-    sum factor, plus the underflow of n products)."""
+    """fl(R^T R) for a batch (B, n, n), summed over k in a fixed order, and a bound (B,) of
+    the 2-norm of its error: |fl - exact|_ij <= gamma_n sum_k |r_ki| |r_kj| + eta_n <=
+    gamma_n v_i v_j + eta_n with v_i^2 = sum_k r_ki^2 (Cauchy-Schwarz), and a matrix with
+    0 <= |E| <= gamma_n v v^T + eta_n 1 1^T has ||E||_2 <= gamma_n ||v||^2 + n eta_n, with
+    ||v||^2 = ||R||_F^2 bounded above from the computed diagonal (a sum of n^2 rounded
+    squares in some order, plus their underflow)."""
     n = r.shape[-1]
     prod = r[:, 0, :, None] * r[:, 0, None, :]
     for k in range(1, n):
         prod = prod + r[:, k, :, None] * r[:, k, None, :]
     idx = np.arange(n)
-    c = _up(np.sqrt(_up(prod[:, idx, idx] * _sum_factor(n) + _eta(n))))
-    return prod, _up(_up(_gamma(n) * _up(c[:, :, None] * c[:, None, :])) + _eta(n))
+    frob2 = _up(_up(prod[:, idx, idx].sum(axis=1) * _sum_factor(n * n + 1)) + _eta(n * n))
+    return prod, _up(_up(_gamma(n) * frob2) + n * _eta(n))
 
 
 def _row_sum_up(m: np.ndarray) -> np.ndarray:
@@ -409,12 +411,12 @@ def cholesky_eig_lower(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     :data:`CHOLESKY_SHIFT` times the largest row sum of |A_c|, so
     ||E|| is of the order of the rounding; it is bounded rigorously, whatever R is:
     E = (fl(A_c - s I) - fl(R^T R)) + (fl(R^T R) - R^T R) + (A_c - s I - fl(A_c - s I)),
-    the first term by its computed magnitude times (1 + 2u), the second by gamma_n |R|^T
-    |R| (Higham 3.5; by Cauchy-Schwarz, :func:`_gram`) and the third by 2u on the
-    diagonal; each 2-norm by the largest row sum.  Matrices whose factorisation breaks
-    down give -inf.  One ``eigvalsh`` and one factorisation per matrix: several times
-    cheaper than :func:`sym_eig_bounds` and as tight at its lower end for an isolated
-    lambda_min.
+    the first term's 2-norm by the largest row sum of its computed magnitude times
+    (1 + 2u), the second's by gamma_n ||R||_F^2 (Higham 3.5 and Cauchy-Schwarz,
+    :func:`_gram`) and the third's by 2u times the largest |diagonal|.  Matrices whose
+    factorisation breaks down give -inf.  One ``eigvalsh`` and one factorisation per
+    matrix: several times cheaper than :func:`sym_eig_bounds` and as tight at its lower
+    end for an isolated lambda_min.
     """
     ensure_environment()
     lo, hi = _symmetrised(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
@@ -428,17 +430,43 @@ def cholesky_lower_mid_rad(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
     symmetric float matrices ``ac`` (both (B, n, n), rad >= 0)."""
     ensure_environment()
     with np.errstate(invalid="ignore", over="ignore"):
-        size = _row_sum_up(np.abs(ac))
-        finite = np.isfinite(ac).all(axis=(-2, -1)) & np.isfinite(rad).all(axis=(-2, -1))
+        finite = _finite(ac, rad)
         lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))[:, 0]
+    return _cholesky_lower_at(ac, rad, lam, finite)
+
+
+def cholesky_bounds_mid_rad(ac: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower bound of lambda_min, upper bound of lambda_max) over the symmetric matrices
+    within ``rad`` of the symmetric float matrices ``ac`` (both (B, n, n), rad >= 0): the
+    bound of :func:`cholesky_eig_lower` for A and for -A, from one ``eigvalsh`` of the
+    midpoints (lambda_max(A) = -lambda_min(-A))."""
+    ensure_environment()
+    with np.errstate(invalid="ignore", over="ignore"):
+        finite = _finite(ac, rad)
+        lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))
+    return (_cholesky_lower_at(ac, rad, lam[:, 0], finite),
+            -_cholesky_lower_at(-ac, rad, -lam[:, -1], finite))
+
+
+def _finite(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
+    return np.isfinite(ac).all(axis=(-2, -1)) & np.isfinite(rad).all(axis=(-2, -1))
+
+
+def _cholesky_lower_at(ac: np.ndarray, rad: np.ndarray, lam: np.ndarray,
+                       finite: np.ndarray) -> np.ndarray:
+    """The bound of :func:`cholesky_eig_lower` with ``lam`` (B,) the float lambda_min of
+    ``ac`` (any float: it only places the shift) and ``finite`` where ac and rad are."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        size = _row_sum_up(np.abs(ac))
         s = _dn(lam - _up(size * CHOLESKY_SHIFT))
         n = ac.shape[-1]
         shifted = ac.copy()
         idx = np.arange(n)
         shifted[:, idx, idx] = ac[:, idx, idx] - s[:, None]
         r = _cholesky(shifted)
-        prod, prod_rad = _gram(r)
-        e = _up(_up(np.abs(shifted - prod) * (1.0 + 2.0 * _U)) + prod_rad)
-        e[:, idx, idx] = _up(e[:, idx, idx] + np.abs(shifted[:, idx, idx]) * (2.0 * _U))
-        bound = _dn(s - _up(_row_sum_up(e) + _row_sum_up(rad)))
+        prod, prod_err = _gram(r)
+        computed = _up(_row_sum_up(np.abs(shifted - prod)) * (1.0 + 2.0 * _U))
+        diagonal = _up(np.abs(shifted[:, idx, idx]).max(axis=1) * (2.0 * _U))
+        e = _up(_up(computed + prod_err) + diagonal)
+        bound = _dn(s - _up(e + _row_sum_up(rad)))
     return np.where(finite & np.isfinite(bound), bound, -_INF)

@@ -54,6 +54,7 @@ from robocert.certifier.interval.matrix import (
     _gamma,
     _mid_rad,
     _row_sum_up,
+    cholesky_bounds_mid_rad,
     cholesky_lower_mid_rad,
     interval_matmul,
 )
@@ -62,7 +63,7 @@ from robocert.certifier.interval.rounding import _U, _dn, _up
 from robocert.certifier.interval.scalar import _div, _mul, _sq
 from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
 
-__all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "bernstein_eig_bound"]
+__all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "bernstein_eig_bound", "too_wide"]
 
 _SIN = _UNARY[ca.OP_SIN]
 _COS = _UNARY[ca.OP_COS]
@@ -119,14 +120,25 @@ def _half_angle_polys(d: int) -> np.ndarray:
     return out
 
 
+def _half_width(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(c, h): the float centre of each side and an upper bound h of its half-width."""
+    c = 0.5 * (lo + hi)
+    return c, _up(np.maximum(_up(hi - c), _up(c - lo)))
+
+
+def too_wide(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Whether each side (elementwise) is too wide for the form: its half-width, bounded
+    as :func:`bernstein_eig_bound` bounds it, above :data:`MAX_HALF_WIDTH`."""
+    return _half_width(lo, hi)[1] > MAX_HALF_WIDTH
+
+
 def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ml, mh, ok): the interval matrix (N, 2 d + 1, 2 d + 1) from the coefficients of one
     angle's basis 1, cos x, sin x, ... to the Bernstein coefficients of (1 + t^2)^d times
     the function in u (module docstring), and whether the box's side allows the form."""
     n_box = lo.shape[0]
-    c = 0.5 * (lo + hi)
-    h = _up(np.maximum(_up(hi - c), _up(c - lo)))
+    c, h = _half_width(lo, hi)
     ok = h <= MAX_HALF_WIDTH
     h = np.where(ok, h, 0.0)
     tau = _TAN(_dn(0.5 * h), _up(0.5 * h))[1]        # tau >= tan(h / 2)
@@ -192,8 +204,9 @@ PASS_MATRICES = 1 << 15
 def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int
                         ) -> np.ndarray:
     """For ``sense`` -1 a lower bound (N,) of lambda_min(D(q)), for +1 an upper bound of
-    lambda_max(D(q)), over every q of each box (rows of ``lo``, ``hi``), by the module
-    docstring; -inf / +inf where the form does not apply."""
+    lambda_max(D(q)), for 0 an upper bound of the spectral norm ||D(q)||_2 = max(
+    lambda_max, -lambda_min), over every q of each box (rows of ``lo``, ``hi``), by the
+    module docstring; -inf / +inf where the form does not apply (+inf for sense 0)."""
     sizes = [2 * poly._kept[k] + 1 if poly.angle[k] else poly._kept[k] + 1
              for k in poly._order]
     step = max(1, PASS_MATRICES // int(np.prod(sizes)))
@@ -218,15 +231,29 @@ def _bound_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
         sl, sh = _dn(dm - dr), _up(dm + dr)
         dm, dr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
                           np.minimum(sh, np.swapaxes(sh, -1, -2)))
+    tail = _tail_norm(poly, lo, hi)
     if sense < 0:
         low = cholesky_lower_mid_rad(dm, dr).reshape(n_box, n_coef)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bound = _div(low, low, wl, wh)[0].min(axis=1)
-        return np.where(ok, _dn(bound - _tail_norm(poly, lo, hi)), -np.inf)
-    high = (-cholesky_lower_mid_rad(-dm, dr)).reshape(n_box, n_coef)
+        return np.where(ok, _dn(_lowest(low, wl, wh) - tail), -np.inf)
+    if sense > 0:
+        high = (-cholesky_lower_mid_rad(-dm, dr)).reshape(n_box, n_coef)
+        return np.where(ok, _up(_highest(high, wl, wh) + tail), np.inf)
+    low, high = cholesky_bounds_mid_rad(dm, dr)
+    norm = np.maximum(_highest(high.reshape(n_box, n_coef), wl, wh),
+                      -_lowest(low.reshape(n_box, n_coef), wl, wh))
+    return np.where(ok, _up(norm + tail), np.inf)
+
+
+def _lowest(low: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
+    """min over the coefficients of low_alpha / w_alpha, rounded down (N,)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        bound = _div(high, high, wl, wh)[1].max(axis=1)
-    return np.where(ok, _up(bound + _tail_norm(poly, lo, hi)), np.inf)
+        return _div(low, low, wl, wh)[0].min(axis=1)
+
+
+def _highest(high: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
+    """max over the coefficients of high_alpha / w_alpha, rounded up (N,)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _div(high, high, wl, wh)[1].max(axis=1)
 
 
 def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray

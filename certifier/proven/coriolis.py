@@ -35,7 +35,7 @@ from robocert.certifier.proven.taylor import MAX_VARIABLES
 
 __all__ = ["coriolis_unfolding", "coriolis_gram", "prove_coriolis_gram", "GRAM_FORM",
            "MAX_GRAM_VARIABLES", "structural_zero", "sqrt_upper", "zero_result",
-           "prove_sqrt_lambda_max"]
+           "prove_sqrt_lambda_max", "search_result"]
 
 #: The enclosure form of the search (an upper bound of lambda_max(G) per box).
 GRAM_FORM = "sym_eig_upper_taylor2"
@@ -118,8 +118,19 @@ def prove_sqrt_lambda_max(f: ca.Function, root: tuple[np.ndarray, np.ndarray],
                      max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[GRAM_FORM].bounder(IntervalFunction(f)),
                      evaluate=evaluate, record=record)
-    upper = sqrt_upper(res)
-    attained = float(np.sqrt(max(res.attained, 0.0)))
+    return search_result(res, variables, fill, method, quantity, square_root=True)
+
+
+def search_result(res: GlobalMaxResult, variables: list[int], fill: np.ndarray, method: str,
+                  quantity: str, square_root: bool) -> ProvenResult:
+    """The :class:`ProvenResult` of a matrix search ``res`` over (the joints
+    ``variables``, then any further coordinates): with ``square_root`` the search was of
+    a square (``upper`` by :func:`sqrt_upper`, ``attained`` the square root), else
+    ``upper`` is max(res.upper, res.attained); the witness's joints embedded in ``fill``."""
+    if square_root:
+        upper, attained = sqrt_upper(res), float(np.sqrt(max(res.attained, 0.0)))
+    else:
+        upper, attained = max(res.upper, res.attained), float(res.attained)
     witness = None if res.witness is None else res.witness[:len(variables)]
     return ProvenResult(attained=attained, upper=upper,
                         witness=_embed(witness, variables, fill),

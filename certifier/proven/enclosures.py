@@ -32,6 +32,11 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   trigonometric-polynomial matrix
   (:func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound`; the sigma searches),
   on boxes where it applies, else the ``taylor2_trig`` forms;
+* ``sym_norm_upper_bernstein`` (+1): ||M||_2 of a symmetric matrix function, the larger
+  of the Bernstein bounds of lambda_max and -lambda_min (one ``eigvalsh`` and two
+  factorisations per coefficient) where the form applies, else ``sym_norm_upper_centred``
+  (gamma as the norm of the Christoffel pencil,
+  :mod:`~robocert.certifier.proven.pencil`);
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -96,13 +101,18 @@ def _bernstein(sense: int) -> Callable[[IntervalFunction], Bounder]:
     :func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound` where it applies (the
     trigonometric structure proven with at most
     :data:`~robocert.certifier.proven.bernstein.MAX_TERMS` terms, and the box's angle sides
-    below 2 pi / 3), the ``taylor2_trig`` form on the other boxes (its Hessian from the
+    below 2 pi / 3), on the other boxes the ``taylor2_trig`` form (its Hessian from the
     same coefficients when they have at most
-    :data:`~robocert.certifier.proven.trig_poly.MAX_TERMS` terms)."""
+    :data:`~robocert.certifier.proven.trig_poly.MAX_TERMS` terms) for an eigenvalue
+    (``sense`` -1 or +1), ``sym_norm_upper_centred`` for the spectral norm (``sense``
+    0)."""
     def make(itv: IntervalFunction) -> Bounder:
         poly = trig_poly(itv, max_terms=BERNSTEIN_MAX_TERMS)
-        hess = poly if poly is not None and poly.terms <= MAX_TERMS else None
-        fallback = _taylor_bounder(itv, sense, hess)
+        if sense == 0:
+            fallback = _sym_norm_upper(itv)
+        else:
+            hess = poly if poly is not None and poly.terms <= MAX_TERMS else None
+            fallback = _taylor_bounder(itv, sense, hess)
 
         def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
             out = np.full(bl.shape[0], -np.inf if sense < 0 else np.inf)
@@ -209,6 +219,10 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "upper end of the same matrix Bernstein bound (max of lambda_max(P_alpha) "
                   "/ w_alpha) where it applies, else sym_eig_upper_taylor2_trig",
                   _bernstein(+1)),
+    EnclosureForm("sym_norm_upper_bernstein", +1,
+                  "max(lambda_max, -lambda_min) bounds of the same matrix Bernstein form (the "
+                  "spectral norm of a symmetric matrix) where it applies, else "
+                  "sym_norm_upper_centred", _bernstein(0)),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

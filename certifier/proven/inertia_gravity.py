@@ -17,8 +17,8 @@ import numpy as np
 
 from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
 from robocert.certifier.interval import IntervalFunction
-from robocert.certifier.proven.bernstein import MAX_HALF_WIDTH
 from robocert.certifier.proven.bernstein import MAX_TERMS as BERNSTEIN_MAX_TERMS
+from robocert.certifier.proven.bernstein import too_wide
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
@@ -191,12 +191,10 @@ def bernstein_first(itv: IntervalFunction, score: Callable[[np.ndarray, np.ndarr
     if structure is None or trig_terms(structure) > BERNSTEIN_MAX_TERMS:
         return score
     angle = np.array(structure.angle, dtype=bool)
-    limit = 2.0 * MAX_HALF_WIDTH
 
     def wrapped(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        width = hi - lo
-        wide = angle[None, :] & (width > limit)
-        return np.where(wide, 1e100 * width, score(lo, hi))
+        wide = angle[None, :] & too_wide(lo, hi)
+        return np.where(wide, 1e100 * (hi - lo), score(lo, hi))
     return wrapped
 
 

@@ -6,16 +6,17 @@ Each test runs a copy of the module whose source has one rule rewritten and asse
 check finds the result wrong:
 
 * Bernstein: the bound of the modes of frequency 3 dropped (a matrix with cos^3 x); the
-  sign of the rotation by the box centre flipped; the half-angle tangent replaced by the
-  half-angle itself (the form then covers a smaller box); the width limit raised to 3.5
-  rad together with the check that every weight is positive (with the check alone the
-  bound stays sound: shown too);
+  norm bound (sense 0) without its lambda_min end (a negated matrix, whose norm is
+  -lambda_min); the sign of the rotation by the box centre flipped; the half-angle
+  tangent replaced by the half-angle itself (the form then covers a smaller box); the
+  width limit raised to 3.5 rad together with the check that every weight is positive
+  (with the check alone the bound stays sound: shown too);
 * Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
   factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
   residual kept the bound stays sound: the residual is bounded whatever R is, shown too).
 
 Not killed, and why: the rounding terms of the Cholesky residual (the product's gamma_n
-|R|^T |R|, the factor 1 + 2u of the computed residual, the diagonal's rounding of A - s I,
+||R||_F^2, the factor 1 + 2u of the computed residual, the diagonal's rounding of A - s I,
 the outward rounding of the row sums and of the final s - ||E||) and of the Bernstein
 transforms (the outward ends of tau, of the rotation's cos / sin, of the weights'
 quotient).  Each is of the order of u times the size of the matrix; with the shift taken
@@ -27,6 +28,7 @@ They are kept because the theorem in the docstring needs them.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -51,7 +53,11 @@ def probes(tmp_path_factory: pytest.TempPathFactory) -> list:
     lo, hi = serial_box(robot)
     box = (lo[variables], hi[variables])
     out = []
-    for fun, b in ((f, box), (cubic_matrix(), (np.full(2, -3.0), np.full(2, 3.0)))):
+    cubic = cubic_matrix()
+    x = ca.SX.sym("x", 2)
+    negated = ca.Function("neg", [x], [-cubic(x)])     # its norm is -lambda_min
+    square = (np.full(2, -3.0), np.full(2, 3.0))
+    for fun, b in ((f, box), (cubic, square), (negated, square)):
         centre = np.random.default_rng(7).uniform(b[0], b[1])
         rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.3, 1.0, 2.0))]
         wide_lo, wide_hi = _boxes(centre, b, 0.5, 8, 9)
@@ -67,17 +73,22 @@ def probes(tmp_path_factory: pytest.TempPathFactory) -> list:
 
 def _sound(ns: dict, probes: list) -> bool:
     """Whether ``bernstein_eig_bound`` of ``ns`` is below (above) the sampled least
-    (largest) eigenvalue on every probe box."""
+    (largest) eigenvalue, and its norm bound above the sampled largest |eigenvalue|, on
+    every probe box."""
     for _, poly, lo, hi, (smin, smax) in probes:
         low = ns["bernstein_eig_bound"](poly, lo, hi, -1)
         high = ns["bernstein_eig_bound"](poly, lo, hi, +1)
-        if (low > smin).any() or (high < smax).any():
+        norm = ns["bernstein_eig_bound"](poly, lo, hi, 0)
+        if (low > smin).any() or (high < smax).any() or \
+                (norm < np.maximum(smax, -smin)).any():
             return False
     return True
 
 
 _BERNSTEIN_MUTANTS = {
-    "tail-dropped": ("_dn(bound - _tail_norm(poly, lo, hi))", "_dn(bound)"),
+    "tail-dropped": ("tail = _tail_norm(poly, lo, hi)", "tail = 0.0"),
+    "norm-one-end": ("-_lowest(low.reshape(n_box, n_coef), wl, wh))",
+                     "-np.inf)"),
     "rotation-sign": ("rl[:, j, i], rh[:, j, i] = -snh, -snl",
                       "rl[:, j, i], rh[:, j, i] = snl, snh"),
     "no-tangent": ("tau = _TAN(_dn(0.5 * h), _up(0.5 * h))[1]", "tau = _dn(0.5 * h)"),
@@ -131,8 +142,7 @@ def _interval_probe(ns: dict) -> bool:
 
 
 _BREAKDOWN = ("np.sqrt(np.where(s > 0.0, s, np.nan))", "np.sqrt(np.abs(s))")
-_RESIDUAL = ("e = _up(_up(np.abs(shifted - prod) * (1.0 + 2.0 * _U)) + prod_rad)",
-             "e = prod_rad")
+_RESIDUAL = ("e = _up(_up(computed + prod_err) + diagonal)", "e = prod_err")
 
 
 def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
@@ -144,8 +154,7 @@ def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
 
 def test_cholesky_mutants() -> None:
     """The interval radius dropped, or a breakdown accepted with the residual dropped."""
-    no_rad = mutant_namespace(mx, ("_up(_row_sum_up(e) + _row_sum_up(rad))",
-                                   "_up(_row_sum_up(e))"))
+    no_rad = mutant_namespace(mx, ("_up(e + _row_sum_up(rad))", "e"))
     assert not _interval_probe(no_rad)
     both = mutant_namespace(mx, _BREAKDOWN, _RESIDUAL)
     assert not _interval_probe(both)

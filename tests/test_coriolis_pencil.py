@@ -1,0 +1,190 @@
+"""gamma as the largest norm of the Christoffel pencil (:mod:`robocert.certifier.proven.pencil`).
+
+* the identity max over unit y of ||Gamma(q, y)||_2 = max over unit w of ||C(q, w)||_2,
+  against the model's own C (``robot.C``) at random points of a random 5-joint arm: each
+  side reaches the other (the eigenvector of Gamma gives a w, the singular vectors of C a
+  y), and Gamma's matrices are symmetric;
+* the Bernstein norm form against dense sampling of an indefinite pencil (vertices
+  included) on boxes of several widths;
+* the RR arm against its closed form (1.6445 m2 a1 lc2, below the Frobenius sqrt(3));
+* random 5-joint R-P-P-P-P arm 4, whose Gram bound of ||C||_F is 26 % above max ||C||_2:
+  the pencil is proven within 1 % of the certificate's multi-start maximum and above a
+  dense sample of the model's C; without the witness, 200 boxes leave the incumbent low
+  while the bound still holds (a budget stop keeps the largest live bound);
+* the certificate: with the spectral search left out, gamma of the RR arm comes from
+  ``coriolis_pencil``, ``robocert check`` confirms it, and edits of a recorded leaf or
+  enclosure value make the check fail;
+* the inverse of the hyperspherical map, and the split rule (polynomial variables of
+  degree 1 never split).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robocert.certifier.bounds import BoundContext, BoundOptions, GammaBound
+from robocert.certifier.classes import classify
+from robocert.certifier.interval import IntervalFunction
+from robocert.certifier.proven.coriolis import prove_coriolis_gram
+from robocert.certifier.proven.enclosures import FORMS
+from robocert.certifier.proven.pencil import (
+    PENCIL_FORM,
+    christoffel_pencil,
+    pencil_split,
+    prove_coriolis_pencil,
+    sphere_angles,
+)
+from robocert.certifier.proven.spectral import ANGLE_HI, spectral_root, sphere_point
+from robocert.dynamics import load_robot
+from tests.conftest import ROBOTS
+from tests.random_serial import robot_from_seed, write_robot
+from tests.test_coriolis_spectral import _rr_closed_form, leaf_and_value_forgeries
+from tests.test_proof_check import _certify, _check, _copy, _forge
+
+
+@pytest.fixture(scope="module")
+def arm4(tmp_path_factory: pytest.TempPathFactory):
+    """Random arm 4 (R-P-P-P-P) and its local box W (class BD fails: joint limits)."""
+    robot = load_robot(write_robot(robot_from_seed(4), tmp_path_factory.mktemp("arm4")),
+                       compiled=False)
+    ctx = BoundContext(robot, classify(robot, seed=0), BoundOptions())
+    return robot, ctx
+
+
+def _point(theta: np.ndarray, n: int) -> np.ndarray:
+    import casadi as ca
+    return np.asarray(ca.DM(sphere_point(ca.DM(theta), n))).ravel()
+
+
+def test_identity_against_the_model(arm4) -> None:
+    robot, ctx = arm4
+    n = robot.n
+    f, variables = christoffel_pencil(robot)
+    rng = np.random.default_rng(3)
+    lo, hi = ctx.ws_bd.lower, ctx.ws_bd.upper
+    for _ in range(20):
+        q = rng.uniform(lo, hi)
+        theta = rng.uniform(0, np.pi, n - 1)
+        g = np.asarray(f(np.concatenate([q[variables], theta])))
+        np.testing.assert_array_equal(g, g.T)
+        y = _point(theta, n)
+        # Gamma(q, y) = sum_a y_a Gamma_a with Gamma_a[i, b] = c_iba: w^T Gamma x = y^T C(w) x
+        w, x = rng.standard_normal(n), rng.standard_normal(n)
+        assert w @ g @ x == pytest.approx(y @ robot.C(q, w) @ x, rel=1e-9, abs=1e-12)
+        # the top eigenvector v of Gamma: ||C(q, v)||_2 >= |lambda|
+        lam, vec = np.linalg.eigh(g)
+        k = int(np.argmax(np.abs(lam)))
+        assert np.linalg.norm(robot.C(q, vec[:, k]), 2) >= abs(lam[k]) * (1 - 1e-12)
+        # a unit w: y the left singular vector of C(q, w) gives ||Gamma(q, y)|| >= ||C||
+        w /= np.linalg.norm(w)
+        u, s, _ = np.linalg.svd(robot.C(q, w))
+        angles = sphere_angles(u[:, 0])
+        gy = np.asarray(f(np.concatenate([q[variables], angles])))
+        assert np.abs(np.linalg.eigvalsh(gy)).max() >= s[0] * (1 - 1e-12)
+
+
+def test_sphere_angles_invert_the_map() -> None:
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 5):
+        for _ in range(10):
+            y = rng.standard_normal(n)
+            theta = sphere_angles(y)
+            assert ((theta >= 0) & (theta <= np.pi)).all()
+            back = _point(theta, n)
+            np.testing.assert_allclose(back, np.sign(y[-1]) * y / np.linalg.norm(y),
+                                       atol=1e-12)
+
+
+@pytest.mark.parametrize("width", [0.1, 0.5, 1.5, 3.2])
+def test_norm_form_against_dense_sampling(arm4, width: float) -> None:
+    """Boxes of the pencil of arm 4 about random centres (angle sides of 3.2 rad take the
+    centred fallback): the bound is above max |eigenvalue| at every sample and vertex,
+    and within 5 % of it on the narrow boxes."""
+    robot, ctx = arm4
+    f, variables = christoffel_pencil(robot)
+    root = spectral_root(ctx.ws_bd.lower, ctx.ws_bd.upper, variables, robot.n)
+    bound = FORMS[PENCIL_FORM].bounder(IntervalFunction(f))
+    rng = np.random.default_rng(int(width * 10))
+    centre = rng.uniform(root[0], root[1], (12, root[0].size))
+    half = 0.5 * width * (root[1] - root[0]) / (root[1] - root[0]).max()
+    half[len(variables):] = 0.5 * width
+    lo, hi = centre - half, centre + half
+    b = bound(lo, hi)
+    m = lo.shape[1]
+    corners = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1).astype(float)
+    s = np.concatenate([np.broadcast_to(corners, (12,) + corners.shape),
+                        rng.uniform(0, 1, (12, 200, m))], axis=1)
+    pts = (lo[:, None] + s * (hi - lo)[:, None]).reshape(-1, m)
+    mats = np.asarray(f.map(pts.shape[0])(pts.T)).T.reshape(-1, robot.n, robot.n)
+    sampled = np.abs(np.linalg.eigvalsh(mats)).max(axis=1).reshape(12, -1).max(axis=1)
+    assert (b >= sampled).all()
+    if width <= 0.5:
+        assert (b <= 1.05 * sampled).all()
+
+
+def test_rr_arm_against_its_closed_form() -> None:
+    robot = load_robot(ROBOTS / "rr.toml")
+    h = 0.25 * 0.7 * 3.0  # m2 a1 lc2 of examples/robots/rr.toml (kg m^2)
+    exact = _rr_closed_form() * h
+    res = prove_coriolis_pencil(robot, rel_gap=0.005)
+    assert res.status == "converged" and res.variables == (1,)
+    assert exact <= res.upper <= 1.01 * exact
+    assert res.attained <= exact * (1 + 1e-12)
+
+
+def test_arm4_within_one_percent_of_the_maximum(arm4) -> None:
+    robot, ctx = arm4
+    att = GammaBound()._attained(ctx)
+    box = (ctx.ws_bd.lower, ctx.ws_bd.upper)
+    res = prove_coriolis_pencil(robot, box, witness=(np.array(att["witness"]),
+                                                     np.array(att["qdot"])))
+    assert res.status == "converged"
+    assert att["attained"] <= res.upper <= 1.01 * att["attained"]
+    rng = np.random.default_rng(5)
+    q = rng.uniform(box[0], box[1], (3000, robot.n))
+    w = rng.standard_normal((3000, robot.n))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    sampled = max(np.linalg.norm(robot.C(a, b), 2) for a, b in zip(q, w, strict=True))
+    assert sampled <= res.upper
+    assert prove_coriolis_gram(robot, box).upper > 1.2 * res.upper
+    # without the witness, 200 boxes leave the incumbent low; the bound holds all the same
+    blind = prove_coriolis_pencil(robot, box, max_boxes=200)
+    assert blind.status == "budget" and blind.attained < 0.99 * att["attained"]
+    assert blind.upper >= res.upper > att["attained"]
+
+
+def test_degree_one_offsets_are_never_split(arm4) -> None:
+    """Arm 4's pencil is of degree 1 in its four prismatic offsets: their score is 0, the
+    angles wider than 2 pi / 3 come first, then the smear of the other angles."""
+    robot, ctx = arm4
+    f, variables = christoffel_pencil(robot)
+    root = spectral_root(ctx.ws_bd.lower, ctx.ws_bd.upper, variables, robot.n)
+    score = pencil_split(IntervalFunction(f))(root[0][None], root[1][None])[0]
+    assert (score[:len(variables)] == 0).all() and (score[len(variables):] >= 1e100).all()
+    narrow_hi = root[1].copy()
+    narrow_hi[len(variables):] = 1.0
+    score = pencil_split(IntervalFunction(f))(root[0][None], narrow_hi[None])[0]
+    assert (score[:len(variables)] == 0).all() and (score[len(variables):] > 0).all()
+    assert root[1][-1] == ANGLE_HI
+
+
+# ------------------------------------------------------------------------ the certificate
+@pytest.fixture(scope="module")
+def rr_pencil(tmp_path_factory: pytest.TempPathFactory):
+    """The RR arm certified with the spectral search left out: gamma from the pencil."""
+    import robocert.certifier.bounds.gamma as gamma_bound
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(gamma_bound, "prove_coriolis_spectral", lambda *args, **kwargs: None)
+        return _certify(tmp_path_factory.mktemp("rr_pencil"), "rr.toml")
+
+
+def test_certificate_proof_round_trip_and_forgeries(rr_pencil, tmp_path, capsys) -> None:
+    entry = leaf_and_value_forgeries(rr_pencil, tmp_path, capsys, "coriolis_pencil", "y")
+    assert entry["covers"]["search"]["form"] == PENCIL_FORM
+    out = _copy(rr_pencil, tmp_path / "form")
+    _forge(out, proofs=lambda d: d["gamma"]["covers"]["search"].__setitem__(
+        "form", "sym_norm_upper_centred"))
+    code, text = _check(out, capsys)
+    assert code == 1 and "does not bound ||Gamma(q, y)||_2" in text, text
