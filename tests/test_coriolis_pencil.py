@@ -12,8 +12,8 @@
   dense sample of the model's C; without the witness, 200 boxes leave the incumbent low
   while the bound still holds (a budget stop keeps the largest live bound);
 * the certificate: with the spectral search left out, gamma of the RR arm comes from
-  ``coriolis_pencil``, ``robocert check`` confirms it, and edits of a recorded leaf or
-  enclosure value make the check fail;
+  ``coriolis_pencil``, ``robocert check`` confirms it, and edits of a recorded leaf,
+  enclosure value or form, or a claim one ulp tighter, make the check fail;
 * the inverse of the hyperspherical map, and the split rule (polynomial variables of
   degree 1 never split).
 """
@@ -40,7 +40,7 @@ from robocert.dynamics import load_robot
 from tests.conftest import ROBOTS
 from tests.random_serial import robot_from_seed, write_robot
 from tests.test_coriolis_spectral import _rr_closed_form, leaf_and_value_forgeries
-from tests.test_proof_check import _certify, _check, _copy, _forge
+from tests.test_proof_check import _certify, _check, _copy, _failed, _forge, claim_one_ulp_tighter
 
 
 @pytest.fixture(scope="module")
@@ -188,3 +188,10 @@ def test_certificate_proof_round_trip_and_forgeries(rr_pencil, tmp_path, capsys)
         "form", "sym_norm_upper_centred"))
     code, text = _check(out, capsys)
     assert code == 1 and "does not bound ||Gamma(q, y)||_2" in text, text
+
+
+def test_certificate_claim_one_ulp_tighter_fails(rr_pencil, tmp_path, capsys) -> None:
+    """The claimed gamma is the largest leaf bound itself: one ulp below it fails."""
+    code, text = claim_one_ulp_tighter(rr_pencil, tmp_path, "gamma", capsys)
+    assert code == 1 and _failed("gamma", text), text
+    assert "max of the leaf bounds" in text and "is above the claimed bound" in text, text

@@ -329,10 +329,20 @@ def test_forged_leaf_or_value_fails(request: pytest.FixtureRequest, tmp_path: Pa
                                             ("c3", "above the claimed bound")])
 def test_claim_one_ulp_tighter_fails(rp32: Path, tmp_path: Path, name: str, word: str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
-    entry = _proofs(rp32)[name]
+    code, text = claim_one_ulp_tighter(rp32, tmp_path, name, capsys)
+    assert code == 1 and _failed(name, text) and word in text, text
+    if name != "c3":
+        assert "leaf " in text and " in [" in text  # names the box
+
+
+def claim_one_ulp_tighter(folder: Path, tmp_path: Path, name: str,
+                          capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    """``robocert check`` of a copy of ``folder`` whose bound ``name`` claims one ulp
+    tighter, in the certificate and the proofs alike: (exit code, report)."""
+    entry = _proofs(folder)[name]
     toward = np.inf if entry["sense"] == "lower" else -np.inf
     tighter = float(np.nextafter(entry["claimed"], toward))
-    out = _copy(rp32, tmp_path / "ulp")
+    out = _copy(folder, tmp_path / "ulp")
 
     def cert(doc: dict[str, Any]) -> None:
         b = doc["bounds"][name]
@@ -342,10 +352,7 @@ def test_claim_one_ulp_tighter_fails(rp32: Path, tmp_path: Path, name: str, word
         doc[name].update(claimed=tighter, value=tighter)
 
     _forge(out, proofs=proofs, certificate=cert)
-    code, text = _check(out, capsys)
-    assert code == 1 and _failed(name, text) and word in text, text
-    if name != "c3":
-        assert "leaf " in text and " in [" in text  # names the box
+    return _check(out, capsys)
 
 
 def test_forged_recomputed_value_fails(rr: Path, tmp_path: Path,
