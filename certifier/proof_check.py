@@ -409,10 +409,12 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     n = robot.n
     if proof.candidate == "coriolis_pencil":
         f, variables = christoffel_pencil(robot)
-        form, what, value, unit = PENCIL_FORM, "||Gamma(q, y)||_2", float, "y"
+        form, what, unit = PENCIL_FORM, "||Gamma(q, y)||_2", "y"
+        value, word = float, "max"
     else:
         f, _, variables = coriolis_spectral(robot)
-        form, what, value, unit = SPECTRAL_FORM, "lambda_max(C^T C)", _sqrt_up, "qdot"
+        form, what, unit = SPECTRAL_FORM, "lambda_max(C^T C)", "qdot"
+        value, word = _sqrt_up, "sqrt(max)"
     rec = proof.covers["search"]
     coords = cover_coordinates(variables, n)
     if rec.form != form:
@@ -436,7 +438,6 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     again = _evaluate([(f, form, c.lo, c.hi)], processes)[0]
     extreme = _cover_values(rec, again, np.inf, +1, label, joints=n)
     root_value = value(extreme)
-    word = "max" if value is float else "sqrt(max)"
     if not root_value <= claim:
         raise _Failed(f"{label}: {word} of the leaf bounds ({root_value!r}) is above the "
                       f"claimed bound {claim!r}")

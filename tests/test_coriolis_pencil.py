@@ -36,6 +36,7 @@ from robocert.certifier.proven.pencil import (
     sphere_angles,
 )
 from robocert.certifier.proven.spectral import ANGLE_HI, spectral_root, sphere_point
+from robocert.certifier.proven.trig_poly import trig_structure
 from robocert.dynamics import load_robot
 from tests.conftest import ROBOTS
 from tests.random_serial import robot_from_seed, write_robot
@@ -160,11 +161,12 @@ def test_degree_one_offsets_are_never_split(arm4) -> None:
     robot, ctx = arm4
     f, variables = christoffel_pencil(robot)
     root = spectral_root(ctx.ws_bd.lower, ctx.ws_bd.upper, variables, robot.n)
-    score = pencil_split(IntervalFunction(f))(root[0][None], root[1][None])[0]
+    split = pencil_split(IntervalFunction(f), trig_structure(f))
+    score = split(root[0][None], root[1][None])[0]
     assert (score[:len(variables)] == 0).all() and (score[len(variables):] >= 1e100).all()
     narrow_hi = root[1].copy()
     narrow_hi[len(variables):] = 1.0
-    score = pencil_split(IntervalFunction(f))(root[0][None], narrow_hi[None])[0]
+    score = split(root[0][None], narrow_hi[None])[0]
     assert (score[:len(variables)] == 0).all() and (score[len(variables):] > 0).all()
     assert root[1][-1] == ANGLE_HI
 

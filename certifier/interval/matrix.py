@@ -432,7 +432,8 @@ def cholesky_lower_mid_rad(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", over="ignore"):
         finite = _finite(ac, rad)
         lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))[:, 0]
-    return _cholesky_lower_at(ac, rad, lam, finite)
+        size, radius = _row_sum_up(np.abs(ac)), _row_sum_up(rad)
+    return _cholesky_lower_at(ac, lam, size, radius, finite)
 
 
 def cholesky_bounds_mid_rad(ac: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -444,20 +445,22 @@ def cholesky_bounds_mid_rad(ac: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray
     with np.errstate(invalid="ignore", over="ignore"):
         finite = _finite(ac, rad)
         lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))
-    return (_cholesky_lower_at(ac, rad, lam[:, 0], finite),
-            -_cholesky_lower_at(-ac, rad, -lam[:, -1], finite))
+        size, radius = _row_sum_up(np.abs(ac)), _row_sum_up(rad)
+    return (_cholesky_lower_at(ac, lam[:, 0], size, radius, finite),
+            -_cholesky_lower_at(-ac, -lam[:, -1], size, radius, finite))
 
 
 def _finite(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
     return np.isfinite(ac).all(axis=(-2, -1)) & np.isfinite(rad).all(axis=(-2, -1))
 
 
-def _cholesky_lower_at(ac: np.ndarray, rad: np.ndarray, lam: np.ndarray,
-                       finite: np.ndarray) -> np.ndarray:
+def _cholesky_lower_at(ac: np.ndarray, lam: np.ndarray, size: np.ndarray,
+                       radius: np.ndarray, finite: np.ndarray) -> np.ndarray:
     """The bound of :func:`cholesky_eig_lower` with ``lam`` (B,) the float lambda_min of
-    ``ac`` (any float: it only places the shift) and ``finite`` where ac and rad are."""
+    ``ac`` (any float: it only places the shift), ``size`` the largest row sum of |ac|,
+    ``radius`` an upper bound of ||rad||_2 (its largest row sum) and ``finite`` where ac
+    and rad are (the same for ac and -ac, so both ends share them)."""
     with np.errstate(invalid="ignore", over="ignore"):
-        size = _row_sum_up(np.abs(ac))
         s = _dn(lam - _up(size * CHOLESKY_SHIFT))
         n = ac.shape[-1]
         shifted = ac.copy()
@@ -468,5 +471,5 @@ def _cholesky_lower_at(ac: np.ndarray, rad: np.ndarray, lam: np.ndarray,
         computed = _up(_row_sum_up(np.abs(shifted - prod)) * (1.0 + 2.0 * _U))
         diagonal = _up(np.abs(shifted[:, idx, idx]).max(axis=1) * (2.0 * _U))
         e = _up(_up(computed + prod_err) + diagonal)
-        bound = _dn(s - _up(e + _row_sum_up(rad)))
+        bound = _dn(s - _up(e + radius))
     return np.where(finite & np.isfinite(bound), bound, -_INF)

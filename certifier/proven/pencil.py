@@ -59,7 +59,7 @@ from robocert.certifier.proven.inertia_gravity import jacobian_smear
 from robocert.certifier.proven.reduction import _check_box, _fill_point, _variables
 from robocert.certifier.proven.results import ProvenResult
 from robocert.certifier.proven.spectral import spectral_root, sphere_point
-from robocert.certifier.proven.trig_poly import trig_structure, trig_terms
+from robocert.certifier.proven.trig_poly import TrigStructure, trig_structure, trig_terms
 
 __all__ = ["PENCIL_FORM", "christoffel_pencil", "sphere_angles", "pencil_split",
            "pencil_incumbent", "prove_coriolis_pencil"]
@@ -100,12 +100,13 @@ def sphere_angles(y: np.ndarray) -> np.ndarray:
     return theta
 
 
-def pencil_split(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+def pencil_split(itv: IntervalFunction, structure: TrigStructure | None
+                 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """The split score of the search (module docstring): angle sides wider than the
     Bernstein form allows (:func:`~robocert.certifier.proven.bernstein.too_wide`) first,
     widest first; polynomial variables of degree <= 1 never
-    (score 0); the others by :func:`jacobian_smear`.  It steers the search only."""
-    structure = trig_structure(itv.f)
+    (score 0); the others by :func:`jacobian_smear`, ``structure`` being
+    ``trig_structure(itv.f)``.  It steers the search only."""
     smear = jacobian_smear(itv)
     if structure is None:
         return smear
@@ -177,5 +178,6 @@ def prove_coriolis_pencil(robot: Any, box: Any = None, rel_gap: float = 0.01,
     res = global_max(None, spectral_root(lo, hi, variables, n), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[PENCIL_FORM].bounder(itv), evaluate=_norm(f),
-                     record=record, split_score=pencil_split(itv), incumbents=incumbents)
+                     record=record, split_score=pencil_split(itv, structure),
+                     incumbents=incumbents)
     return search_result(res, variables, fill, method, quantity, square_root=False)

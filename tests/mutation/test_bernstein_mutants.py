@@ -154,7 +154,7 @@ def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
 
 def test_cholesky_mutants() -> None:
     """The interval radius dropped, or a breakdown accepted with the residual dropped."""
-    no_rad = mutant_namespace(mx, ("_up(e + _row_sum_up(rad))", "e"))
+    no_rad = mutant_namespace(mx, ("_up(e + radius)", "e"))
     assert not _interval_probe(no_rad)
     both = mutant_namespace(mx, _BREAKDOWN, _RESIDUAL)
     assert not _interval_probe(both)
