@@ -25,7 +25,9 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   rounded up, is within the claim; as the norm of the Christoffel pencil
   (``coriolis_pencil``, :mod:`robocert.certifier.proven.pencil`) the cover is over the
   joints of Gamma and the angles of unit y, on the same root, and its largest bound is
-  within the claim;
+  within the claim; as the Coriolis torque at unit speed (``coriolis_torque``,
+  :mod:`robocert.certifier.proven.torque`) the same over the joints of C(q, x) x and the
+  angles of unit x;
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -55,6 +57,7 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.bounds import BoundContext, BoundOptions
+from robocert.certifier.bounds.proofs import NORM_FORMS
 from robocert.certifier.bounds.recompute import recompute, workspace_of
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
@@ -64,14 +67,14 @@ from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_prob
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.inertia_gravity import EIG_FORMS
-from robocert.certifier.proven.pencil import PENCIL_FORM, christoffel_pencil
+from robocert.certifier.proven.pencil import christoffel_pencil
 from robocert.certifier.proven.reduction import _matrix_problem
 from robocert.certifier.proven.spectral import (
-    SPECTRAL_FORM,
     coriolis_spectral,
     cover_coordinates,
     spectral_root,
 )
+from robocert.certifier.proven.torque import coriolis_torque
 from robocert.certifier.serial_certificate import LOCAL_NAMES, SerialCertificate
 
 __all__ = ["BoundCheck", "check_proofs", "check_bound", "tiling_defect", "CHECK_STATUSES",
@@ -399,8 +402,9 @@ def _check_gram(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray
 
 def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.ndarray],
                     claim: float, label: str, processes: int) -> str:
-    """gamma as the spectral norm: S = C^T C (``coriolis_spectral``) or the Christoffel
-    pencil Gamma (``coriolis_pencil``) over (joints, hyperspherical angles) rebuilt from the
+    """gamma as the spectral norm: S = C^T C (``coriolis_spectral``), the Christoffel
+    pencil Gamma (``coriolis_pencil``) or the torque h = C(q, x) x (``coriolis_torque``)
+    over (joints, hyperspherical angles) rebuilt from the
     robot, the cover's root the joint part of W times the angle box [0, ANGLE_HI]^(n-1)
     that holds the half sphere, its leaves tiling it and re-evaluated, and the largest leaf
     bound (for S its square root, rounded up) within the claim."""
@@ -409,12 +413,14 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     n = robot.n
     if proof.candidate == "coriolis_pencil":
         f, variables = christoffel_pencil(robot)
-        form, what, unit = PENCIL_FORM, "||Gamma(q, y)||_2", "y"
-        value, word = float, "max"
+        what, unit, value, word = "||Gamma(q, y)||_2", "y", float, "max"
+    elif proof.candidate == "coriolis_torque":
+        f, variables = coriolis_torque(robot)
+        what, unit, value, word = "||C(q, x) x||_2", "x", float, "max"
     else:
         f, _, variables = coriolis_spectral(robot)
-        form, what, unit = SPECTRAL_FORM, "lambda_max(C^T C)", "qdot"
-        value, word = _sqrt_up, "sqrt(max)"
+        what, unit, value, word = "lambda_max(C^T C)", "qdot", _sqrt_up, "sqrt(max)"
+    form = NORM_FORMS[proof.candidate]
     rec = proof.covers["search"]
     coords = cover_coordinates(variables, n)
     if rec.form != form:
@@ -482,7 +488,7 @@ def _check_kind(proof: BoundProof, robot: Any, ctx: BoundContext,
             proof.candidate == "coriolis_gram":
         return _check_gram(proof, robot, box, claim, label, processes)
     if proof.kind == "cover" and proof.quantity == "gamma" and \
-            proof.candidate in ("coriolis_spectral", "coriolis_pencil"):
+            proof.candidate in NORM_FORMS:
         return _check_spectral(proof, robot, box, claim, label, processes)
     if proof.kind == "christoffel_covers" and proof.quantity == "gamma":
         return _check_christoffel(proof, robot, box, claim, label, processes)

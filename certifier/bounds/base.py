@@ -271,6 +271,10 @@ CANDIDATE_METHODS = {
                        "||qdot|| with Gamma_a[i, b] = c_iba (symmetric), max over q and unit "
                        "y (hyperspherical angles in [0, pi]^(n-1)) by interval branch and "
                        "bound (matrix Bernstein form; robocert.certifier.proven.pencil)",
+    "coriolis_torque": "||C(q, qdot)||_2 = max over unit x of ||C(q, x) x||_2 ||qdot|| (the "
+                       "pencil Gamma_a[i, b] = c_iba is symmetric), max over q and unit x "
+                       "(hyperspherical angles in [0, pi]^(n-1)) by interval branch and bound "
+                       "(vector Bernstein form; robocert.certifier.proven.torque)",
 }
 
 

@@ -42,6 +42,7 @@ from robocert.certifier.proven.coriolis import (
 )
 from robocert.certifier.proven.pencil import prove_coriolis_pencil
 from robocert.certifier.proven.spectral import prove_coriolis_spectral
+from robocert.certifier.proven.torque import prove_coriolis_torque
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
@@ -147,9 +148,10 @@ def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray
 #: Box budget of the Coriolis Gram search, in Christoffel-symbol budgets
 #: (``bnb_christoffel_boxes``).
 GRAM_BOX_FACTOR = 5
-#: Box budget of the Coriolis spectral and pencil searches, in the same units: a
+#: Box budget of the Coriolis spectral, torque and pencil searches, in the same units: a
 #: 4-dimensional spectral search (joints and angles) reaches 1 % in 10 000-17 000 boxes
-#: (5-12 s); an 8-dimensional pencil search of a 5-joint arm in 2 000-3 200.
+#: (5-12 s); an 8-dimensional torque search of a 5-joint arm in 850-4 000, a pencil
+#: search in 2 000-3 200.
 SPECTRAL_BOX_FACTOR = 3
 
 
@@ -159,8 +161,10 @@ class GammaBound(Bound):
     and, when enabled, the branch-and-bound ones (Theorem 2.1 with proven Christoffel
     maxima, :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`, and the
     spectral norm itself, as
-    :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral` and as the norm of
-    the Christoffel pencil, :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`,
+    :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`, as the Coriolis
+    torque at unit speed, :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`,
+    and as the norm of the Christoffel pencil,
+    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`,
     each when its search is small enough and the bounds before it are not within the
     gap)."""
 
@@ -211,6 +215,9 @@ class GammaBound(Bound):
             for name, search, extra, attained_is in (
                     ("coriolis_spectral", prove_coriolis_spectral, {},
                      "||C(q, w)||_2 at the search's witness, unit w"),
+                    ("coriolis_torque", prove_coriolis_torque, {"witness": witness},
+                     "||C(q, x) x||_2 at the search's witness, unit x (at most "
+                     "||C(q, x)||_2 there)"),
                     ("coriolis_pencil", prove_coriolis_pencil, {"witness": witness},
                      "||sum_a y_a Gamma_a(q)||_2 at the search's witness, unit y (at most "
                      "max ||C(q, w)||_2 over unit w there)")):

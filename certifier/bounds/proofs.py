@@ -17,6 +17,12 @@ from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
 from robocert.certifier.proven.pencil import PENCIL_FORM
 from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
+from robocert.certifier.proven.torque import TORQUE_FORM
+
+#: The enclosure form of each search of gamma as a norm over (joints, hyperspherical
+#: angles), by candidate: the one its proof records and its check requires.
+NORM_FORMS = {"coriolis_spectral": SPECTRAL_FORM, "coriolis_pencil": PENCIL_FORM,
+              "coriolis_torque": TORQUE_FORM}
 
 __all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
            "spectral_proof", "RECOMPUTE_INPUTS"]
@@ -76,14 +82,17 @@ def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
     """The proof of gamma as the spectral norm (``res`` a recorded
     :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral` result of an
     n-joint robot, or with ``candidate`` ``"coriolis_pencil"`` one of
-    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`): the cover over
+    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`, with
+    ``"coriolis_torque"`` one of
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`): the cover over
     (joints, hyperspherical angles), its coordinates named by
     :func:`~robocert.certifier.proven.spectral.cover_coordinates`, whose largest bound b
-    (of lambda_max(C^T C), or of ||Gamma||) has sqrt(b) rounded up (or b) at most
+    (of lambda_max(C^T C), or of ||Gamma|| or ||C(q, x) x||) has sqrt(b) rounded up (or b)
+    at most
     ``value``."""
     if res.cover is None:
         raise ValueError("a Coriolis spectral result without its cover (record=True)")
-    form = {"coriolis_spectral": SPECTRAL_FORM, "coriolis_pencil": PENCIL_FORM}[candidate]
+    form = NORM_FORMS[candidate]
     return BoundProof(quantity, candidate, "cover", +1, float(value), _box(ws),
                       covers={"search": CoverRecord(form, cover_coordinates(res.variables, n),
                                                     res.cover)})

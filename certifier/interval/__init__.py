@@ -22,7 +22,8 @@ Modules
 * :mod:`~robocert.certifier.interval.function`: :class:`IntervalFunction` (natural and
   centred forms) and :func:`enclose_matrix`;
 * :mod:`~robocert.certifier.interval.matrix`: :func:`norm2_upper`, :func:`inv_norm2_upper`,
-  :func:`sym_eig_bounds` and :func:`norm2_upper_nonneg` over interval matrices.
+  :func:`sym_eig_bounds` and :func:`norm2_upper_nonneg` over interval matrices, and
+  :func:`vec_norm2_upper` of float vectors.
 
 Backend
 -------
@@ -51,6 +52,7 @@ from robocert.certifier.interval.matrix import (
     norm2_upper,
     norm2_upper_nonneg,
     sym_eig_bounds,
+    vec_norm2_upper,
 )
 
 __all__ = [
@@ -58,6 +60,7 @@ __all__ = [
     "enclose_matrix",
     "norm2_upper",
     "norm2_upper_nonneg",
+    "vec_norm2_upper",
     "inv_norm2_upper",
     "sym_eig_bounds",
 ]

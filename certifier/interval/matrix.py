@@ -16,7 +16,8 @@ from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul
 
 __all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds",
-           "cholesky_eig_lower", "cholesky_bounds_mid_rad", "interval_matmul"]
+           "cholesky_eig_lower", "cholesky_bounds_mid_rad", "interval_matmul",
+           "vec_norm2_upper"]
 
 
 def _gamma(k: int) -> float:
@@ -123,6 +124,16 @@ def norm2_upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         centre = _up(np.sqrt(np.maximum(lam_hi[:, -1], 0.0)))
         split = _up(centre + norm2_upper_nonneg(delta))
     return np.fmin(magnitude, np.where(np.isnan(split), _INF, split))
+
+
+def vec_norm2_upper(v: np.ndarray) -> np.ndarray:
+    """Upper bound of the Euclidean norm of the float vectors along the last axis of v
+    (each square rounded up, the sum scaled for its rounding and underflow, the root
+    rounded up)."""
+    v = np.asarray(v, dtype=float)
+    k = v.shape[-1]
+    sq = _up(v * v).sum(axis=-1) * _sum_factor(k) + _eta(k)
+    return _up(np.sqrt(_up(sq)))
 
 
 def _mid_rad(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -43,6 +43,7 @@ shifted Cholesky factorisation with a rigorous residual
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from fractions import Fraction
 from functools import cache
 from math import comb
@@ -57,13 +58,16 @@ from robocert.certifier.interval.matrix import (
     cholesky_bounds_mid_rad,
     cholesky_lower_mid_rad,
     interval_matmul,
+    vec_norm2_upper,
 )
 from robocert.certifier.interval.opcodes import _UNARY
 from robocert.certifier.interval.rounding import _U, _dn, _up
 from robocert.certifier.interval.scalar import _div, _mul, _sq
 from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
 
-__all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "bernstein_eig_bound", "too_wide"]
+__all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "MAX_VEC_TERMS", "bernstein_eig_bound",
+           "bernstein_vec_norm_bound",
+           "too_wide"]
 
 _SIN = _UNARY[ca.OP_SIN]
 _COS = _UNARY[ca.OP_COS]
@@ -196,6 +200,13 @@ def _poly_transform(d: int, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray,
 #: (5 119 boxes each), looser than the Taylor-vertex form, so it is not used there.
 MAX_TERMS = 5 ** 5
 
+#: The vector form (:func:`bernstein_vec_norm_bound`) is used on functions of at most this
+#: many terms per entry: without eigenvalues a coefficient costs a few flops per entry.
+#: Measured on the Coriolis torque of the random 5-joint arms of ``tests.random_serial``:
+#: 6 000 terms (seed 4) 2 ms per box; 93 750 (seed 5) 30 ms per box, 0.65 % in 3 959 boxes
+#: (117 s); 234 375 (seed 8) 64 ms per box and 34 % left after 3 071 boxes (198 s).
+MAX_VEC_TERMS = 100_000
+
 #: At most this many coefficient matrices (boxes times Bernstein coefficients) per pass:
 #: the boxes are bounded in chunks (each box's bound does not depend on the others).
 PASS_MATRICES = 1 << 15
@@ -207,22 +218,63 @@ def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: i
     lambda_max(D(q)), for 0 an upper bound of the spectral norm ||D(q)||_2 = max(
     lambda_max, -lambda_min), over every q of each box (rows of ``lo``, ``hi``), by the
     module docstring; -inf / +inf where the form does not apply (+inf for sense 0)."""
-    sizes = [2 * poly._kept[k] + 1 if poly.angle[k] else poly._kept[k] + 1
-             for k in poly._order]
+    return _by_chunks(poly, lo, hi, -np.inf if sense < 0 else np.inf,
+                      lambda p, a, b: _eig_chunk(p, a, b, sense))
+
+
+def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Upper bound (N,) of the Euclidean norm ||v(q)||_2 of a column-vector function v of
+    proven structure over every q of each box; +inf where the form does not apply.
+
+    As for a matrix, W(t) v(q) = sum_alpha B_alpha(u) p_alpha with vector coefficients
+    p_alpha (module docstring), so by the triangle inequality ||v(q)|| W(t) <= sum_alpha
+    B_alpha(u) ||p_alpha||, which is at most U W(t) when ||p_alpha|| <= U w_alpha for every
+    alpha (all w_alpha > 0): U = max_alpha ||p_alpha|| / w_alpha.  With the float
+    coefficients within err of the exact ones in every entry, ||p_alpha|| <= ||p^_alpha|| +
+    sqrt(m) err for m entries; the modes above the kept degree add the norm of their
+    magnitude bounds."""
+    return _by_chunks(poly, lo, hi, np.inf, _vec_chunk)
+
+
+def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
+               chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """``chunk`` on the boxes whose angle sides allow the form, a pass of at most
+    :data:`PASS_MATRICES` coefficients at a time; ``empty`` on the others (where the
+    form gives no bound, so they are not contracted)."""
+    sizes = _sizes(poly)
+    angle = np.array(poly.angle, dtype=bool)
+    fits = ~(angle[None, :] & too_wide(lo, hi)).any(axis=1)
+    out = np.full(lo.shape[0], empty)
+    rows = np.flatnonzero(fits)
     step = max(1, PASS_MATRICES // int(np.prod(sizes)))
-    parts = [_bound_chunk(poly, lo[i:i + step], hi[i:i + step], sense, sizes)
-             for i in range(0, lo.shape[0], step)]
-    return np.concatenate(parts) if parts else np.zeros(0)
+    for i in range(0, rows.size, step):
+        part = rows[i:i + step]
+        out[part] = chunk(poly, lo[part], hi[part])
+    return out
 
 
-def _bound_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
-                 sizes: list[int]) -> np.ndarray:
-    n_box = lo.shape[0]
+def _sizes(poly: TrigPoly) -> list[int]:
+    """Bernstein coefficients per variable, in contraction order."""
+    return [2 * poly._kept[k] + 1 if poly.angle[k] else poly._kept[k] + 1
+            for k in poly._order]
+
+
+def _coefficients(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(Y, err, wl, wh, ok) of :func:`_contract`, Y as (N, coefficients, E distinct) and
+    the weights in the same coefficient order; ok also requires every w_alpha > 0."""
     mid, err, wl, wh, ok = _contract(poly, lo, hi)
     # mid: (N, J_last, ..., J_first, E distinct); the weights are indexed first variable
     # outermost: reordered to mid's order
+    sizes = _sizes(poly)
     wl, wh = _reverse_index(wl, sizes), _reverse_index(wh, sizes)
     ok &= (wl > 0.0).all(axis=1)
+    return mid.reshape(lo.shape[0], wl.shape[1], -1), err, wl, wh, ok
+
+
+def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np.ndarray:
+    n_box = lo.shape[0]
+    mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
     n_coef = wl.shape[1]
     dm = _gather(poly, mid.reshape(n_box * n_coef, -1))
     dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
@@ -242,6 +294,16 @@ def _bound_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
     norm = np.maximum(_highest(high.reshape(n_box, n_coef), wl, wh),
                       -_lowest(low.reshape(n_box, n_coef), wl, wh))
     return np.where(ok, _up(norm + tail), np.inf)
+
+
+def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
+    entries = np.asarray(poly._entry).ravel()                # the non-zero entries
+    m = entries.size
+    norm = vec_norm2_upper(mid[:, :, entries])                        # (N, coefficients)
+    norm = _up(norm + _up(float(_up(np.sqrt(m))) * err)[:, None])
+    tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]
+    return np.where(ok, _up(_highest(norm, wl, wh) + vec_norm2_upper(tail)), np.inf)
 
 
 def _lowest(low: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:

@@ -37,6 +37,13 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   factorisations per coefficient) where the form applies, else ``sym_norm_upper_centred``
   (gamma as the norm of the Christoffel pencil,
   :mod:`~robocert.certifier.proven.pencil`);
+* ``vec_norm_upper_centred`` (+1): ||v||_2 of a column-vector function, the norm of the
+  magnitudes of its centred enclosure (:func:`~robocert.certifier.interval.vec_norm2_upper`);
+* ``vec_norm_upper_bernstein`` (+1): ||v||_2 of a column-vector function, the largest
+  coefficient norm of its Bernstein form over its weight
+  (:func:`~robocert.certifier.proven.bernstein.bernstein_vec_norm_bound`; gamma as the
+  Coriolis torque at unit speed, :mod:`~robocert.certifier.proven.torque`) where it
+  applies, else ``vec_norm_upper_centred``;
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -50,9 +57,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from robocert.certifier.globalopt import box_upper_bounds
-from robocert.certifier.interval import IntervalFunction, norm2_upper, sym_eig_bounds
+from robocert.certifier.interval import (
+    IntervalFunction,
+    norm2_upper,
+    sym_eig_bounds,
+    vec_norm2_upper,
+)
 from robocert.certifier.proven.bernstein import MAX_TERMS as BERNSTEIN_MAX_TERMS
-from robocert.certifier.proven.bernstein import bernstein_eig_bound
+from robocert.certifier.proven.bernstein import (
+    MAX_VEC_TERMS,
+    bernstein_eig_bound,
+    bernstein_vec_norm_bound,
+)
 from robocert.certifier.proven.taylor import taylor_eig_bounds
 from robocert.certifier.proven.trig_poly import MAX_TERMS, TrigPoly, trig_poly
 
@@ -132,6 +148,34 @@ def _sym_norm_upper(itv: IntervalFunction) -> Bounder:
         lam_lo, lam_hi = sym_eig_bounds(ml, mh)
         eig = np.maximum(np.abs(lam_lo[:, 0]), np.abs(lam_hi[:, -1]))
         return np.fmin(norm2_upper(ml, mh), eig)
+    return bound
+
+
+def _vec_norm_upper(itv: IntervalFunction) -> Bounder:
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        ml, mh = itv.enclose_dense(bl, bh, centered=True)
+        mag = np.maximum(np.abs(ml), np.abs(mh)).reshape(bl.shape[0], -1)
+        return vec_norm2_upper(mag)
+    return bound
+
+
+def _vec_norm_bernstein(itv: IntervalFunction) -> Bounder:
+    """``vec_norm_upper_bernstein``: the Bernstein bound where the structure is proven
+    with at most :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms and the box
+    allows it, else the centred one."""
+    if itv.f.size2_out(0) != 1:
+        raise ValueError("vec_norm_upper_bernstein bounds a column vector")
+    poly = trig_poly(itv, max_terms=MAX_VEC_TERMS)
+    fallback = _vec_norm_upper(itv)
+
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        out = np.full(bl.shape[0], np.inf)
+        if poly is not None:
+            out = bernstein_vec_norm_bound(poly, bl, bh)
+        rest = ~np.isfinite(out)
+        if rest.any():
+            out[rest] = fallback(bl[rest], bh[rest])
+        return out
     return bound
 
 
@@ -223,6 +267,14 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "max(lambda_max, -lambda_min) bounds of the same matrix Bernstein form (the "
                   "spectral norm of a symmetric matrix) where it applies, else "
                   "sym_norm_upper_centred", _bernstein(0)),
+    EnclosureForm("vec_norm_upper_centred", +1,
+                  "Euclidean norm (rounded up) of the magnitudes of the centred interval "
+                  "enclosure of the column vector", _vec_norm_upper),
+    EnclosureForm("vec_norm_upper_bernstein", +1,
+                  "largest Euclidean norm of the vector Bernstein coefficients of the "
+                  "half-angle form over their weights (bernstein_vec_norm_bound, recomputed "
+                  "from the function) where it applies, else vec_norm_upper_centred",
+                  _vec_norm_bernstein),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

@@ -62,7 +62,7 @@ from robocert.certifier.proven.spectral import spectral_root, sphere_point
 from robocert.certifier.proven.trig_poly import TrigStructure, trig_structure, trig_terms
 
 __all__ = ["PENCIL_FORM", "christoffel_pencil", "sphere_angles", "pencil_split",
-           "pencil_incumbent", "prove_coriolis_pencil"]
+           "pencil_incumbent", "prove_coriolis_pencil", "prove_sphere_norm"]
 
 #: The enclosure form of the search (an upper bound of ||Gamma(q, y)||_2 per box).
 PENCIL_FORM = "sym_norm_upper_bernstein"
@@ -160,24 +160,45 @@ def prove_coriolis_pencil(robot: Any, box: Any = None, rel_gap: float = 0.01,
     Returns:
         :class:`ProvenResult`, or None.
     """
-    n = robot.n
-    lo, hi = _check_box(box, n, robot)
-    f, variables = christoffel_pencil(robot)
-    fill = _fill_point(lo, hi)
     method = ("||C(q, w)||_2 = max over unit y of ||sum_a y_a Gamma_a(q)||_2, Gamma_a[i, b] = "
               "c_iba symmetric; branch and bound over the joints and the hyperspherical "
               "angles of y in [0, pi]^(n-1) (matrix Bernstein form)")
-    quantity = "max ||Gamma(q, y)||_2 over unit y"
+    return prove_sphere_norm(
+        robot, box, christoffel_pencil, PENCIL_FORM, MAX_TERMS, _norm, method,
+        "max ||Gamma(q, y)||_2 over unit y",
+        lambda variables: [] if witness is None else [
+            pencil_incumbent(robot, variables, *witness)],
+        rel_gap=rel_gap, max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
+        record=record)
+
+
+def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Function,
+                                                                       list[int]]],
+                      form: str, max_terms: int,
+                      norm: Callable[[ca.Function], Callable[[np.ndarray], float]],
+                      method: str, quantity: str,
+                      incumbents: Callable[[list[int]], list[np.ndarray]], rel_gap: float,
+                      max_boxes: int, max_time_s: float | None, seed: int, record: bool
+                      ) -> ProvenResult | None:
+    """The search shared by the pencil and the torque
+    (:mod:`~robocert.certifier.proven.torque`): the largest norm of ``build(robot)``'s
+    function over (its joints of the box, the hyperspherical angles), bounded per box by
+    the enclosure ``form`` and at points by ``norm(f)``, split by :func:`pencil_split`;
+    None when its trigonometric structure is not proven or has more than ``max_terms``
+    terms; ``incumbents(joints)`` are offered before the search."""
+    n = robot.n
+    lo, hi = _check_box(box, n, robot)
+    f, variables = build(robot)
+    fill = _fill_point(lo, hi)
     if structural_zero(f):
         return zero_result(fill, method, quantity)
     structure = trig_structure(f)
-    if structure is None or trig_terms(structure) > MAX_TERMS:
+    if structure is None or trig_terms(structure) > max_terms:
         return None
     itv = IntervalFunction(f)
-    incumbents = [] if witness is None else [pencil_incumbent(robot, variables, *witness)]
     res = global_max(None, spectral_root(lo, hi, variables, n), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-                     upper_bound=FORMS[PENCIL_FORM].bounder(itv), evaluate=_norm(f),
+                     upper_bound=FORMS[form].bounder(itv), evaluate=norm(f),
                      record=record, split_score=pencil_split(itv, structure),
-                     incumbents=incumbents)
+                     incumbents=incumbents(variables))
     return search_result(res, variables, fill, method, quantity, square_root=False)

@@ -11,6 +11,10 @@ check finds the result wrong:
   tangent replaced by the half-angle itself (the form then covers a smaller box); the
   width limit raised to 3.5 rad together with the check that every weight is positive
   (with the check alone the bound stays sound: shown too);
+* the vector norm bound (the Coriolis torque's form): the bound of the modes of frequency
+  3 dropped, and the Euclidean norm of a coefficient replaced by its largest entry, on a
+  vector with cos^3 x and on the Coriolis torque of random arm 9, against the sampled
+  norms;
 * Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
   factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
   residual kept the bound stays sound: the residual is bounded whatever R is, shown too).
@@ -94,6 +98,66 @@ _BERNSTEIN_MUTANTS = {
     "no-tangent": ("tau = _TAN(_dn(0.5 * h), _up(0.5 * h))[1]", "tau = _dn(0.5 * h)"),
     "limit-and-weights": ("ok &= (wl > 0.0).all(axis=1)", "ok &= True"),
 }
+
+
+def cubic_vector() -> ca.Function:
+    """(2 cos^3 x + 0.5 cos y, 0.3 sin x, sin^3 x cos y): degree 3 in x."""
+    x = ca.SX.sym("x", 2)
+    c, s = ca.cos(x[0]), ca.sin(x[0])
+    return ca.Function("v", [x], [ca.vertcat(2 * c * c * c + 0.5 * ca.cos(x[1]), 0.3 * s,
+                                             s * s * s * ca.cos(x[1]))])
+
+
+@pytest.fixture(scope="module")
+def vector_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
+    """(TrigPoly, boxes, sampled largest norm per box) of the cubic vector and of the
+    Coriolis torque of random arm 9 (boxes of 0.2-1 rad about random centres)."""
+    from robocert.certifier.proven.spectral import spectral_root
+    from robocert.certifier.proven.torque import coriolis_torque
+
+    robot = load_robot(write_robot(robot_from_seed(9), tmp_path_factory.mktemp("arm9")),
+                       compiled=False)
+    torque, variables = coriolis_torque(robot)
+    lo, hi = serial_box(robot)
+    out = []
+    for fun, b in ((cubic_vector(), (np.full(2, -3.0), np.full(2, 3.0))),
+                   (torque, spectral_root(lo, hi, variables, robot.n))):
+        centre = np.random.default_rng(3).uniform(b[0], b[1])
+        rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.2, 0.5, 1.0))]
+        blo = np.concatenate([r[0] for r in rows])
+        bhi = np.concatenate([r[1] for r in rows])
+        m = blo.shape[1]
+        s = np.random.default_rng(5).uniform(0, 1, (blo.shape[0], 300, m))
+        s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
+        pts = (blo[:, None] + s * (bhi - blo)[:, None]).reshape(-1, m)
+        values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
+        sampled = np.linalg.norm(values, axis=1).reshape(blo.shape[0], -1).max(axis=1)
+        out.append((trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS),
+                    blo, bhi, sampled))
+    return out
+
+
+def _vector_sound(ns: dict, probes: list) -> bool:
+    """Whether ``bernstein_vec_norm_bound`` of ``ns`` is above the sampled norms."""
+    return all((ns["bernstein_vec_norm_bound"](poly, lo, hi) >= sampled).all()
+               for poly, lo, hi, sampled in probes)
+
+
+_VECTOR_MUTANTS = {
+    "tail-dropped": ("tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]",
+                     "tail = np.zeros((lo.shape[0], m))"),
+    "largest-entry": ("norm = vec_norm2_upper(mid[:, :, entries])",
+                      "norm = np.abs(mid[:, :, entries]).max(axis=2)"),
+}
+
+
+def test_vector_unmutated_is_sound(vector_probes: list) -> None:
+    assert _vector_sound(vars(bern), vector_probes)
+
+
+@pytest.mark.parametrize("key", list(_VECTOR_MUTANTS))
+def test_vector_mutants(vector_probes: list, key: str) -> None:
+    assert not _vector_sound(mutant_namespace(bern, _VECTOR_MUTANTS[key]), vector_probes)
 
 
 def test_bernstein_unmutated_is_sound(probes: list) -> None:

@@ -1,0 +1,112 @@
+"""Proven gamma of eq. 1.3 as the largest Coriolis torque at unit speed.
+
+With the symmetric Christoffel pencil Gamma(q, y) = sum_a y_a Gamma_a(q), Gamma_a[i, b] =
+c_{iba} (:mod:`~robocert.certifier.proven.pencil`), gamma = max over q and unit y of
+||Gamma(q, y)||_2.  For a symmetric matrix the spectral norm is the largest |x^T A x| over
+unit x, and
+
+    x^T Gamma(q, y) x = sum_{a, i, b} y_a c_{iba} x_i x_b = y^T h(q, x),
+    h(q, x) = C(q, x) x   (h_a = sum_{i, b} c_{iba} x_i x_b, eq. 2.2),
+
+the Coriolis and centripetal torque at the velocity x.  The largest y^T h over unit y is
+||h||, so
+
+    gamma = max over q and unit x of ||C(q, x) x||_2,
+
+a vector function, quadratic in x, instead of a matrix whose norm must be bounded: per box
+the bound is the largest Euclidean norm of the Bernstein coefficient vectors over their
+weights (``vec_norm_upper_bernstein`` of :mod:`~robocert.certifier.proven.enclosures`), no
+eigenvalue and no factorisation.  h(q, -x) = h(q, x), so the half sphere of
+:func:`~robocert.certifier.proven.spectral.angle_box` (hyperspherical angles in [0,
+pi]^(n-1)) reaches the maximum.  h has degree 2 in each angle of x where the pencil has
+degree 1, so its form has more terms; where both apply this one costs less per box.
+Measured on the random 5-joint R-P-P-P-P arm of ``tests.random_serial`` seed 4 (8
+dimensions, 6 000 terms): 1 % in 847 boxes and 2.3 s, where the pencil takes 1 995 boxes
+and 11.7 s.
+
+The search (:func:`~robocert.certifier.globalopt.global_max`) splits as the pencil's
+(:func:`~robocert.certifier.proven.pencil.pencil_split`: the argument that a polynomial
+variable of degree at most 1 is never worth splitting holds for any convex norm of the
+coefficients).  Its incumbents are offered from a witness (q, qdot) of the maximum found
+by local solves: x = qdot / ||qdot|| and the right singular vector of C(q, qdot).  The
+search runs when the form has at most
+:data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms per entry (else None).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
+from robocert.certifier.proven.coriolis import coriolis_unfolding
+from robocert.certifier.proven.pencil import prove_sphere_norm, sphere_angles
+from robocert.certifier.proven.reduction import _variables
+from robocert.certifier.proven.results import ProvenResult
+from robocert.certifier.proven.spectral import sphere_point
+
+__all__ = ["TORQUE_FORM", "coriolis_torque", "torque_incumbents", "prove_coriolis_torque"]
+
+#: The enclosure form of the search (an upper bound of ||h(q, x)||_2 per box).
+TORQUE_FORM = "vec_norm_upper_bernstein"
+
+
+def coriolis_torque(robot: Any) -> tuple[ca.Function, list[int]]:
+    """(h, joints): h(x) = C(q, w) w with w the unit vector of the hyperspherical angles
+    (module docstring), a Function of x = (the joints it depends on, the angles) with a
+    column output (N m per (rad/s)^2), and those joints (0-based)."""
+    n = robot.n
+    m, q = coriolis_unfolding(robot)           # m[a n + b, i] = c_{iba}
+    theta = ca.SX.sym("theta", max(n - 1, 0))
+    w = sphere_point(theta, n)
+    h = ca.vertcat(*[sum(m[a * n + b, i] * w[i] * w[b] for i in range(n) for b in range(n))
+                     for a in range(n)])
+    variables = _variables(h, q)
+    x = ca.vertcat(*[q[k] for k in variables], theta)
+    return ca.Function("coriolis_torque", [x], [h], {"cse": True}), variables
+
+
+def torque_incumbents(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray
+                      ) -> list[np.ndarray]:
+    """Search points of a witness (q, qdot): the joints ``variables`` of q with the angles
+    of qdot / ||qdot|| and with those of the right singular vector of C(q, qdot)."""
+    q = np.asarray(q, dtype=float)
+    qdot = np.asarray(qdot, dtype=float)
+    c = np.asarray(robot.sym.C(q, qdot), dtype=float)
+    return [np.concatenate([q[variables], sphere_angles(x)])
+            for x in (qdot, np.linalg.svd(c)[2][0])]
+
+
+def _norm(f: ca.Function) -> Callable[[np.ndarray], float]:
+    return lambda x: float(np.linalg.norm(np.asarray(f(x), dtype=float)))
+
+
+def prove_coriolis_torque(robot: Any, box: Any = None, rel_gap: float = 0.01,
+                          max_boxes: int = 30_000, max_time_s: float | None = None,
+                          seed: int = 0, record: bool = False,
+                          witness: tuple[np.ndarray, np.ndarray] | None = None
+                          ) -> ProvenResult | None:
+    """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
+    None when the Bernstein form would not apply (the structure of h not proven, or more
+    than :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms).
+
+    ``upper`` (kg m^2) is the proven gamma, also when ``status`` is ``"budget"``;
+    ``attained`` is ||C(q, x) x|| at the search's witness for a unit x, at most ||C(q, x)||_2
+    there (so at most gamma); ``witness`` holds its q in full coordinates; the cover
+    (``record``) holds the bounds over (joints, angles), named as
+    :func:`~robocert.certifier.proven.spectral.cover_coordinates` names them.  The
+    arguments are those of :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`.
+    """
+    method = ("||C(q, w)||_2 over unit w = max over unit x of ||C(q, x) x||_2 (the pencil "
+              "Gamma_a[i, b] = c_iba is symmetric); branch and bound over the joints and the "
+              "hyperspherical angles of x in [0, pi]^(n-1) (vector Bernstein form)")
+    return prove_sphere_norm(
+        robot, box, coriolis_torque, TORQUE_FORM, MAX_VEC_TERMS, _norm, method,
+        "max ||C(q, x) x||_2 over unit x",
+        lambda variables: [] if witness is None else torque_incumbents(robot, variables,
+                                                                       *witness),
+        rel_gap=rel_gap, max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
+        record=record)
