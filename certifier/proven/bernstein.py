@@ -273,6 +273,7 @@ def _coefficients(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
 
 
 def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np.ndarray:
+    """:func:`bernstein_eig_bound` on boxes that fit (module docstring)."""
     n_box = lo.shape[0]
     mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
     n_coef = wl.shape[1]
@@ -297,6 +298,9 @@ def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np
 
 
 def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """:func:`bernstein_vec_norm_bound` on boxes that fit: per coefficient the norm over
+    every non-zero entry (a repeated entry counts each time) of the float vector plus
+    sqrt(m) err, over the lower end of its weight; plus the norm of the tail bounds."""
     mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
     entries = np.asarray(poly._entry).ravel()                # the non-zero entries
     m = entries.size

@@ -12,9 +12,10 @@ check finds the result wrong:
   width limit raised to 3.5 rad together with the check that every weight is positive
   (with the check alone the bound stays sound: shown too);
 * the vector norm bound (the Coriolis torque's form): the bound of the modes of frequency
-  3 dropped, and the Euclidean norm of a coefficient replaced by its largest entry, on a
-  vector with cos^3 x and on the Coriolis torque of random arm 9, against the sampled
-  norms;
+  3 dropped, the Euclidean norm of a coefficient replaced by its largest entry, and the
+  norm taken over the distinct entries only (a repeated entry counts twice), on a vector
+  with cos^3 x and a repeated entry and on the Coriolis torque of random arm 9, against
+  the sampled norms;
 * Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
   factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
   residual kept the bound stays sound: the residual is bounded whatever R is, shown too).
@@ -101,11 +102,12 @@ _BERNSTEIN_MUTANTS = {
 
 
 def cubic_vector() -> ca.Function:
-    """(2 cos^3 x + 0.5 cos y, 0.3 sin x, sin^3 x cos y): degree 3 in x."""
+    """(g, 0.3 sin x, sin^3 x cos y, g), g = 2 cos^3 x + 0.5 cos y: degree 3 in x, its
+    first entry repeated (the norm counts both)."""
     x = ca.SX.sym("x", 2)
     c, s = ca.cos(x[0]), ca.sin(x[0])
-    return ca.Function("v", [x], [ca.vertcat(2 * c * c * c + 0.5 * ca.cos(x[1]), 0.3 * s,
-                                             s * s * s * ca.cos(x[1]))])
+    g = 2 * c * c * c + 0.5 * ca.cos(x[1])
+    return ca.Function("v", [x], [ca.vertcat(g, 0.3 * s, s * s * s * ca.cos(x[1]), g)])
 
 
 @pytest.fixture(scope="module")
@@ -148,6 +150,8 @@ _VECTOR_MUTANTS = {
                      "tail = np.zeros((lo.shape[0], m))"),
     "largest-entry": ("norm = vec_norm2_upper(mid[:, :, entries])",
                       "norm = np.abs(mid[:, :, entries]).max(axis=2)"),
+    "distinct-entries": ("entries = np.asarray(poly._entry).ravel()",
+                         "entries = np.unique(np.asarray(poly._entry).ravel())"),
 }
 
 
