@@ -21,7 +21,13 @@ import pytest
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box
-from robocert.certifier.proven.trig_poly import MAX_DEGREE, MAX_TERMS, trig_poly, trig_structure
+from robocert.certifier.proven.trig_poly import (
+    MAX_DEGREE,
+    MAX_TERMS,
+    trig_poly,
+    trig_structure,
+    trig_terms,
+)
 from robocert.dynamics import load_robot
 from tests.random_serial import robot_from_seed, write_robot
 
@@ -39,6 +45,17 @@ def test_structure_degrees() -> None:
     assert s is not None
     assert s.angle == (True, True, False)
     assert s.degree.tolist() == [[2, 1, 0], [0, 1, 2]]
+
+
+def test_terms_count_the_kept_modes() -> None:
+    """sin(2 x0 + 1) cos x1 and x2^2 cos x1 + x2: 5 x 3 x 3 terms; a structural zero of
+    two variables has one (and no outputs)."""
+    s = trig_structure(_fun(ca.sin(2 * _x[0] + 1) * ca.cos(_x[1]),
+                            _x[2] ** 2 * ca.cos(_x[1]) + _x[2]))
+    assert trig_terms(s) == 5 * 3 * 3
+    x = ca.SX.sym("x", 2)
+    zero = trig_structure(ca.Function("zero", [x], [ca.SX(2, 1)]))
+    assert zero is not None and zero.degree.size == 0 and trig_terms(zero) == 1
 
 
 @pytest.mark.parametrize("expr", [

@@ -425,7 +425,9 @@ def trig_poly(itv: IntervalFunction, max_terms: int = MAX_TERMS) -> TrigPoly | N
 
 
 def trig_terms(structure: TrigStructure) -> int:
-    """The contracted terms per output: the product over the variables of the kept modes."""
-    d = structure.degree.max(axis=0) if structure.degree.size else np.zeros(0, dtype=int)
+    """The contracted terms per output: the product over the variables of the kept modes
+    (1 for a function without outputs, such as a structural zero)."""
+    d = structure.degree.max(axis=0) if structure.degree.size else \
+        np.zeros(len(structure.angle), dtype=int)
     return int(np.prod([2 * min(int(k), _KEPT_DEGREE) + 1 if a else int(k) + 1
                         for a, k in zip(structure.angle, d, strict=True)]))
