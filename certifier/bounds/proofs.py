@@ -88,8 +88,7 @@ def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
     (joints, hyperspherical angles), its coordinates named by
     :func:`~robocert.certifier.proven.spectral.cover_coordinates`, whose largest bound b
     (of lambda_max(C^T C), or of ||Gamma|| or ||C(q, x) x||) has sqrt(b) rounded up (or b)
-    at most
-    ``value``."""
+    at most ``value``."""
     if res.cover is None:
         raise ValueError("a Coriolis spectral result without its cover (record=True)")
     form = NORM_FORMS[candidate]

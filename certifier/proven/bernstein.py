@@ -67,7 +67,7 @@ from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
 
 __all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "MAX_VEC_TERMS", "bernstein_eig_bound",
            "bernstein_vec_norm_bound",
-           "too_wide"]
+           "too_wide", "wide_first"]
 
 _SIN = _UNARY[ca.OP_SIN]
 _COS = _UNARY[ca.OP_COS]
@@ -134,6 +134,18 @@ def too_wide(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Whether each side (elementwise) is too wide for the form: its half-width, bounded
     as :func:`bernstein_eig_bound` bounds it, above :data:`MAX_HALF_WIDTH`."""
     return _half_width(lo, hi)[1] > MAX_HALF_WIDTH
+
+
+def wide_first(angle: tuple[bool, ...], score: Callable[[np.ndarray, np.ndarray], np.ndarray]
+               ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """A split score: the angle sides (``angle[k]``) too wide for the form
+    (:func:`too_wide`) first, widest first, then ``score``; it steers a search only."""
+    mask = np.array(angle, dtype=bool)
+
+    def wrapped(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        wide = mask[None, :] & too_wide(lo, hi)
+        return np.where(wide, 1e100 * (hi - lo), score(lo, hi))
+    return wrapped
 
 
 def _angle_transform(d: int, lo: np.ndarray, hi: np.ndarray

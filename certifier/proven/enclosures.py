@@ -130,16 +130,22 @@ def _bernstein(sense: int) -> Callable[[IntervalFunction], Bounder]:
             hess = poly if poly is not None and poly.terms <= MAX_TERMS else None
             fallback = _taylor_bounder(itv, sense, hess)
 
-        def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-            out = np.full(bl.shape[0], -np.inf if sense < 0 else np.inf)
-            if poly is not None:
-                out = bernstein_eig_bound(poly, bl, bh, sense)
-            rest = ~np.isfinite(out)
-            if rest.any():
-                out[rest] = fallback(bl[rest], bh[rest])
-            return out
-        return bound
+        return _or_fallback(None if poly is None else
+                            lambda bl, bh: bernstein_eig_bound(poly, bl, bh, sense),
+                            fallback, -np.inf if sense < 0 else np.inf)
     return make
+
+
+def _or_fallback(primary: Bounder | None, fallback: Bounder, empty: float) -> Bounder:
+    """``primary`` on each box, ``fallback`` on the boxes where it gave no finite bound
+    (all of them when ``primary`` is None, filled with ``empty`` first)."""
+    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
+        out = np.full(bl.shape[0], empty) if primary is None else primary(bl, bh)
+        rest = ~np.isfinite(out)
+        if rest.any():
+            out[rest] = fallback(bl[rest], bh[rest])
+        return out
+    return bound
 
 
 def _sym_norm_upper(itv: IntervalFunction) -> Bounder:
@@ -166,17 +172,9 @@ def _vec_norm_bernstein(itv: IntervalFunction) -> Bounder:
     if itv.f.size2_out(0) != 1:
         raise ValueError("vec_norm_upper_bernstein bounds a column vector")
     poly = trig_poly(itv, max_terms=MAX_VEC_TERMS)
-    fallback = _vec_norm_upper(itv)
-
-    def bound(bl: np.ndarray, bh: np.ndarray) -> np.ndarray:
-        out = np.full(bl.shape[0], np.inf)
-        if poly is not None:
-            out = bernstein_vec_norm_bound(poly, bl, bh)
-        rest = ~np.isfinite(out)
-        if rest.any():
-            out[rest] = fallback(bl[rest], bh[rest])
-        return out
-    return bound
+    return _or_fallback(None if poly is None else
+                        lambda bl, bh: bernstein_vec_norm_bound(poly, bl, bh),
+                        _vec_norm_upper(itv), np.inf)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from robocert.certifier.globalopt import GlobalMaxResult, global_max, global_min
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.bernstein import MAX_TERMS as BERNSTEIN_MAX_TERMS
-from robocert.certifier.proven.bernstein import too_wide
+from robocert.certifier.proven.bernstein import wide_first
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.reduction import _check_box, _embed, _fill_point, _matrix_problem
 from robocert.certifier.proven.results import InertiaEigs, ProvenMin, ProvenResult, _rebrand
@@ -190,12 +190,7 @@ def bernstein_first(itv: IntervalFunction, score: Callable[[np.ndarray, np.ndarr
     structure = trig_structure(itv.f)
     if structure is None or trig_terms(structure) > BERNSTEIN_MAX_TERMS:
         return score
-    angle = np.array(structure.angle, dtype=bool)
-
-    def wrapped(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        wide = angle[None, :] & too_wide(lo, hi)
-        return np.where(wide, 1e100 * (hi - lo), score(lo, hi))
-    return wrapped
+    return wide_first(structure.angle, score)
 
 
 def _sampled_min(f: ca.Function, box: tuple[np.ndarray, np.ndarray], seed: int,

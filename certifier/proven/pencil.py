@@ -47,7 +47,7 @@ import numpy as np
 
 from robocert.certifier.globalopt import global_max
 from robocert.certifier.interval import IntervalFunction
-from robocert.certifier.proven.bernstein import MAX_TERMS, too_wide
+from robocert.certifier.proven.bernstein import MAX_TERMS, wide_first
 from robocert.certifier.proven.coriolis import (
     coriolis_unfolding,
     search_result,
@@ -103,21 +103,17 @@ def sphere_angles(y: np.ndarray) -> np.ndarray:
 def pencil_split(itv: IntervalFunction, structure: TrigStructure | None
                  ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """The split score of the search (module docstring): angle sides wider than the
-    Bernstein form allows (:func:`~robocert.certifier.proven.bernstein.too_wide`) first,
-    widest first; polynomial variables of degree <= 1 never
+    Bernstein form allows first, widest first
+    (:func:`~robocert.certifier.proven.bernstein.wide_first`); polynomial variables of
+    degree <= 1 never
     (score 0); the others by :func:`jacobian_smear`, ``structure`` being
     ``trig_structure(itv.f)``.  It steers the search only."""
     smear = jacobian_smear(itv)
     if structure is None:
         return smear
-    angle = np.array(structure.angle, dtype=bool)
-    linear = ~angle & (structure.degree.max(axis=0) <= 1)
-
-    def score(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        wide = angle[None, :] & too_wide(lo, hi)
-        return np.where(wide, 1e100 * (hi - lo),
-                        np.where(linear[None, :], 0.0, smear(lo, hi)))
-    return score
+    linear = ~np.array(structure.angle, dtype=bool) & (structure.degree.max(axis=0) <= 1)
+    return wide_first(structure.angle,
+                      lambda lo, hi: np.where(linear[None, :], 0.0, smear(lo, hi)))
 
 
 def pencil_incumbent(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray
