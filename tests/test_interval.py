@@ -28,6 +28,7 @@ from robocert.certifier.interval import (
     inv_norm2_upper,
     norm2_upper,
     sym_eig_bounds,
+    vec_norm2_upper,
 )
 from robocert.errors import IntervalError, UnsupportedOperationError
 
@@ -513,6 +514,26 @@ def test_norm2_upper_bounds_sampled_and_is_tight_on_points():
     pt = norm2_upper(c, c)
     exact = np.linalg.norm(c, 2, axis=(-2, -1))
     assert (pt >= exact).all() and (pt <= exact * (1 + 1e-12)).all()
+
+
+_FLOATS = st.one_of(
+    st.floats(-1e150, 1e150, allow_nan=False, allow_infinity=False),
+    st.floats(-1e-300, 1e-300, allow_nan=False, allow_infinity=False),
+    st.sampled_from([1.0 + 1.41 * 2.0**-27, 3.0 - 2.0**-51, 5e-324, 0.0]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.lists(_FLOATS, min_size=6, max_size=6), min_size=1, max_size=40))
+def test_vec_norm2_upper_is_above_the_exact_norm(rows):
+    """The bound squared is at least the exact sum of squares (rationals), along either
+    axis bitwise alike, and within a few ulps of the float norm: vectors with subnormal
+    entries, entries whose squares round down by nearly half an ulp, and large ones."""
+    v = np.array(rows)
+    ub = vec_norm2_upper(v)
+    assert np.array_equal(ub, vec_norm2_upper(v.T.copy(), axis=0))
+    for row, bound in zip(v, ub, strict=True):
+        assert Fraction(float(bound)) ** 2 >= sum(Fraction(float(x)) ** 2 for x in row)
+        assert bound <= np.linalg.norm(row) * (1 + 1e-14) + 1e-160
 
 
 def test_inv_norm2_upper_2x2_closed_form():

@@ -126,13 +126,16 @@ def norm2_upper(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.fmin(magnitude, np.where(np.isnan(split), _INF, split))
 
 
-def vec_norm2_upper(v: np.ndarray) -> np.ndarray:
-    """Upper bound of the Euclidean norm of the float vectors along the last axis of v
-    (each square rounded up, the sum scaled for its rounding and underflow, the root
-    rounded up)."""
+def vec_norm2_upper(v: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Upper bound of the Euclidean norm of the float vectors along ``axis`` of v: the
+    float sum S of the k float squares, S / (1 - gamma_k) + k 2^-1073, its root rounded
+    up.  Each square is v_i^2 (1 + d_i) + e_i with |d_i| <= u and |e_i| <= 2^-1075
+    (underflow), and a float sum of k non-negative terms in any order is at least (1 -
+    gamma_(k-1)) times the exact one, so S >= (1 - u)(1 - gamma_(k-1)) sum v_i^2 - k
+    2^-1075 >= (1 - gamma_k) sum v_i^2 - k 2^-1075."""
     v = np.asarray(v, dtype=float)
-    k = v.shape[-1]
-    sq = _up(v * v).sum(axis=-1) * _sum_factor(k) + _eta(k)
+    k = v.shape[axis]
+    sq = (v * v).sum(axis=axis) * _sum_factor(k) + _eta(k)
     return _up(np.sqrt(_up(sq)))
 
 

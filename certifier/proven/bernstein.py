@@ -62,7 +62,7 @@ from robocert.certifier.interval.matrix import (
 )
 from robocert.certifier.interval.opcodes import _UNARY
 from robocert.certifier.interval.rounding import _U, _dn, _up
-from robocert.certifier.interval.scalar import _div, _mul, _sq
+from robocert.certifier.interval.scalar import _mul, _sq
 from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
 
 __all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "MAX_VEC_TERMS", "bernstein_eig_bound",
@@ -223,6 +223,11 @@ MAX_VEC_TERMS = 100_000
 #: the boxes are bounded in chunks (each box's bound does not depend on the others).
 PASS_MATRICES = 1 << 15
 
+#: At most this many floats of coefficient vectors (boxes times Bernstein coefficients
+#: times distinct entries) per pass of the vector form: its one-variable transforms are
+#: built once per pass, so a pass holds several boxes where the matrices would hold one.
+PASS_VECTOR_FLOATS = 1 << 20
+
 
 def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int
                         ) -> np.ndarray:
@@ -231,7 +236,7 @@ def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: i
     lambda_max, -lambda_min), over every q of each box (rows of ``lo``, ``hi``), by the
     module docstring; -inf / +inf where the form does not apply (+inf for sense 0)."""
     return _by_chunks(poly, lo, hi, -np.inf if sense < 0 else np.inf,
-                      lambda p, a, b: _eig_chunk(p, a, b, sense))
+                      lambda p, a, b: _eig_chunk(p, a, b, sense), PASS_MATRICES)
 
 
 def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -245,20 +250,22 @@ def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> 
     coefficients within err of the exact ones in every entry, ||p_alpha|| <= ||p^_alpha|| +
     sqrt(m) err for m entries; the modes above the kept degree add the norm of their
     magnitude bounds."""
-    return _by_chunks(poly, lo, hi, np.inf, _vec_chunk)
+    return _by_chunks(poly, lo, hi, np.inf, _vec_chunk,
+                      PASS_VECTOR_FLOATS // poly._cmid.shape[0])
 
 
 def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
-               chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+               chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray],
+               per_pass: int) -> np.ndarray:
     """``chunk`` on the boxes whose angle sides allow the form, a pass of at most
-    :data:`PASS_MATRICES` coefficients at a time; ``empty`` on the others (where the
-    form gives no bound, so they are not contracted)."""
+    ``per_pass`` Bernstein coefficients (boxes times coefficients) at a time; ``empty`` on
+    the others (where the form gives no bound, so they are not contracted)."""
     sizes = _sizes(poly)
     angle = np.array(poly.angle, dtype=bool)
     fits = ~(angle[None, :] & too_wide(lo, hi)).any(axis=1)
     out = np.full(lo.shape[0], empty)
     rows = np.flatnonzero(fits)
-    step = max(1, PASS_MATRICES // int(np.prod(sizes)))
+    step = max(1, per_pass // int(np.prod(sizes)))
     for i in range(0, rows.size, step):
         part = rows[i:i + step]
         out[part] = chunk(poly, lo[part], hi[part])
@@ -271,25 +278,12 @@ def _sizes(poly: TrigPoly) -> list[int]:
             for k in poly._order]
 
 
-def _coefficients(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(Y, err, wl, wh, ok) of :func:`_contract`, Y as (N, coefficients, E distinct) and
-    the weights in the same coefficient order; ok also requires every w_alpha > 0."""
-    mid, err, wl, wh, ok = _contract(poly, lo, hi)
-    # mid: (N, J_last, ..., J_first, E distinct); the weights are indexed first variable
-    # outermost: reordered to mid's order
-    sizes = _sizes(poly)
-    wl, wh = _reverse_index(wl, sizes), _reverse_index(wh, sizes)
-    ok &= (wl > 0.0).all(axis=1)
-    return mid.reshape(lo.shape[0], wl.shape[1], -1), err, wl, wh, ok
-
-
 def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np.ndarray:
     """:func:`bernstein_eig_bound` on boxes that fit (module docstring)."""
     n_box = lo.shape[0]
-    mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
+    mid, err, wl, wh, ok = _contract(poly, lo, hi)
     n_coef = wl.shape[1]
-    dm = _gather(poly, mid.reshape(n_box * n_coef, -1))
+    dm = _gather(poly, np.swapaxes(mid, 1, 2).reshape(n_box * n_coef, -1))
     dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
     if not np.array_equal(dm, np.swapaxes(dm, -1, -2)):
         # only symmetric members: entries (i, j) and (j, i) enclose the same number
@@ -313,49 +307,59 @@ def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """:func:`bernstein_vec_norm_bound` on boxes that fit: per coefficient the norm over
     every non-zero entry (a repeated entry counts each time) of the float vector plus
     sqrt(m) err, over the lower end of its weight; plus the norm of the tail bounds."""
-    mid, err, wl, wh, ok = _coefficients(poly, lo, hi)
+    mid, err, wl, wh, ok = _contract(poly, lo, hi)
     entries = np.asarray(poly._entry).ravel()                # the non-zero entries
     m = entries.size
-    norm = vec_norm2_upper(mid[:, :, entries])                        # (N, coefficients)
+    norm = vec_norm2_upper(mid[:, entries], axis=1)                   # (N, coefficients)
     norm = _up(norm + _up(float(_up(np.sqrt(m))) * err)[:, None])
     tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]
     return np.where(ok, _up(_highest(norm, wl, wh) + vec_norm2_upper(tail)), np.inf)
 
 
 def _lowest(low: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
-    """min over the coefficients of low_alpha / w_alpha, rounded down (N,)."""
+    """min over the coefficients of low_alpha / w_alpha, rounded down (N,), for positive
+    weights w_alpha in [wl, wh] (the smallest quotient is low / wh for low >= 0, low / wl
+    for low < 0)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return _div(low, low, wl, wh)[0].min(axis=1)
+        return _dn(np.where(low >= 0.0, low / wh, low / wl)).min(axis=1)
 
 
 def _highest(high: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
-    """max over the coefficients of high_alpha / w_alpha, rounded up (N,)."""
+    """max over the coefficients of high_alpha / w_alpha, rounded up (N,), for positive
+    weights w_alpha in [wl, wh]."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return _div(high, high, wl, wh)[1].max(axis=1)
+        return _up(np.where(high >= 0.0, high / wl, high / wh)).max(axis=1)
 
 
 def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(Y, err, wl, wh, ok): the float Bernstein coefficients Y (N, J_last, ..., J_first,
-    E distinct) of every box, a bound err (N,) of |Y - P| over all of them (P the exact
-    coefficients), the enclosures of the weights (first variable outermost) and whether
-    every angle's side allows the form.
+    """(Y, err, wl, wh, ok): the float Bernstein coefficients Y (N, E distinct, J_first,
+    ..., J_last) of every box (variables in the contraction order), a bound err (N,) of
+    |Y - P| over all of them (P the exact coefficients), the enclosures (N, J_first ...
+    J_last) of the weights and whether every angle's side allows the form and every weight
+    is positive.
 
-    Each variable's step is Y_k = fl(Y_(k-1) x_k T^_k), one gemm per box (a left operand
-    broadcast over the boxes would take numpy's loop without BLAS), with the float
-    transform T^_k within rho_k of the exact T_k.  With ||.|| the largest magnitude,
-    a^_k and a_k the largest row sums of |T^_k| and |T^_k| + rho_k, p_k that of rho_k and
-    gamma_k that of the dot products of n_k terms (any order), the error E_k = Y_k - Z_k
-    (Z_k the exact contraction of the exact coefficients) satisfies
-    ||E_k|| <= gamma_k b_(k-1) a^_k + b_(k-1) p_k + ||E_(k-1)|| a_k, with b_k = (1 +
-    gamma_k) b_(k-1) a^_k >= ||Y_k||, b_0 = ||c^|| and ||E_0|| the coefficients' radius;
-    every step is rounded up, plus 2^-1020 for underflow."""
+    Each variable's step is Y_k = fl(Y_(k-1) x_k T^_k), one gemm per box: the first on
+    the contiguous :attr:`~.trig_poly.TrigPoly._cmid_front` (its last axis), each later
+    one on the leading axis of the previous result through a transposed operand, with the
+    new axis appended, so that no step copies.  With the float transform T^_k within
+    rho_k of the exact T_k, ||.|| the largest magnitude, a^_k and a_k the largest row sums
+    of |T^_k| and |T^_k| + rho_k, p_k that of rho_k and gamma_k that of the dot products
+    of n_k terms (any order), the error E_k = Y_k - Z_k (Z_k the exact contraction of the
+    exact coefficients) satisfies ||E_k|| <= gamma_k b_(k-1) a^_k + b_(k-1) p_k +
+    ||E_(k-1)|| a_k, with b_k = (1 + gamma_k) b_(k-1) a^_k >= ||Y_k||, b_0 = ||c^|| and
+    ||E_0|| the coefficients' radius; every step is rounded up, plus 2^-1020 for
+    underflow.  The weights are products of one interval per variable (the images of the
+    constant mode), taken as the products of the lower and of the upper ends: the ends of
+    the product where every factor is positive.  Where one factor's lower end is not
+    positive, its product with the first coefficients of the others ((1 + tau^2)^d and 1,
+    positive) has a lower end that is not positive, so ok is False."""
     n_box = lo.shape[0]
-    mid = poly._cmid[None]
-    beta = np.full(n_box, float(np.abs(mid).max()))
+    beta = np.full(n_box, float(np.abs(poly._cmid).max()))
     err = np.full(n_box, float(np.max(poly._crad)))
     wl, wh = np.ones((n_box, 1)), np.ones((n_box, 1))
     ok = np.ones(n_box, dtype=bool)
+    mid = None
     for k in poly._order:
         if poly.angle[k]:
             tl, th, good = _angle_transform(poly._kept[k], lo[:, k], hi[:, k])
@@ -363,23 +367,25 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
         else:
             tl, th = _poly_transform(poly._kept[k], lo[:, k], hi[:, k])
         # weights: the images of the constant mode, multiplied over the variables
-        wl, wh = _mul(wl[:, :, None], wh[:, :, None], tl[:, None, :, 0], th[:, None, :, 0])
-        wl, wh = wl.reshape(n_box, -1), wh.reshape(n_box, -1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            wl = _dn(wl[:, :, None] * tl[:, None, :, 0]).reshape(n_box, -1)
+            wh = _up(wh[:, :, None] * th[:, None, :, 0]).reshape(n_box, -1)
         tm, tr = _mid_rad(tl, th)
         n = tm.shape[-1]
         g = _gamma(n)
         a_hat = _row_sum_up(np.abs(tm))
         a = _row_sum_up(_up(np.abs(tm) + tr))
         p = _row_sum_up(tr)
-        shape = mid.shape[1:-1]
-        left = np.ascontiguousarray(np.broadcast_to(
-            mid.reshape(mid.shape[0], -1, n), (n_box, int(np.prod(shape)), n)))
-        out = np.matmul(left, np.swapaxes(tm, 1, 2))
+        if mid is None:
+            front = poly._cmid_front
+            left = np.broadcast_to(front.reshape(-1, n), (n_box, front.size // n, n))
+        else:
+            left = np.swapaxes(mid.reshape(n_box, n, -1), 1, 2)
+        mid = np.matmul(left, np.swapaxes(tm, 1, 2))
         err = _up(_up(_up(g * _up(beta * a_hat)) + _up(beta * p)) + _up(err * a)) + _TINY
         beta = _up(_up(beta * a_hat) * (1.0 + g))
-        # the new Bernstein axis first, so that the next variable's modes come last
-        mid = np.moveaxis(out.reshape((n_box,) + shape + (-1,)), -1, 1)
-    return mid, err, wl, wh, ok
+    ok &= (wl > 0.0).all(axis=1)
+    return mid.reshape(n_box, poly._cmid.shape[0], -1), err, wl, wh, ok
 
 
 def _gather(poly: TrigPoly, v: np.ndarray) -> np.ndarray:
@@ -390,13 +396,6 @@ def _gather(poly: TrigPoly, v: np.ndarray) -> np.ndarray:
     rows, cols = np.asarray(sp.row(), dtype=int), np.asarray(sp.get_col(), dtype=int)
     index[rows * n + cols] = np.asarray(poly._entry).ravel()
     return np.concatenate([v, np.zeros((v.shape[0], 1))], 1)[:, index].reshape(-1, n, n)
-
-
-def _reverse_index(w: np.ndarray, sizes: list[int]) -> np.ndarray:
-    """w (N, prod sizes) indexed (j_0, j_1, ...) -> the same values indexed (..., j_1, j_0)."""
-    n = w.shape[0]
-    t = w.reshape((n,) + tuple(sizes))
-    return t.transpose((0,) + tuple(range(len(sizes), 0, -1))).reshape(n, -1)
 
 
 def _tail_norm(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

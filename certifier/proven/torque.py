@@ -21,8 +21,8 @@ eigenvalue and no factorisation.  h(q, -x) = h(q, x), so the half sphere of
 pi]^(n-1)) reaches the maximum.  h has degree 2 in each angle of x where the pencil has
 degree 1, so its form has more terms; where both apply this one costs less per box.
 Measured on the random 5-joint R-P-P-P-P arm of ``tests.random_serial`` seed 4 (8
-dimensions, 6 000 terms): 1 % in 847 boxes and 2.3 s, where the pencil takes 1 995 boxes
-and 11.7 s.
+dimensions, 6 000 terms): 1 % in 847 boxes, where the pencil takes 1 995 boxes, each of
+which costs more (matrix coefficients and their eigenvalue bounds).
 
 The search (:func:`~robocert.certifier.globalopt.global_max`) splits as the pencil's
 (:func:`~robocert.certifier.proven.pencil.pencil_split`: the argument that a polynomial

@@ -30,6 +30,7 @@ function or any of its partial derivatives over the box (:meth:`TrigPoly.derivat
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -276,6 +277,16 @@ class TrigPoly:
         self._order = tuple(sorted(range(len(self.d)), key=lambda k: -cl[kept].shape[k + 1]))
         perm = (0,) + tuple(1 + k for k in reversed(self._order))
         self._cmid, self._crad = _mid_rad(cl[kept].transpose(perm), ch[kept].transpose(perm))
+
+    @cached_property
+    def _cmid_front(self) -> np.ndarray:
+        """The float coefficients laid out for the Bernstein contraction
+        (:func:`~robocert.certifier.proven.bernstein._contract`), contiguous: the modes of
+        the second to the last variable of the contraction order, the distinct outputs,
+        then the modes of the first variable."""
+        k = len(self._order)
+        perm = tuple(range(k - 1, 0, -1)) + (0, k)
+        return np.ascontiguousarray(self._cmid.transpose(perm))
 
     def _tail(self, orders: tuple[int, ...], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Upper bound (N, E distinct) of |d^orders| of the modes not contracted over each

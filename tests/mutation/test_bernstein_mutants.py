@@ -148,8 +148,8 @@ def _vector_sound(ns: dict, probes: list) -> bool:
 _VECTOR_MUTANTS = {
     "tail-dropped": ("tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]",
                      "tail = np.zeros((lo.shape[0], m))"),
-    "largest-entry": ("norm = vec_norm2_upper(mid[:, :, entries])",
-                      "norm = np.abs(mid[:, :, entries]).max(axis=2)"),
+    "largest-entry": ("norm = vec_norm2_upper(mid[:, entries], axis=1)",
+                      "norm = np.abs(mid[:, entries]).max(axis=1)"),
     "distinct-entries": ("entries = np.asarray(poly._entry).ravel()",
                          "entries = np.unique(np.asarray(poly._entry).ravel())"),
 }
