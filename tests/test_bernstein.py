@@ -30,7 +30,7 @@ import pytest
 
 import robocert.certifier.proven.bernstein as bern
 from robocert.certifier.interval import IntervalFunction
-from robocert.certifier.interval.matrix import cholesky_bounds_mid_rad, cholesky_eig_lower
+from robocert.certifier.interval.matrix import cholesky_eig_lower, cholesky_lower_placed
 from robocert.certifier.proven.enclosures import FORMS
 from robocert.certifier.proven.inertia_gravity import _psd_exact
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box
@@ -125,9 +125,11 @@ def _shifted(a: np.ndarray, s: float) -> list[list[Fraction]]:
 
 def test_cholesky_bound_is_exact_and_tight() -> None:
     """Random symmetric matrices, some with lambda_min 1e-6 of lambda_max and some
-    indefinite: A - L I and U I - A are positive semidefinite in rationals (L the lower
-    bound, U the upper end of ``cholesky_bounds_mid_rad``), each within 1e-9 of the float
-    eigenvalue times the size of A."""
+    indefinite: A - L I is positive semidefinite in rationals (L the lower bound), within
+    1e-9 of the float lambda_min times the size of A; the same with the shift placed
+    (``cholesky_lower_placed``) at lambda_min, above it (the factorisation breaks down and
+    is placed again) and below it (then L is within 1e-9 of the guess), and for -A (an
+    upper bound U of lambda_max with U I - A positive semidefinite)."""
     rng = np.random.default_rng(3)
     mats = []
     for k in range(12):
@@ -137,36 +139,43 @@ def test_cholesky_bound_is_exact_and_tight() -> None:
             lam[0] = 1e-6 * lam[-1]
         mats.append((q * lam) @ q.T)
     a = np.array([0.5 * (m + m.T) for m in mats])
-    low = cholesky_eig_lower(a, a)
+    zero = np.zeros_like(a)
     lam = np.linalg.eigvalsh(a)
     size = np.abs(a).sum(axis=2).max(axis=1)
-    for m, bound in zip(a, low, strict=True):
-        assert _psd_exact(_shifted(m, bound))
-    assert (np.abs(low - lam[:, 0]) <= 1e-9 * size).all()
-    # both ends from one eigvalsh: the same lower end, and U I - A positive semidefinite
-    both_low, both_high = cholesky_bounds_mid_rad(a, np.zeros_like(a))
-    np.testing.assert_array_equal(both_low, low)
-    for m, bound in zip(a, both_high, strict=True):
+    low = cholesky_eig_lower(a, a)
+    placed = [cholesky_lower_placed(a, zero, lam[:, 0] + off) for off in (0.0, 1.0, 30.0)]
+    below = cholesky_lower_placed(a, zero, lam[:, 0] - 0.5)
+    high = -cholesky_lower_placed(-a, zero, -lam[:, -1])
+    for bound in (low, *placed, below):
+        for m, b in zip(a, bound, strict=True):
+            assert _psd_exact(_shifted(m, b))
+        if bound is not below:
+            assert (np.abs(bound - lam[:, 0]) <= 1e-9 * size).all()
+    assert (np.abs(below - (lam[:, 0] - 0.5)) <= 1e-9 * size).all()
+    for m, bound in zip(a, high, strict=True):
         assert _psd_exact(_shifted(-m, -bound))
-    assert (np.abs(both_high - lam[:, -1]) <= 1e-9 * size).all()
+    assert (np.abs(high - lam[:, -1]) <= 1e-9 * size).all()
 
 
 def test_cholesky_bound_of_interval_matrices() -> None:
-    """Members of [A_c - R, A_c + R] (corners, symmetric): lambda_min >= the bound (and
-    lambda_max <= the upper end of ``cholesky_bounds_mid_rad``); a matrix with a NaN or an
-    infinite end gives -inf."""
+    """Members of [A_c - R, A_c + R] (corners, symmetric): lambda_min >= the bound, also
+    with the shift placed 1 below, at and 1 above the float lambda_min of A_c (and
+    lambda_max <= the bound for -A); a matrix with a NaN or an infinite end gives -inf."""
     rng = np.random.default_rng(4)
     ac = rng.normal(size=(30, 4, 4))
     ac = ac @ np.swapaxes(ac, 1, 2) + 0.1 * np.eye(4)
     rad = np.abs(rng.normal(size=(30, 4, 4))) * 0.05
     rad = rad + np.swapaxes(rad, 1, 2)
     low = cholesky_eig_lower(ac - rad, ac + rad)
-    both_low, high = cholesky_bounds_mid_rad(ac, rad)
+    mid = np.linalg.eigvalsh(ac)
+    for off in (-1.0, 0.0, 1.0):
+        low = np.maximum(low, cholesky_lower_placed(ac, rad, mid[:, 0] + off))
+    high = -cholesky_lower_placed(-ac, rad, -mid[:, -1])
     for _ in range(40):
         sign = rng.choice([-1.0, 1.0], size=(30, 4, 4))
         sign = np.triu(sign) + np.triu(sign, 1).transpose(0, 2, 1)
         lam = np.linalg.eigvalsh(ac + sign * rad)
-        assert (lam[:, 0] >= np.maximum(low, both_low)).all() and (lam[:, -1] <= high).all()
+        assert (lam[:, 0] >= low).all() and (lam[:, -1] <= high).all()
     bad = ac[:2].copy()
     bad[0, 1, 2] = bad[0, 2, 1] = np.nan
     bad[1, 0, 0] = np.inf

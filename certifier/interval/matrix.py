@@ -16,7 +16,7 @@ from robocert.certifier.interval.rounding import _INF, _U, _dn, _up
 from robocert.certifier.interval.scalar import _add, _mul
 
 __all__ = ["norm2_upper", "norm2_upper_nonneg", "inv_norm2_upper", "sym_eig_bounds",
-           "cholesky_eig_lower", "cholesky_bounds_mid_rad", "interval_matmul",
+           "cholesky_eig_lower", "cholesky_lower_placed", "interval_matmul",
            "vec_norm2_upper"]
 
 
@@ -387,16 +387,15 @@ def _cholesky(a: np.ndarray) -> np.ndarray:
 
 
 def _gram(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """fl(R^T R) for a batch (B, n, n), summed over k in a fixed order, and a bound (B,) of
-    the 2-norm of its error: |fl - exact|_ij <= gamma_n sum_k |r_ki| |r_kj| + eta_n <=
-    gamma_n v_i v_j + eta_n with v_i^2 = sum_k r_ki^2 (Cauchy-Schwarz), and a matrix with
+    """fl(R^T R) for a batch (B, n, n) (one matmul: the dot products in any order, with or
+    without fused multiply-adds), and a bound (B,) of the 2-norm of its error: |fl -
+    exact|_ij <= gamma_n sum_k |r_ki| |r_kj| + eta_n <= gamma_n v_i v_j + eta_n with v_i^2
+    = sum_k r_ki^2 (Cauchy-Schwarz), and a matrix with
     0 <= |E| <= gamma_n v v^T + eta_n 1 1^T has ||E||_2 <= gamma_n ||v||^2 + n eta_n, with
     ||v||^2 = ||R||_F^2 bounded above from the computed diagonal (a sum of n^2 rounded
     squares in some order, plus their underflow)."""
     n = r.shape[-1]
-    prod = r[:, 0, :, None] * r[:, 0, None, :]
-    for k in range(1, n):
-        prod = prod + r[:, k, :, None] * r[:, k, None, :]
+    prod = np.matmul(np.swapaxes(r, -1, -2), r)
     idx = np.arange(n)
     frob2 = _up(_up(prod[:, idx, idx].sum(axis=1) * _sum_factor(n * n + 1)) + _eta(n * n))
     return prod, _up(_up(_gamma(n) * frob2) + n * _eta(n))
@@ -450,18 +449,27 @@ def cholesky_lower_mid_rad(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:
     return _cholesky_lower_at(ac, lam, size, radius, finite)
 
 
-def cholesky_bounds_mid_rad(ac: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lower bound of lambda_min, upper bound of lambda_max) over the symmetric matrices
-    within ``rad`` of the symmetric float matrices ``ac`` (both (B, n, n), rad >= 0): the
-    bound of :func:`cholesky_eig_lower` for A and for -A, from one ``eigvalsh`` of the
-    midpoints (lambda_max(A) = -lambda_min(-A))."""
+def cholesky_lower_placed(ac: np.ndarray, rad: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    """:func:`cholesky_lower_mid_rad` with each factorisation's shift placed at ``guess``
+    (B,) instead of the float lambda_min of ``ac``: no ``eigvalsh`` where it succeeds.
+
+    The bound s - ||E|| - ||rad|| of :func:`cholesky_eig_lower` holds whatever s is; at s
+    below lambda_min(ac) it is about s, at s near lambda_min about lambda_min.  Where the
+    factorisation at ``guess`` breaks down (guess above lambda_min, up to the rounding) or
+    ``guess`` is not finite, the shift is placed at the float lambda_min as in
+    :func:`cholesky_lower_mid_rad`.  A caller that needs only the least of several bounds
+    gets it as tight as there with guesses near that least lambda_min and below the others.
+    """
     ensure_environment()
     with np.errstate(invalid="ignore", over="ignore"):
         finite = _finite(ac, rad)
-        lam = np.linalg.eigvalsh(np.where(finite[:, None, None], ac, 0.0))
         size, radius = _row_sum_up(np.abs(ac)), _row_sum_up(rad)
-    return (_cholesky_lower_at(ac, lam[:, 0], size, radius, finite),
-            -_cholesky_lower_at(-ac, -lam[:, -1], size, radius, finite))
+    low = _cholesky_lower_at(ac, guess, size, radius, finite)
+    redo = np.flatnonzero(finite & (low == -_INF))
+    if redo.size:
+        lam = np.linalg.eigvalsh(ac[redo])[:, 0]
+        low[redo] = _cholesky_lower_at(ac[redo], lam, size[redo], radius[redo], finite[redo])
+    return low
 
 
 def _finite(ac: np.ndarray, rad: np.ndarray) -> np.ndarray:

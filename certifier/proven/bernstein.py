@@ -36,7 +36,12 @@ float transforms one variable after the other, and one bound of the error of eve
 coefficient of a box is carried along (:func:`_contract`).  Each P_alpha is then a float
 matrix within that bound of the exact one, and its extreme eigenvalue is bounded by a
 shifted Cholesky factorisation with a rigorous residual
-(:func:`~robocert.certifier.interval.matrix.cholesky_eig_lower`).  Boxes with a side of
+(:func:`~robocert.certifier.interval.matrix.cholesky_lower_placed`), which holds at any
+shift.  Only the least lambda_min(P_alpha) / w_alpha matters, so the shift of P_alpha is
+placed at w_alpha times the least float lambda_min / w over every
+:data:`SHIFT_STRIDE`-th coefficient of the box: below lambda_min(P_alpha) for most
+coefficients, which then need no ``eigvalsh``; the few where the factorisation breaks
+down (those that may be lower) are placed at their own float lambda_min.  Boxes with a side of
 2 pi / 3 or more in an angle give no bound (-inf / +inf): there the weights approach 0
 (at a side of pi one of them is 0).
 """
@@ -55,8 +60,7 @@ from robocert.certifier.interval.matrix import (
     _gamma,
     _mid_rad,
     _row_sum_up,
-    cholesky_bounds_mid_rad,
-    cholesky_lower_mid_rad,
+    cholesky_lower_placed,
     interval_matmul,
     vec_norm2_upper,
 )
@@ -214,9 +218,10 @@ MAX_TERMS = 5 ** 5
 
 #: The vector form (:func:`bernstein_vec_norm_bound`) is used on functions of at most this
 #: many terms per entry: without eigenvalues a coefficient costs a few flops per entry.
-#: Measured on the Coriolis torque of the random 5-joint arms of ``tests.random_serial``:
-#: 6 000 terms (seed 4) 2 ms per box; 93 750 (seed 5) 30 ms per box, 0.65 % in 3 959 boxes
-#: (117 s); 234 375 (seed 8) 64 ms per box and 34 % left after 3 071 boxes (198 s).
+#: Measured on the Coriolis torque of the random 5-joint arms of ``tests.random_serial``
+#: written in theta_1 (medians of 5 runs of 32 boxes): 6 000 terms (seed 4) 0.9 ms per
+#: box; 93 750 (seed 5) 10.5 ms; 234 375 (seed 8) 34 ms, where 14 847 boxes (400 s) left
+#: 13.6 %.  In phi = 2 theta_1 (:mod:`~.torque`) the terms are 3 600, 56 250 and 140 625.
 MAX_VEC_TERMS = 100_000
 
 #: At most this many coefficient matrices (boxes times Bernstein coefficients) per pass:
@@ -225,8 +230,15 @@ PASS_MATRICES = 1 << 15
 
 #: At most this many floats of coefficient vectors (boxes times Bernstein coefficients
 #: times distinct entries) per pass of the vector form: its one-variable transforms are
-#: built once per pass, so a pass holds several boxes where the matrices would hold one.
+#: built once per pass, so a pass holds several boxes where the matrices would hold one,
+#: but few enough to stay in cache (seed 5 above: 2 boxes per pass 16-18 ms per box, 8
+#: boxes 26-28 ms, single runs).
 PASS_VECTOR_FLOATS = 1 << 20
+
+#: The shifts of the coefficients' factorisations are placed from the float eigenvalues
+#: of every this many-th coefficient of a box (:func:`_eig_chunk`); the others need one
+#: factorisation each, and an ``eigvalsh`` only when it breaks down.
+SHIFT_STRIDE = 16
 
 
 def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int
@@ -291,16 +303,31 @@ def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np
         dm, dr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
                           np.minimum(sh, np.swapaxes(sh, -1, -2)))
     tail = _tail_norm(poly, lo, hi)
-    if sense < 0:
-        low = cholesky_lower_mid_rad(dm, dr).reshape(n_box, n_coef)
+    low = high = None
+    lam = _sampled_eigs(dm.reshape(n_box, n_coef, *dm.shape[1:]), wl)
+    if sense <= 0:          # shifts at w_alpha times the least sampled lambda_min / w
+        guess = lam[:, :, 0].min(axis=1)[:, None] * wl
+        low = cholesky_lower_placed(dm, dr, guess.ravel()).reshape(n_box, n_coef)
+    if sense >= 0:          # the same for -D: lambda_max(D) = -lambda_min(-D)
+        guess = -lam[:, :, -1].max(axis=1)[:, None] * wl
+        high = -cholesky_lower_placed(-dm, dr, guess.ravel()).reshape(n_box, n_coef)
+    if high is None:
         return np.where(ok, _dn(_lowest(low, wl, wh) - tail), -np.inf)
-    if sense > 0:
-        high = (-cholesky_lower_mid_rad(-dm, dr)).reshape(n_box, n_coef)
+    if low is None:
         return np.where(ok, _up(_highest(high, wl, wh) + tail), np.inf)
-    low, high = cholesky_bounds_mid_rad(dm, dr)
-    norm = np.maximum(_highest(high.reshape(n_box, n_coef), wl, wh),
-                      -_lowest(low.reshape(n_box, n_coef), wl, wh))
+    norm = np.maximum(_highest(high, wl, wh), -_lowest(low, wl, wh))
     return np.where(ok, _up(norm + tail), np.inf)
+
+
+def _sampled_eigs(mats: np.ndarray, wl: np.ndarray) -> np.ndarray:
+    """The float eigenvalues over the weight (N, S, n) of every :data:`SHIFT_STRIDE`-th
+    coefficient matrix of each box (``mats`` (N, C, n, n), ``wl`` (N, C)); they only place
+    the shifts of the factorisations (non-finite entries give NaN)."""
+    sample = mats[:, ::SHIFT_STRIDE]
+    good = np.isfinite(sample).all(axis=(-2, -1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.linalg.eigvalsh(np.where(good[..., None, None], sample, 0.0))
+        return np.where(good[..., None], lam / wl[:, ::SHIFT_STRIDE, None], np.nan)
 
 
 def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

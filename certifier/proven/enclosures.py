@@ -33,8 +33,8 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   (:func:`~robocert.certifier.proven.bernstein.bernstein_eig_bound`; the sigma searches),
   on boxes where it applies, else the ``taylor2_trig`` forms;
 * ``sym_norm_upper_bernstein`` (+1): ||M||_2 of a symmetric matrix function, the larger
-  of the Bernstein bounds of lambda_max and -lambda_min (one ``eigvalsh`` and two
-  factorisations per coefficient) where the form applies, else ``sym_norm_upper_centred``
+  of the Bernstein bounds of lambda_max and -lambda_min (two factorisations per
+  coefficient) where the form applies, else ``sym_norm_upper_centred``
   (gamma as the norm of the Christoffel pencil,
   :mod:`~robocert.certifier.proven.pencil`);
 * ``vec_norm_upper_centred`` (+1): ||v||_2 of a column-vector function, the norm of the

@@ -92,7 +92,7 @@ def _sound(ns: dict, probes: list) -> bool:
 
 _BERNSTEIN_MUTANTS = {
     "tail-dropped": ("tail = _tail_norm(poly, lo, hi)", "tail = 0.0"),
-    "norm-one-end": ("-_lowest(low.reshape(n_box, n_coef), wl, wh))",
+    "norm-one-end": ("-_lowest(low, wl, wh))",
                      "-np.inf)"),
     "rotation-sign": ("rl[:, j, i], rh[:, j, i] = -snh, -snl",
                       "rl[:, j, i], rh[:, j, i] = snl, snh"),
@@ -185,7 +185,8 @@ def _interval_probe(ns: dict) -> bool:
     """Whether ``cholesky_eig_lower`` of ``ns`` is below lambda_min of every sampled
     symmetric member of random interval matrices, and of indefinite point matrices, also
     when the factorisation is taken a quarter of the matrix's size above the float
-    lambda_min (where it breaks down)."""
+    lambda_min (where it breaks down); and ``cholesky_lower_placed`` with its shifts 1
+    below and 1 above the float lambda_min of the interval matrices' midpoints."""
     rng = np.random.default_rng(4)
     ac = rng.normal(size=(30, 4, 4))
     ac = ac @ np.swapaxes(ac, 1, 2) + 0.1 * np.eye(4)
@@ -201,6 +202,9 @@ def _interval_probe(ns: dict) -> bool:
                 return False
     ns["CHOLESKY_SHIFT"] = mx.CHOLESKY_SHIFT
     low = ns["cholesky_eig_lower"](ac - rad, ac + rad)
+    mid = np.linalg.eigvalsh(ac)[:, 0]
+    for off in (-1.0, 1.0):          # below lambda_min, and above it (a breakdown)
+        low = np.maximum(low, ns["cholesky_lower_placed"](ac, rad, mid + off))
     for _ in range(40):
         sign = rng.choice([-1.0, 1.0], size=(30, 4, 4))
         sign = np.triu(sign) + np.triu(sign, 1).transpose(0, 2, 1)
@@ -221,8 +225,13 @@ def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
 
 
 def test_cholesky_mutants() -> None:
-    """The interval radius dropped, or a breakdown accepted with the residual dropped."""
+    """The interval radius dropped, a breakdown accepted with the residual dropped, or a
+    placed shift that breaks down kept as the bound."""
     no_rad = mutant_namespace(mx, ("_up(e + radius)", "e"))
     assert not _interval_probe(no_rad)
     both = mutant_namespace(mx, _BREAKDOWN, _RESIDUAL)
     assert not _interval_probe(both)
+    kept = mutant_namespace(mx, (
+        "low[redo] = _cholesky_lower_at(ac[redo], lam, size[redo], radius[redo], finite[redo])",
+        "low[redo] = guess[redo]"))
+    assert not _interval_probe(kept)
