@@ -153,6 +153,32 @@ def test_inertia_searches_in_two_processes_give_the_same_result():
     assert one.sigma1.lower <= one.sigma1.attained and one.sigma2.upper >= one.sigma2.attained
 
 
+def test_offered_witnesses_start_the_inertia_searches():
+    """Witnesses of the PUMA's D (the argmin of lambda_min and the argmax of lambda_max
+    over 4 000 samples, and a point outside the joint box) are the searches' first
+    incumbents: the proven ends stay on the safe side of every sample, the attained
+    values are eigenvalues at points inside the box, at least as good as the sampled
+    ones, and the searches need no more boxes than without them."""
+    robot = load_robot(ROBOTS / "puma560.toml", compiled=False)
+    lo, hi = serial_box(robot)
+    pts = np.random.default_rng(11).uniform(lo, hi, (4000, robot.n))
+    lam = np.array([np.linalg.eigvalsh(robot.D(q))[[0, -1]] for q in pts])
+    plain = prove_inertia_eigs(robot, max_boxes=2000)
+    outside = hi + 1.0
+    for witnesses in ((pts[lam[:, 0].argmin()], pts[lam[:, 1].argmax()]), (outside, outside)):
+        res = prove_inertia_eigs(robot, max_boxes=2000, witnesses=witnesses)
+        s1, s2 = res.sigma1, res.sigma2
+        assert s1.lower <= lam[:, 0].min() and s2.upper >= lam[:, 1].max()
+        for r, k in ((s1, 0), (s2, -1)):
+            assert ((lo <= r.witness) & (r.witness <= hi)).all()
+            assert r.attained == pytest.approx(np.linalg.eigvalsh(robot.D(r.witness))[k],
+                                               rel=1e-12)
+        assert s1.attained <= lam[:, 0].min() + 1e-12 or witnesses[0] is outside
+        assert s2.attained >= lam[:, 1].max() - 1e-12 or witnesses[1] is outside
+        assert s1.boxes_processed <= plain.sigma1.boxes_processed
+        assert s2.boxes_processed <= plain.sigma2.boxes_processed
+
+
 def test_sigma1_of_the_ur5_with_rotors_is_proven(model):
     """D = positive semidefinite link terms + diag(rotor inertias): sigma1 >= 0.08 (the
     smallest rotor inertia of the UR5 overlay) is proven, below the Pinocchio minimum

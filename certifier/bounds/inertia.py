@@ -102,10 +102,13 @@ def _inertia_bnb(ctx: BoundContext) -> Any:
         return None
     if "inertia_bnb" not in ctx.cache:
         ws = ctx.ws_bd
+        # the multi-start extremes of both senses are the searches' first incumbents
+        witnesses = tuple(np.array(_inertia_attained(ctx, sense, label)["witness"])
+                          for sense, label in ((+1, "sigma1"), (-1, "sigma2")))
         ctx.cache["inertia_bnb"] = prove_inertia_eigs(
             ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
             max_boxes=opt.bnb_max_boxes, seed=opt.seed, processes=bnb_processes(opt),
-            record=True)
+            record=True, witnesses=witnesses)
         ctx.progress("sigma branch and bound")
     return ctx.cache["inertia_bnb"]
 

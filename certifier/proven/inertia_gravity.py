@@ -204,7 +204,8 @@ def _sampled_min(f: ca.Function, box: tuple[np.ndarray, np.ndarray], seed: int,
 def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 200_000, max_time_s: float | None = None,
                        seed: int = 0, processes: int = 1,
-                       record: bool = False) -> InertiaEigs:
+                       record: bool = False,
+                       witnesses: tuple[Any, Any] = (None, None)) -> InertiaEigs:
     """Proven sigma1 <= min lambda_min(D) and sigma2 >= max lambda_max(D) (eq. 1.2).
 
     Per box, the matrix Bernstein bounds of
@@ -231,6 +232,10 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
         max_boxes, max_time_s, seed: passed to :func:`global_max` / :func:`global_min`.
         processes: worker processes (1: both searches in this process).
         record: keep each search's final cover (``sigma1.cover``, ``sigma2.cover``).
+        witnesses: joint vectors (n,) of a small lambda_min and of a large lambda_max (or
+            None), offered to the two searches as incumbents: a search stops when its
+            bound is within ``rel_gap`` of the best value it has reached, so a good one
+            from the start saves boxes (the bounds come from the cover alone).
 
     Returns:
         :class:`InertiaEigs`.
@@ -246,7 +251,10 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     if floor is not None and floor >= (1.0 - rel_gap) * _sampled_min(f, sub, seed):
         # the rotor floor is already within the gap of a value reached: no search needed
         min_opts = {**opts, "max_boxes": 3}
-    tasks = [("min", text, sub[0], sub[1], min_opts), ("max", text, sub[0], sub[1], opts)]
+    offered = [{"incumbents": [] if w is None else [np.asarray(w, dtype=float)[variables]]}
+               for w in witnesses]
+    tasks = [("min", text, sub[0], sub[1], {**min_opts, **offered[0]}),
+             ("max", text, sub[0], sub[1], {**opts, **offered[1]})]
     if processes > 1:
         with ProcessPoolExecutor(2, mp_context=get_context("fork")) as pool:
             r1, r2 = pool.map(_eig_search, tasks)
