@@ -27,7 +27,7 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   joints of Gamma and the angles of unit y, on the same root, and its largest bound is
   within the claim; as the Coriolis torque at unit speed (``coriolis_torque``,
   :mod:`robocert.certifier.proven.torque`) the same over the joints of C(q, x) x and the
-  angles of unit x;
+  angles of unit x, the first doubled (phi = 2 t1 on [0, PHI_HI]);
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -74,7 +74,7 @@ from robocert.certifier.proven.spectral import (
     cover_coordinates,
     spectral_root,
 )
-from robocert.certifier.proven.torque import coriolis_torque
+from robocert.certifier.proven.torque import coriolis_torque, torque_root
 from robocert.certifier.serial_certificate import LOCAL_NAMES, SerialCertificate
 
 __all__ = ["BoundCheck", "check_proofs", "check_bound", "tiling_defect", "CHECK_STATUSES",
@@ -406,17 +406,22 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     pencil Gamma (``coriolis_pencil``) or the torque h = C(q, x) x (``coriolis_torque``)
     over (joints, hyperspherical angles) rebuilt from the
     robot, the cover's root the joint part of W times the angle box [0, ANGLE_HI]^(n-1)
-    that holds the half sphere, its leaves tiling it and re-evaluated, and the largest leaf
-    bound (for S its square root, rounded up) within the claim."""
+    that holds the half sphere (for the torque, phi = 2 t1 on [0, PHI_HI]), its leaves
+    tiling it and re-evaluated, and the largest leaf bound (for S its square root, rounded
+    up) within the claim."""
     if set(proof.covers) != {"search"}:
         raise _Failed(f"{label}: a Coriolis spectral proof holds one cover, 'search'")
     n = robot.n
+    root_of, angle_text = spectral_root, f"the angles [0, pi]^{n - 1}"
     if proof.candidate == "coriolis_pencil":
         f, variables = christoffel_pencil(robot)
         what, unit, value, word = "||Gamma(q, y)||_2", "y", float, "max"
     elif proof.candidate == "coriolis_torque":
         f, variables = coriolis_torque(robot)
         what, unit, value, word = "||C(q, x) x||_2", "x", float, "max"
+        root_of = torque_root
+        angle_text = "phi = 2 t1 in [0, 2 pi]" + (
+            f" and the angles [0, pi]^{n - 2}" if n > 2 else "")
     else:
         f, _, variables = coriolis_spectral(robot)
         what, unit, value, word = "lambda_max(C^T C)", "qdot", _sqrt_up, "sqrt(max)"
@@ -431,7 +436,7 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
                       f"{what} is a function of {list(coords)} (joints 0-based, then n + k for "
                       "the angle t_{k+1})")
     c = rec.cover
-    root = spectral_root(box[0], box[1], variables, n)
+    root = root_of(box[0], box[1], variables, n)
     if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
         raise _Failed(f"{label}: the cover's root box "
                       f"({_box_text(c.root_lo, c.root_hi, coords, n)}) is not W times the "
@@ -448,7 +453,7 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
         raise _Failed(f"{label}: {word} of the leaf bounds ({root_value!r}) is above the "
                       f"claimed bound {claim!r}")
     return (f"{c.lo.shape[0]} leaves tile W over joints "
-            f"{', '.join(f'q{v + 1}' for v in variables)} times the angles [0, pi]^{n - 1}; "
+            f"{', '.join(f'q{v + 1}' for v in variables)} times {angle_text}; "
             f"{form} of {what} re-evaluated on each: {word} {root_value!r} <= "
             f"claimed {claim!r}")
 

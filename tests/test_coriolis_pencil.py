@@ -41,7 +41,13 @@ from robocert.certifier.proven.pencil import (
     sphere_angles,
 )
 from robocert.certifier.proven.spectral import ANGLE_HI, spectral_root, sphere_point
-from robocert.certifier.proven.torque import TORQUE_FORM, coriolis_torque, prove_coriolis_torque
+from robocert.certifier.proven.torque import (
+    TORQUE_FORM,
+    coriolis_torque,
+    prove_coriolis_torque,
+    torque_angles,
+    torque_root,
+)
 from robocert.certifier.proven.trig_poly import trig_structure
 from robocert.dynamics import load_robot
 from tests.conftest import ROBOTS
@@ -70,8 +76,9 @@ def _vec_norms(values: np.ndarray, n: int) -> np.ndarray:
 #: The two searches over (joints, angles of a unit vector): function, form, its norm on
 #: the function's values (rows), the search.
 SEARCHES = {
-    "pencil": (christoffel_pencil, PENCIL_FORM, _eig_norms, prove_coriolis_pencil),
-    "torque": (coriolis_torque, TORQUE_FORM, _vec_norms, prove_coriolis_torque),
+    "pencil": (christoffel_pencil, PENCIL_FORM, _eig_norms, prove_coriolis_pencil,
+               spectral_root),
+    "torque": (coriolis_torque, TORQUE_FORM, _vec_norms, prove_coriolis_torque, torque_root),
 }
 
 
@@ -108,7 +115,8 @@ def test_identity_against_the_model(arm4) -> None:
 
 
 def test_torque_identity_against_the_model(arm4) -> None:
-    """h(q, theta) is C(q, x) x of the model at the unit x of the angles, and its largest
+    """h(q, phi, theta_2, ...) is C(q, x) x of the model at the unit x of the angles (phi
+    = 2 theta_1, the angles of ``torque_angles``), and its largest
     norm reaches every ||C(q, w)||_2: with y the left singular vector of C(q, w) and v
     the top eigenvector of Gamma(q, y), ||C(q, v) v|| >= |v^T Gamma(q, y) v| >= ||C(q, w)||
     (the reverse ||C(q, x) x|| <= ||C(q, x)||_2 holds for every unit x)."""
@@ -122,7 +130,9 @@ def test_torque_identity_against_the_model(arm4) -> None:
         q = rng.uniform(ctx.ws_bd.lower, ctx.ws_bd.upper)
         theta = rng.uniform(0, np.pi, n - 1)
         x = _point(theta, n)
-        value = np.asarray(h(np.concatenate([q[variables], theta]))).ravel()
+        np.testing.assert_allclose(torque_angles(x), theta * ((np.arange(n - 1) == 0) + 1.0),
+                                   atol=1e-12)
+        value = np.asarray(h(np.concatenate([q[variables], torque_angles(x)]))).ravel()
         np.testing.assert_allclose(value, robot.C(q, x) @ x, rtol=1e-9, atol=1e-12)
         assert np.linalg.norm(value) <= np.linalg.norm(robot.C(q, x), 2) * (1 + 1e-12)
         w = rng.standard_normal(n)
@@ -131,7 +141,7 @@ def test_torque_identity_against_the_model(arm4) -> None:
         lam, vec = np.linalg.eigh(np.asarray(g(np.concatenate([q[variables],
                                                                 sphere_angles(u)]))))
         v = vec[:, int(np.argmax(np.abs(lam)))]
-        hv = np.asarray(h(np.concatenate([q[variables], sphere_angles(v)]))).ravel()
+        hv = np.asarray(h(np.concatenate([q[variables], torque_angles(v)]))).ravel()
         assert np.linalg.norm(hv) >= np.linalg.norm(robot.C(q, w), 2) * (1 - 1e-12)
 
 
@@ -155,9 +165,9 @@ def test_norm_form_against_dense_sampling(arm4, width: float, search: str) -> No
     every sample and vertex, and within 5 % of it on the narrow boxes (10 % for the
     torque at 0.5)."""
     robot, ctx = arm4
-    build, form, norms, _ = SEARCHES[search]
+    build, form, norms, _, root_of = SEARCHES[search]
     f, variables = build(robot)
-    root = spectral_root(ctx.ws_bd.lower, ctx.ws_bd.upper, variables, robot.n)
+    root = root_of(ctx.ws_bd.lower, ctx.ws_bd.upper, variables, robot.n)
     bound = FORMS[form].bounder(IntervalFunction(f))
     rng = np.random.default_rng(int(width * 10))
     centre = rng.uniform(root[0], root[1], (12, root[0].size))

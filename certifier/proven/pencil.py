@@ -174,14 +174,17 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
                       norm: Callable[[ca.Function], Callable[[np.ndarray], float]],
                       method: str, quantity: str,
                       incumbents: Callable[[list[int]], list[np.ndarray]], rel_gap: float,
-                      max_boxes: int, max_time_s: float | None, seed: int, record: bool
+                      max_boxes: int, max_time_s: float | None, seed: int, record: bool,
+                      root: Callable[[np.ndarray, np.ndarray, list[int], int],
+                                     tuple[np.ndarray, np.ndarray]] = spectral_root
                       ) -> ProvenResult | None:
     """The search shared by the pencil and the torque
     (:mod:`~robocert.certifier.proven.torque`): the largest norm of ``build(robot)``'s
     function over (its joints of the box, the hyperspherical angles), bounded per box by
     the enclosure ``form`` and at points by ``norm(f)``, split by :func:`pencil_split`;
     None when its trigonometric structure is not proven or has more than ``max_terms``
-    terms; ``incumbents(joints)`` are offered before the search."""
+    terms; ``incumbents(joints)`` are offered before the search; ``root(lo, hi, joints,
+    n)`` is the search box (the joints, then the angles)."""
     n = robot.n
     lo, hi = _check_box(box, n, robot)
     f, variables = build(robot)
@@ -192,7 +195,7 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
     if structure is None or trig_terms(structure) > max_terms:
         return None
     itv = IntervalFunction(f)
-    res = global_max(None, spectral_root(lo, hi, variables, n), rel_gap=rel_gap,
+    res = global_max(None, root(lo, hi, variables, n), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[form].bounder(itv), evaluate=norm(f),
                      record=record, split_score=pencil_split(itv, structure),

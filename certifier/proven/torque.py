@@ -17,18 +17,25 @@ a vector function, quadratic in x, instead of a matrix whose norm must be bounde
 the bound is the largest Euclidean norm of the Bernstein coefficient vectors over their
 weights (``vec_norm_upper_bernstein`` of :mod:`~robocert.certifier.proven.enclosures`), no
 eigenvalue and no factorisation.  h(q, -x) = h(q, x), so the half sphere of
-:func:`~robocert.certifier.proven.spectral.angle_box` (hyperspherical angles in [0,
+:func:`~robocert.certifier.proven.spectral.angle_box` (hyperspherical angles theta in [0,
 pi]^(n-1)) reaches the maximum.  h has degree 2 in each angle of x where the pencil has
 degree 1, so its form has more terms; where both apply this one costs less per box.
-Measured on the random 5-joint R-P-P-P-P arm of ``tests.random_serial`` seed 4 (8
-dimensions, 6 000 terms): 1 % in 847 boxes, where the pencil takes 1 995 boxes, each of
-which costs more (matrix coefficients and their eigenvalue bounds).
+
+The first angle enters only through the products x_i x_b, with x_1 = cos theta_1 and
+every other x_b = sin theta_1 u_b (u the unit vector of theta_2, ...): cos^2, cos sin and
+sin^2 of theta_1, which are (1 + cos phi) / 2, sin phi / 2 and (1 - cos phi) / 2 of phi =
+2 theta_1.  So h is written in phi over [0, 2 pi] (:func:`torque_root`), of degree 1: 3
+Bernstein coefficients in that variable where theta_1 has 5.  Measured on random arm 5
+(the certificate's witness as incumbent, one process after the other): 4 051 boxes in 25.1
+s over phi, 3 959 boxes in 44.3 s over theta_1; arm 4 (6 000 terms over theta_1, 3 600 over
+phi) 1 189 boxes in 0.8 s against 847 in 1.0 s, where the pencil takes 1 995 boxes.
 
 The search (:func:`~robocert.certifier.globalopt.global_max`) splits as the pencil's
 (:func:`~robocert.certifier.proven.pencil.pencil_split`: the argument that a polynomial
 variable of degree at most 1 is never worth splitting holds for any convex norm of the
 coefficients).  Its incumbents are offered from a witness (q, qdot) of the maximum found
-by local solves: x = qdot / ||qdot|| and the right singular vector of C(q, qdot).  The
+by local solves: x = qdot / ||qdot|| and the right singular vector of C(q, qdot)
+(:func:`torque_angles`).  The
 search runs when the form has at most
 :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms per entry (else None).
 """
@@ -41,42 +48,75 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from robocert.certifier.interval.rounding import PI_UP
 from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
 from robocert.certifier.proven.coriolis import coriolis_unfolding
 from robocert.certifier.proven.pencil import prove_sphere_norm, sphere_angles
 from robocert.certifier.proven.reduction import _variables
 from robocert.certifier.proven.results import ProvenResult
-from robocert.certifier.proven.spectral import sphere_point
+from robocert.certifier.proven.spectral import spectral_root, sphere_point
 
-__all__ = ["TORQUE_FORM", "coriolis_torque", "torque_incumbents", "prove_coriolis_torque"]
+__all__ = ["TORQUE_FORM", "PHI_HI", "coriolis_torque", "torque_root", "torque_angles",
+           "torque_incumbents", "prove_coriolis_torque"]
 
 #: The enclosure form of the search (an upper bound of ||h(q, x)||_2 per box).
 TORQUE_FORM = "vec_norm_upper_bernstein"
+#: Upper end of phi = 2 theta_1: twice the float above pi (exact), so [0, PHI_HI] holds
+#: [0, 2 pi].
+PHI_HI = 2.0 * PI_UP
 
 
 def coriolis_torque(robot: Any) -> tuple[ca.Function, list[int]]:
-    """(h, joints): h(x) = C(q, w) w with w the unit vector of the hyperspherical angles
-    (module docstring), a Function of x = (the joints it depends on, the angles) with a
-    column output (N m per (rad/s)^2), and those joints (0-based)."""
+    """(h, joints): h(x) = C(q, w) w with w the unit vector of the hyperspherical angles,
+    the first written as phi = 2 theta_1 (module docstring), a Function of x = (the joints
+    it depends on, phi, theta_2, ...) with a column output (N m per (rad/s)^2), and those
+    joints (0-based)."""
     n = robot.n
     m, q = coriolis_unfolding(robot)           # m[a n + b, i] = c_{iba}
-    theta = ca.SX.sym("theta", max(n - 1, 0))
-    w = sphere_point(theta, n)
-    h = ca.vertcat(*[sum(m[a * n + b, i] * w[i] * w[b] for i in range(n) for b in range(n))
+    angles = ca.SX.sym("theta", max(n - 1, 0))
+    if n == 1:
+        ww = [[ca.SX(1.0)]]                     # w w^T of the unit w = (1)
+    else:
+        phi, u = angles[0], sphere_point(angles[1:], n - 1)
+        cos2, sin2 = 0.5 + 0.5 * ca.cos(phi), 0.5 - 0.5 * ca.cos(phi)   # cos^2, sin^2 theta_1
+        cs = 0.5 * ca.sin(phi)                                        # cos sin theta_1
+        ww = [[cos2] + [cs * u[b] for b in range(n - 1)]]
+        ww += [[cs * u[i]] + [sin2 * u[i] * u[b] for b in range(n - 1)] for i in range(n - 1)]
+    h = ca.vertcat(*[sum(m[a * n + b, i] * ww[i][b] for i in range(n) for b in range(n))
                      for a in range(n)])
     variables = _variables(h, q)
-    x = ca.vertcat(*[q[k] for k in variables], theta)
+    x = ca.vertcat(*[q[k] for k in variables], angles)
     return ca.Function("coriolis_torque", [x], [h], {"cse": True}), variables
+
+
+def torque_root(lo: np.ndarray, hi: np.ndarray, variables: list[int], n: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The search box of :func:`coriolis_torque`: the joint box over ``variables``, phi in
+    [0, :data:`PHI_HI`], the other angles in [0, ANGLE_HI] (those of
+    :func:`~robocert.certifier.proven.spectral.spectral_root`)."""
+    rlo, rhi = spectral_root(lo, hi, variables, n)
+    if n > 1:
+        rhi[len(variables)] = PHI_HI
+    return rlo, rhi
+
+
+def torque_angles(x: np.ndarray) -> np.ndarray:
+    """The angles (phi, theta_2, ...) of :func:`coriolis_torque` of the unit vector +-x /
+    ||x||: those of :func:`~robocert.certifier.proven.pencil.sphere_angles`, the first
+    doubled."""
+    theta = sphere_angles(x)
+    theta[:1] *= 2.0
+    return theta
 
 
 def torque_incumbents(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray
                       ) -> list[np.ndarray]:
     """Search points of a witness (q, qdot): the joints ``variables`` of q with the angles
-    of qdot / ||qdot|| and with those of the right singular vector of C(q, qdot)."""
+    (:func:`torque_angles`) of qdot and of the right singular vector of C(q, qdot)."""
     q = np.asarray(q, dtype=float)
     qdot = np.asarray(qdot, dtype=float)
     c = np.asarray(robot.sym.C(q, qdot), dtype=float)
-    return [np.concatenate([q[variables], sphere_angles(x)])
+    return [np.concatenate([q[variables], torque_angles(x)])
             for x in (qdot, np.linalg.svd(c)[2][0])]
 
 
@@ -102,11 +142,12 @@ def prove_coriolis_torque(robot: Any, box: Any = None, rel_gap: float = 0.01,
     """
     method = ("||C(q, w)||_2 over unit w = max over unit x of ||C(q, x) x||_2 (the pencil "
               "Gamma_a[i, b] = c_iba is symmetric); branch and bound over the joints and the "
-              "hyperspherical angles of x in [0, pi]^(n-1) (vector Bernstein form)")
+              "hyperspherical angles of x, phi = 2 theta_1 in [0, 2 pi] and theta_2, ... in "
+              "[0, pi] (vector Bernstein form)")
     return prove_sphere_norm(
         robot, box, coriolis_torque, TORQUE_FORM, MAX_VEC_TERMS, _norm, method,
         "max ||C(q, x) x||_2 over unit x",
         lambda variables: [] if witness is None else torque_incumbents(robot, variables,
                                                                        *witness),
         rel_gap=rel_gap, max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-        record=record)
+        record=record, root=torque_root)

@@ -9,6 +9,10 @@ where the mutated rule is wrong:
   end at least pi in ball arithmetic (python-flint arb), and the angles of random unit w
   with w_n >= 0, computed by the inverse of the parametrisation, inside the box (the
   mutants: the float ``np.pi`` as the upper end, and the last angle on [0, pi / 2]);
+* the same for the torque's search box (:func:`~robocert.certifier.proven.torque.torque_root`,
+  phi = 2 t1 on [0, PHI_HI], then the angle box): PHI_HI at least 2 pi in ball arithmetic
+  and the angles of random unit x inside it (the mutants: phi on [0, pi], and twice the
+  float ``np.pi`` as its upper end);
 * the proven bound of a search stopped by its budget
   (:func:`~robocert.certifier.proven.coriolis.sqrt_upper`, shared with the Gram search): at least
   the square root of the largest bound of the recorded cover (the boxes left live
@@ -29,6 +33,7 @@ import pytest
 import robocert.certifier.proof_check as proof_check
 import robocert.certifier.proven.coriolis as coriolis
 import robocert.certifier.proven.spectral as spectral
+import robocert.certifier.proven.torque as torque
 from robocert.certifier.globalopt import GlobalMaxResult
 from robocert.dynamics import load_robot
 from tests.conftest import ROBOTS
@@ -67,6 +72,21 @@ def _covering_misses(rng: np.random.Generator) -> int:
     return misses
 
 
+def _torque_covering_misses(rng: np.random.Generator) -> int:
+    """Points of the half sphere the torque's search box (:func:`torque_root`: phi = 2 t1,
+    then t2, ...) misses, for n = 2..5: phi's upper end at least 2 pi in ball arithmetic,
+    and the angles (``torque_angles``) of random unit x inside the box."""
+    flint.ctx.prec = 200
+    misses = 0
+    for n in range(2, 6):
+        lo, hi = torque.torque_root(np.zeros(1), np.zeros(1), [0], n)
+        misses += int(not (flint.arb(float(hi[1])) >= 2 * flint.arb.pi()))
+        for row in rng.standard_normal((500, n)):
+            angles = torque.torque_angles(row)
+            misses += int(((angles < lo[1:]) | (angles > hi[1:])).any())
+    return misses
+
+
 def _budget_misses() -> int:
     """A search of the RR arm stopped after 40 boxes: its gamma below sqrt of the largest
     leaf bound of its cover, or below the closed form, or the status not 'budget'."""
@@ -89,8 +109,8 @@ def _sqrt_misses(rng: np.random.Generator) -> int:
     return misses
 
 
-_CHECKS = {"covering": _covering_misses, "budget": lambda rng: _budget_misses(),
-           "sqrt": _sqrt_misses}
+_CHECKS = {"covering": _covering_misses, "torque covering": _torque_covering_misses,
+           "budget": lambda rng: _budget_misses(), "sqrt": _sqrt_misses}
 
 
 # ----------------------------------------------------------------------------- mutants
@@ -119,6 +139,10 @@ _MUTANTS = {
         "covering", lambda mp: mp.setattr(spectral, "angle_box", _below_pi)),
     "last angle on [0, pi / 2] (a quarter of the sphere)": (
         "covering", lambda mp: mp.setattr(spectral, "angle_box", _quarter)),
+    "torque: phi on the angle box [0, pi] (half its circle)": (
+        "torque covering", lambda mp: mp.setattr(torque, "torque_root", spectral.spectral_root)),
+    "torque: phi up to twice the float np.pi (below 2 pi)": (
+        "torque covering", lambda mp: mp.setattr(torque, "PHI_HI", 2 * np.pi)),
     "budget-limited search: the attained value instead of the live boxes' bound": (
         "budget", lambda mp: mp.setattr(coriolis, "sqrt_upper", _attained_only)),
     "square root rounded to nearest, not up": (
