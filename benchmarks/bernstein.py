@@ -1,15 +1,23 @@
 """The matrix Bernstein bound of lambda_min(D) against the Taylor-vertex bound and a dense
-sample, on the random arms whose sigma1 only the Bernstein form proves.
+sample, on the random arms whose sigma1 only the Bernstein form proves; the vector
+Bernstein bound of the Coriolis torque against its centred form and a dense sample.
 
 Run from the repository root: ``python benchmarks/bernstein.py [--seeds 2 3 8]
-[--limit 60]``.  For each arm ``tests.random_serial.robot_from_seed(seed)``:
+[--limit 60] [--torque 4 5 9]`` (an empty ``--seeds`` runs part 3 alone).  For each arm
+``tests.random_serial.robot_from_seed(seed)``:
 
 1. boxes of 0.8, 0.4, 0.1 and 0.05 rad (16 each, random centres within half a width of
    the sampled minimiser of lambda_min(D)): the median of each form's lower bound and of
    the least of 300 samples per box (the reference: a value reached, so every sound bound
    is below it), and the median time per box of each form;
 2. the sigma1 search with each form (``rel_gap`` 1 %, ``--limit`` seconds): its proven
-   bound, status, boxes and time.
+   bound, status, boxes and time;
+3. for each arm of ``--torque`` (default 4, 5, 9), the Coriolis torque at unit speed
+   h = C(q, x) x of :mod:`robocert.certifier.proven.torque` on boxes of 0.4 and 0.1 rad
+   (16 each, random centres in its search box): the median of the vector Bernstein
+   bound, of the centred form's and of the largest of 300 sampled norms per box, and the
+   median time per box of each (the samples through the compiled CasADi map; the
+   reference: the cost of looking at 300 points).
 
 Times are wall times on a shared machine: compare them only as ratios within one run.
 """
@@ -30,6 +38,8 @@ from robocert.certifier.globalopt import global_min  # noqa: E402
 from robocert.certifier.interval import IntervalFunction  # noqa: E402
 from robocert.certifier.proven.enclosures import FORMS  # noqa: E402
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box  # noqa: E402
+from robocert.certifier.proven.torque import coriolis_torque, torque_root  # noqa: E402
+from robocert.certifier.proven.trig_poly import trig_structure, trig_terms  # noqa: E402
 from robocert.dynamics import load_robot  # noqa: E402
 from tests.random_serial import robot_from_seed, write_robot  # noqa: E402
 
@@ -43,8 +53,9 @@ def _lam_min(f, pts: np.ndarray) -> np.ndarray:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[2, 3, 8])
+    ap.add_argument("--seeds", type=int, nargs="*", default=[2, 3, 8])
     ap.add_argument("--limit", type=float, default=60.0, help="s per search")
+    ap.add_argument("--torque", type=int, nargs="*", default=[4, 5, 9])
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -83,7 +94,41 @@ def main() -> int:
                       f"{min(res.upper, res.attained):.6g} attained {res.attained:.6g} "
                       f"gap {100 * res.gap:.2f} % {res.status} {res.boxes_processed} boxes "
                       f"{res.time_s:.1f} s")
+        for seed in args.torque:
+            _torque_rows(write_robot(robot_from_seed(seed), Path(tmp), f"arm{seed}"), seed, rng)
     return 0
+
+
+def _torque_rows(path: Path, seed: int, rng: np.random.Generator) -> None:
+    """Part 3 of the module docstring for one arm."""
+    robot = load_robot(path, compiled=False)
+    f, variables = coriolis_torque(robot)
+    root = torque_root(*serial_box(robot), variables, robot.n)
+    itv = IntervalFunction(f)
+    forms = {name: FORMS[name].bounder(itv)
+             for name in ("vec_norm_upper_bernstein", "vec_norm_upper_centred")}
+    m = root[0].size
+    print(f"arm seed {seed} ({robot.joint_types}), Coriolis torque over {m} coordinates, "
+          f"{trig_terms(trig_structure(f))} terms")
+    for width in (0.4, 0.1):
+        c = rng.uniform(root[0], root[1], (16, m))
+        bl, bh = np.maximum(c - width / 2, root[0]), np.minimum(c + width / 2, root[1])
+        times, values = {}, {}
+        for name, bound in forms.items():
+            t = time.perf_counter()
+            values[name] = bound(bl, bh)
+            times[name] = 1e3 * (time.perf_counter() - t) / 16
+        t = time.perf_counter()
+        s = rng.uniform(0, 1, (16, 300, m))
+        pts = (bl[:, None] + s * (bh - bl)[:, None]).reshape(-1, m)
+        norms = np.linalg.norm(np.asarray(f.map(pts.shape[0])(pts.T)).T, axis=1)
+        sampled = norms.reshape(16, -1).max(axis=1)
+        times["samples"] = 1e3 * (time.perf_counter() - t) / 16
+        print(f"  {width:4.2f} rad: samples {np.median(sampled):.5f} "
+              f"({times['samples']:.2f} ms/box); " + "; ".join(
+                  f"{name.removeprefix('vec_norm_upper_')} {np.median(values[name]):.5f} "
+                  f"({times[name]:.2f} ms/box, {times[name] / times['samples']:.2f} x the "
+                  "samples)" for name in forms))
 
 
 if __name__ == "__main__":
