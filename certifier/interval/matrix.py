@@ -401,6 +401,14 @@ def _gram(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return prod, _up(_up(_gamma(n) * frob2) + n * _eta(n))
 
 
+def _general_norm_up(m: np.ndarray) -> np.ndarray:
+    """Upper bound of ||E||_2 for every matrix with |E| <= m (m >= 0, shape (B, n, n)),
+    symmetric or not: ||E||_2 <= sqrt(||E||_1 ||E||_inf), at most the largest row sum of
+    max(m, m^T).  fl(R^T R) of :func:`_gram` need not be exactly symmetric: the dot
+    products of (i, j) and (j, i) may be summed in different orders."""
+    return _row_sum_up(np.maximum(m, np.swapaxes(m, -1, -2)))
+
+
 def _row_sum_up(m: np.ndarray) -> np.ndarray:
     """Upper bound of max_i sum_j m_ij (m >= 0, shape (B, n, n)): ||M||_2 for symmetric M
     with |M| <= m (the spectral radius is at most the largest row sum)."""
@@ -424,8 +432,9 @@ def cholesky_eig_lower(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     :data:`CHOLESKY_SHIFT` times the largest row sum of |A_c|, so
     ||E|| is of the order of the rounding; it is bounded rigorously, whatever R is:
     E = (fl(A_c - s I) - fl(R^T R)) + (fl(R^T R) - R^T R) + (A_c - s I - fl(A_c - s I)),
-    the first term's 2-norm by the largest row sum of its computed magnitude times
-    (1 + 2u), the second's by gamma_n ||R||_F^2 (Higham 3.5 and Cauchy-Schwarz,
+    the first term's 2-norm by the largest row sum of the larger of its computed magnitude
+    and that one's transpose, times (1 + 2u), the second's by gamma_n ||R||_F^2 (Higham
+    3.5 and Cauchy-Schwarz,
     :func:`_gram`) and the third's by 2u times the largest |diagonal|.  Matrices whose
     factorisation breaks down give -inf.  One ``eigvalsh`` and one factorisation per
     matrix: several times cheaper than :func:`sym_eig_bounds` and as tight at its lower
@@ -490,7 +499,7 @@ def _cholesky_lower_at(ac: np.ndarray, lam: np.ndarray, size: np.ndarray,
         shifted[:, idx, idx] = ac[:, idx, idx] - s[:, None]
         r = _cholesky(shifted)
         prod, prod_err = _gram(r)
-        computed = _up(_row_sum_up(np.abs(shifted - prod)) * (1.0 + 2.0 * _U))
+        computed = _up(_general_norm_up(np.abs(shifted - prod)) * (1.0 + 2.0 * _U))
         diagonal = _up(np.abs(shifted[:, idx, idx]).max(axis=1) * (2.0 * _U))
         e = _up(_up(computed + prod_err) + diagonal)
         bound = _dn(s - _up(e + radius))

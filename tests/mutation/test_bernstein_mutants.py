@@ -18,7 +18,9 @@ check finds the result wrong:
   the sampled norms;
 * Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
   factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
-  residual kept the bound stays sound: the residual is bounded whatever R is, shown too).
+  residual kept the bound stays sound: the residual is bounded whatever R is, shown too);
+  a placed shift that breaks down kept as the bound; the residual's 2-norm taken as the
+  row sums of |E| alone (an error in one column of an asymmetric fl(R^T R) escapes it).
 
 Not killed, and why: the rounding terms of the Cholesky residual (the product's gamma_n
 ||R||_F^2, the factor 1 + 2u of the computed residual, the diagonal's rounding of A - s I,
@@ -222,6 +224,28 @@ def test_cholesky_unmutated_and_breakdown_alone_are_sound() -> None:
     lowers the bound): sound."""
     assert _interval_probe(mutant_namespace(mx))
     assert _interval_probe(mutant_namespace(mx, _BREAKDOWN))
+
+
+def _general_norm_sound(ns: dict) -> bool:
+    """Whether ``_general_norm_up`` of ``ns`` bounds ||E||_2 of random symmetric matrices
+    and of ones whose error sits in one column (as an asymmetric fl(R^T R) could leave
+    it): for such E the largest row sum of |E| is sqrt(n) times too small."""
+    rng = np.random.default_rng(8)
+    sym = rng.normal(size=(50, 5, 5))
+    sym = sym + np.swapaxes(sym, 1, 2)
+    column = np.zeros((50, 5, 5))
+    column[:, :, 2] = rng.uniform(0.5, 1.0, (50, 5))
+    return all((ns["_general_norm_up"](np.abs(e)) >= np.linalg.norm(e, 2, axis=(1, 2))).all()
+               for e in (sym, column))
+
+
+def test_residual_norm_of_an_asymmetric_product() -> None:
+    """The residual of a factorisation is bounded as a general matrix: the row sums of
+    |E| alone (the mutant) miss an error in one column."""
+    assert _general_norm_sound(mutant_namespace(mx))
+    rows_only = mutant_namespace(mx, ("return _row_sum_up(np.maximum(m, np.swapaxes(m, -1, -2)))",
+                                      "return _row_sum_up(m)"))
+    assert not _general_norm_sound(rows_only)
 
 
 def test_cholesky_mutants() -> None:
