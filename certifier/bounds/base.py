@@ -273,8 +273,9 @@ CANDIDATE_METHODS = {
                        "bound (matrix Bernstein form; robocert.certifier.proven.pencil)",
     "coriolis_torque": "||C(q, qdot)||_2 = max over unit x of ||C(q, x) x||_2 ||qdot|| (the "
                        "pencil Gamma_a[i, b] = c_iba is symmetric), max over q and unit x "
-                       "(hyperspherical angles in [0, pi]^(n-1)) by interval branch and bound "
-                       "(vector Bernstein form; robocert.certifier.proven.torque)",
+                       "(hyperspherical angles, phi = 2 theta_1 in [0, 2 pi] and the others "
+                       "in [0, pi]) by interval branch and bound (vector Bernstein form; "
+                       "robocert.certifier.proven.torque)",
 }
 
 

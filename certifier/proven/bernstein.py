@@ -303,20 +303,25 @@ def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np
         dm, dr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
                           np.minimum(sh, np.swapaxes(sh, -1, -2)))
     tail = _tail_norm(poly, lo, hi)
-    low = high = None
     lam = _sampled_eigs(dm.reshape(n_box, n_coef, *dm.shape[1:]), wl)
-    if sense <= 0:          # shifts at w_alpha times the least sampled lambda_min / w
-        guess = lam[:, :, 0].min(axis=1)[:, None] * wl
-        low = cholesky_lower_placed(dm, dr, guess.ravel()).reshape(n_box, n_coef)
-    if sense >= 0:          # the same for -D: lambda_max(D) = -lambda_min(-D)
-        guess = -lam[:, :, -1].max(axis=1)[:, None] * wl
-        high = -cholesky_lower_placed(-dm, dr, guess.ravel()).reshape(n_box, n_coef)
+    # lambda_max(D) = -lambda_min(-D)
+    low = _placed_lower(dm, dr, lam[:, :, 0].min(axis=1), wl) if sense <= 0 else None
+    high = -_placed_lower(-dm, dr, -lam[:, :, -1].max(axis=1), wl) if sense >= 0 else None
     if high is None:
         return np.where(ok, _dn(_lowest(low, wl, wh) - tail), -np.inf)
     if low is None:
         return np.where(ok, _up(_highest(high, wl, wh) + tail), np.inf)
     norm = np.maximum(_highest(high, wl, wh), -_lowest(low, wl, wh))
     return np.where(ok, _up(norm + tail), np.inf)
+
+
+def _placed_lower(dm: np.ndarray, dr: np.ndarray, least: np.ndarray, wl: np.ndarray
+                  ) -> np.ndarray:
+    """Lower bounds (N, C) of lambda_min of the coefficient matrices (``dm``, ``dr`` (N C,
+    n, n)), each factorisation shifted at w_alpha times its box's ``least`` (N,) sampled
+    lambda_min / w (:func:`~robocert.certifier.interval.matrix.cholesky_lower_placed`)."""
+    guess = least[:, None] * wl
+    return cholesky_lower_placed(dm, dr, guess.ravel()).reshape(wl.shape)
 
 
 def _sampled_eigs(mats: np.ndarray, wl: np.ndarray) -> np.ndarray:
