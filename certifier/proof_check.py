@@ -66,7 +66,7 @@ from robocert.certifier.proven import reduced_christoffel, rotor_floor
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
-from robocert.certifier.proven.inertia_gravity import EIG_FORMS
+from robocert.certifier.proven.inertia_gravity import EIG_FORMS, HESSIAN_FORM
 from robocert.certifier.proven.pencil import christoffel_pencil
 from robocert.certifier.proven.reduction import _matrix_problem
 from robocert.certifier.proven.spectral import (
@@ -93,8 +93,8 @@ _COVER_FORMS = {"sigma1": ((EIG_FORMS["min"], "sym_eig_lower_taylor2_trig",
                             "sym_eig_lower_taylor2"), "D"),
                 "sigma2": ((EIG_FORMS["max"], "sym_eig_upper_taylor2_trig",
                             "sym_eig_upper_taylor2"), "D"),
-                "beta": (("sym_norm_upper_centred",), "dg"),
-                "c4": (("sym_norm_upper_centred",), "dg")}
+                "beta": ((HESSIAN_FORM, "sym_norm_upper_centred"), "dg"),
+                "c4": ((HESSIAN_FORM, "sym_norm_upper_centred"), "dg")}
 #: Boxes per call when re-evaluating an enclosure.
 _CHUNK = 4096
 

@@ -32,10 +32,11 @@ import robocert.certifier.proven.bernstein as bern
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.interval.matrix import cholesky_eig_lower, cholesky_lower_placed
 from robocert.certifier.proven.enclosures import FORMS
-from robocert.certifier.proven.inertia_gravity import _psd_exact
+from robocert.certifier.proven.inertia_gravity import HESSIAN_FORM, _psd_exact
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box
 from robocert.certifier.proven.trig_poly import trig_poly
 from robocert.dynamics import load_robot
+from tests.conftest import ROBOTS
 from tests.random_serial import robot_from_seed, write_robot
 
 
@@ -323,3 +324,31 @@ def test_width_test_is_the_forms() -> None:
     _, _, ok = bern._angle_transform(2, lo, hi)
     np.testing.assert_array_equal(bern.too_wide(lo, hi), ~ok)
     assert ok.any() and (~ok).any()
+
+
+@pytest.fixture(scope="module")
+def panda_dg() -> tuple[ca.Function, tuple[np.ndarray, np.ndarray]]:
+    """The Panda's dg/dq over the six joints it depends on (729 terms per entry)."""
+    robot = load_robot(ROBOTS / "panda_overlay.toml", compiled=False)
+    f, variables = _matrix_problem(robot, "dg")
+    lo, hi = serial_box(robot)
+    return f, (lo[variables], hi[variables])
+
+
+@pytest.mark.parametrize(("width", "rel"), [(1.0, 0.20), (0.4, 0.03)])
+def test_beta_form_on_the_panda(panda_dg, width: float, rel: float) -> None:
+    """The form of the beta search (HESSIAN_FORM, the spectral norm of the matrix Bernstein
+    form) on boxes of the Panda's dg/dq: above the largest |eigenvalue| at the vertices and
+    400 samples of each box, within ``rel`` of it (measured on these boxes: 0.3-18 % at 1
+    rad, 0-1.6 % at 0.4 rad), and below the centred form the search used before (48-100 %
+    and 17-69 % above)."""
+    f, box = panda_dg
+    itv = IntervalFunction(f)
+    centre = np.random.default_rng(3).uniform(box[0] + width / 2, box[1] - width / 2, (8, 6))
+    lo, hi = centre - width / 2, centre + width / 2
+    smin, smax = _sampled(f, lo, hi)
+    sampled = np.maximum(-smin, smax)
+    form = FORMS[HESSIAN_FORM].bounder(itv)(lo, hi)
+    centred = FORMS["sym_norm_upper_centred"].bounder(itv)(lo, hi)
+    assert (form >= sampled).all() and (form <= sampled * (1 + rel)).all()
+    assert (form < centred).all()

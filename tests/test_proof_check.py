@@ -258,24 +258,30 @@ def test_round_trip_confirms_every_bound(rp32: Path, rr: Path, rp32_christoffel:
         assert (again / name).read_bytes() == (rp32 / name).read_bytes()
 
 
-def test_proofs_of_the_earlier_sigma_forms_still_check(tmp_path: Path,
-                                                      capsys: pytest.CaptureFixture[str]
-                                                      ) -> None:
+def test_proofs_of_the_earlier_forms_still_check(rp32: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
     """A certificate whose sigma covers name the forms the search used before
-    (``sym_eig_*_taylor2``, without the trigonometric Hessian) is confirmed, its covers
+    (``sym_eig_*_taylor2``, without the trigonometric Hessian) and whose c4 cover names the
+    centred form of the dg/dq search before the Bernstein one is confirmed, its covers
     re-evaluated with the form they name; a form accepted for no quantity fails, named."""
-    from robocert.certifier.proven.inertia_gravity import EIG_FORMS
+    import robocert.certifier.bounds.gravity_jacobian as gj
+    import robocert.certifier.proven.inertia_gravity as ig
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(EIG_FORMS, "min", "sym_eig_lower_taylor2")
-        mp.setitem(EIG_FORMS, "max", "sym_eig_upper_taylor2")
+        mp.setitem(ig.EIG_FORMS, "min", "sym_eig_lower_taylor2")
+        mp.setitem(ig.EIG_FORMS, "max", "sym_eig_upper_taylor2")
+        for module in (ig, gj):
+            mp.setattr(module, "HESSIAN_FORM", "sym_norm_upper_centred")
         (tmp_path / "old").mkdir()
         old = _certify(tmp_path / "old", "rp_fig3_2.toml")
     forms = {n: e["covers"]["search"]["form"] for n, e in _proofs(old).items()
-             if n in ("c1", "c2")}
-    assert forms == {"c1": "sym_eig_lower_taylor2", "c2": "sym_eig_upper_taylor2"}
+             if n in ("c1", "c2", "c4")}
+    assert forms == {"c1": "sym_eig_lower_taylor2", "c2": "sym_eig_upper_taylor2",
+                     "c4": "sym_norm_upper_centred"}
     code, out = _check(old, capsys)
     assert code == 0, out
+    now = _proofs(rp32)["c4"]["covers"]["search"]["form"]
+    assert now == ig.HESSIAN_FORM == "sym_norm_upper_bernstein"
     # the upper form named for the lower bound c1
     bad = _copy(old, tmp_path / "bad")
     _forge(bad, proofs=lambda p: p["c1"]["covers"]["search"].update(

@@ -179,6 +179,26 @@ def test_offered_witnesses_start_the_inertia_searches():
         assert s2.boxes_processed <= plain.sigma2.boxes_processed
 
 
+def test_offered_witness_starts_the_beta_search():
+    """A witness of the PUMA's ||dg/dq|| (the argmax over 4 000 samples, and a point
+    outside the joint box) is the search's first incumbent: the bound stays above every
+    sample, the attained value is ||dg/dq|| at a point inside the box, at least the sampled
+    one for the sampled witness, and the search needs no more boxes than without it."""
+    robot = load_robot(ROBOTS / "puma560.toml", compiled=False)
+    lo, hi = serial_box(robot)
+    pts = np.random.default_rng(11).uniform(lo, hi, (4000, robot.n))
+    norms = np.array([np.abs(np.linalg.eigvalsh(robot.dg(q))).max() for q in pts])
+    plain = prove_hessian_norm(robot, max_boxes=2000)
+    for witness in (pts[norms.argmax()], hi + 1.0):
+        res = prove_hessian_norm(robot, max_boxes=2000, witness=witness)
+        assert res.upper >= norms.max()
+        assert ((lo <= res.witness) & (res.witness <= hi)).all()
+        assert res.attained == pytest.approx(
+            np.abs(np.linalg.eigvalsh(robot.dg(res.witness))).max(), rel=1e-12)
+        assert res.attained >= norms.max() - 1e-12 or witness[0] > hi[0]
+        assert res.boxes_processed <= plain.boxes_processed
+
+
 def test_sigma1_of_the_ur5_with_rotors_is_proven(model):
     """D = positive semidefinite link terms + diag(rotor inertias): sigma1 >= 0.08 (the
     smallest rotor inertia of the UR5 overlay) is proven, below the Pinocchio minimum

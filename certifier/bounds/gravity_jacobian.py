@@ -20,6 +20,7 @@ from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.multistart import MultiStartNLP, sample_box
 from robocert.certifier.proof_record import BoundProof
 from robocert.certifier.proven import prove_hessian_norm
+from robocert.certifier.proven.inertia_gravity import HESSIAN_FORM
 from robocert.dynamics.serial import SerialRobot
 
 __all__ = ["gravity_jacobian_norm", "dg_attained", "dg_proven", "dg_candidates", "dg_proof"]
@@ -87,7 +88,8 @@ def dg_candidates(ctx: BoundContext, ws: Workspace, att: dict[str, Any],
     if not opt.branch_and_bound:
         return att, {}, None
     res = prove_hessian_norm(ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-                             max_boxes=opt.bnb_max_boxes, seed=opt.seed, record=True)
+                             max_boxes=opt.bnb_max_boxes, seed=opt.seed, record=True,
+                             witness=att["witness"])
     ctx.progress("dg/dq branch and bound")
     cands["branch_and_bound"] = float(res.upper)
     return merge_attained(att, res, +1, ws), {"branch_and_bound": bnb_details(res,
@@ -98,6 +100,6 @@ def dg_proof(ctx: BoundContext, quantity: str, ws: Workspace, cands: dict[str, f
              best_name: str, bnb: Any) -> BoundProof:
     """The proof of the winning candidate ``best_name`` of beta or c4 (``quantity``)."""
     if best_name == "branch_and_bound":
-        return search_proof(quantity, bnb, "sym_norm_upper_centred", +1, cands[best_name], ws)
+        return search_proof(quantity, bnb, HESSIAN_FORM, +1, cands[best_name], ws)
     return recompute_proof(quantity, best_name, +1, cands[best_name], ws, ctx.options)
 

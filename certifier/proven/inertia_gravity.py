@@ -26,7 +26,7 @@ from robocert.certifier.proven.trig_poly import trig_structure, trig_terms
 from robocert.dynamics.serial import PARAMS_PER_LINK
 
 __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_smear",
-           "bernstein_first", "EIG_FORMS"]
+           "bernstein_first", "EIG_FORMS", "HESSIAN_FORM"]
 
 #: The enclosure form of each eigenvalue search of D (:mod:`.enclosures`): the matrix
 #: Bernstein bounds of the half-angle form of D (:mod:`.bernstein`) on boxes whose angle
@@ -38,6 +38,14 @@ __all__ = ["prove_hessian_norm", "prove_inertia_eigs", "rotor_floor", "jacobian_
 #: 0.295) where the Taylor-vertex one is -18.9, and the three searches converge at a 0.35-
 #: 0.64 % gap in 2 500-5 700 boxes.
 EIG_FORMS = {"min": "sym_eig_lower_bernstein", "max": "sym_eig_upper_bernstein"}
+
+#: The enclosure form of the search of beta (:func:`prove_hessian_norm`): the matrix
+#: Bernstein bound of the spectral norm where it applies (dg/dq has degree 1 in each
+#: angle, 3^k terms for k angles), else the centred one.  Measured on the Panda (6 angles,
+#: 729 terms; ``benchmarks/bernstein.py --beta``, no incumbent, 180 s each in one run): 1.54 %
+#: above the value reached after 43 519 boxes, where the centred form stood at 14.0 % after
+#: 491 519 boxes; on 0.4 rad boxes 3.2 % above the largest of 300 samples against 31 %.
+HESSIAN_FORM = "sym_norm_upper_bernstein"
 
 
 def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -56,14 +64,16 @@ def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], 
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 400_000, max_time_s: float | None = None,
                        seed: int = 0, batch_size: int = 256,
-                       record: bool = False) -> ProvenResult:
+                       record: bool = False, witness: Any = None) -> ProvenResult:
     """Proven beta >= max ||dg/dq(q)||_2 over a box (eq. 1.2, 3.9 of the Gunawardana thesis).
 
-    dg/dq is symmetric, so ||dg/dq||_2 = max |lambda|.  Per box the centred enclosure of
-    dg/dq is bounded by the smaller of :func:`norm2_upper` and max(|lambda_lo|,
-    |lambda_hi|) of :func:`sym_eig_bounds` (form ``sym_norm_upper_centred`` of
-    :mod:`~robocert.certifier.proven.enclosures`); at a point the exact eigenvalues are
-    used.  Boxes are bisected along the coordinate of largest :func:`jacobian_smear`.
+    dg/dq is symmetric, so ||dg/dq||_2 = max |lambda|.  Per box the bound is the matrix
+    Bernstein bound of the spectral norm of dg/dq's half-angle form where it applies, else
+    the smaller of :func:`norm2_upper` and max(|lambda_lo|, |lambda_hi|) of
+    :func:`sym_eig_bounds` of the centred enclosure (:data:`HESSIAN_FORM`); at a point the
+    exact eigenvalues are used.  Boxes are bisected along the coordinate of largest
+    :func:`jacobian_smear`, the angle sides too wide for the Bernstein form first
+    (:func:`bernstein_first`).
 
     Args:
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
@@ -71,6 +81,8 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
         rel_gap: relative gap.
         max_boxes, max_time_s, seed, batch_size, record: passed to :func:`global_max`
             (``record``: keep the final cover in the result's ``cover``).
+        witness: a joint vector (n,) of a large ||dg/dq|| (or None), offered to the search
+            as its first incumbent (the bound comes from the cover alone).
 
     Returns:
         :class:`ProvenResult` (N m / rad; witness q in full coordinates).
@@ -83,7 +95,7 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                             method="dg/dq is a structural zero (gravity does no work)",
                             variables=(), quantity="max ||dg/dq||_2")
     itv = IntervalFunction(f)
-    upper_bound = FORMS["sym_norm_upper_centred"].bounder(itv)
+    upper_bound = FORMS[HESSIAN_FORM].bounder(itv)
 
     def evaluate(x: np.ndarray) -> float:
         return float(np.abs(np.linalg.eigvalsh(np.asarray(f(x)))).max())
@@ -91,11 +103,14 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     res = global_max(None, (lo[variables], hi[variables]), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size,
-                     record=record, split_score=jacobian_smear(itv))
+                     record=record, split_score=bernstein_first(itv, jacobian_smear(itv)),
+                     incumbents=[] if witness is None else
+                     [np.asarray(witness, dtype=float)[variables]])
     return _rebrand(res, _embed(res.witness, variables, _fill_point(lo, hi)), variables,
                     "max ||dg/dq||_2",
-                    "branch and bound over the joints dg/dq depends on (centred enclosure of "
-                    "dg/dq; min of norm2_upper and sym_eig_bounds per box)")
+                    "branch and bound over the joints dg/dq depends on (matrix Bernstein bound "
+                    "of the spectral norm where it applies, else min of norm2_upper and "
+                    "sym_eig_bounds of the centred enclosure, per box)")
 
 
 # ------------------------------------------------------------------------- inertia eigs
