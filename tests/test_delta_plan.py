@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from robocert.dynamics import load_robot
+from robocert.errors import PlanningError
 from robocert.planner import plan
 from robocert.planner.guarantee import ManifoldBounds, plan_path
 from robocert.planner.plan_section import build_paths, read_limits
@@ -93,7 +94,12 @@ def test_proven_domain_margin_and_torque_check_on_the_long_leg(task_and_robot, l
 def test_plain_toppra_time_against_toppras_own_torque_constraint(task_and_robot, legs) -> None:
     """The uncertified reference time of a leg is toppra's with its own
     JointTorqueConstraint on the reduced inverse dynamics (same grid), and the certified
-    plan of the cycle is slower than the reference of its legs."""
+    plan of the cycle is slower than the reference of its legs.
+
+    toppra's seidel LPs fail near the end of some legs on some grids and CPUs
+    (FailUncontrollable; measured on one CPU: leg 2 at 200 grid points, the certified
+    0.025 m leg at 250 and 400), so the comparison runs on several grids: on each, both
+    instances fail or both agree, and at least one grid gives every number."""
     import toppra.algorithm as ta
     import toppra.constraint as tc
 
@@ -103,16 +109,30 @@ def test_plain_toppra_time_against_toppras_own_torque_constraint(task_and_robot,
     task, robot = task_and_robot
     paths, limits = legs
     leg = paths[1]
-    ours = plain_toppra_time(robot, [leg], limits, 200)
     lim = np.column_stack([-limits.torque, limits.torque])
-    cons = tc.JointTorqueConstraint(
-        lambda q, qd, qdd: np.ravel(robot.inverse_dynamics(q, qd, qdd)), lim, np.zeros(3),
-        discretization_scheme=tc.DiscretizationType.Interpolation)
-    inst = ta.TOPPRA([cons], leg, gridpoints=path_grid(leg, 200), solver_wrapper="seidel")
-    traj = inst.compute_trajectory(0.0, 0.0)
-    assert ours == pytest.approx(traj.duration, rel=1e-6)
-    res = plan(robot, paths, v_max=V, domain=_box(task), gridpoints=200)
-    assert res.t_plain_toppra == pytest.approx(
-        sum(plain_toppra_time(robot, [p], limits, 200) for p in paths), rel=1e-12)
-    assert res.duration > res.t_plain_toppra
-    assert res.to_dict()["t_plain_toppra"] == res.t_plain_toppra
+    compared = planned = 0
+    for grid in (200, 250, 300, 400):
+        ours = plain_toppra_time(robot, [leg], limits, grid)
+        cons = tc.JointTorqueConstraint(
+            lambda q, qd, qdd: np.ravel(robot.inverse_dynamics(q, qd, qdd)), lim,
+            np.zeros(3), discretization_scheme=tc.DiscretizationType.Interpolation)
+        inst = ta.TOPPRA([cons], leg, gridpoints=path_grid(leg, grid),
+                         solver_wrapper="seidel")
+        traj = inst.compute_trajectory(0.0, 0.0)
+        assert (ours is None) == (traj is None), grid
+        if ours is not None:
+            assert ours == pytest.approx(traj.duration, rel=1e-6)
+            compared += 1
+        try:
+            res = plan(robot, paths, v_max=V, domain=_box(task), gridpoints=grid)
+        except PlanningError:
+            continue
+        plain = [plain_toppra_time(robot, [p], limits, grid) for p in paths]
+        if None in plain:
+            assert res.t_plain_toppra is None
+            continue
+        assert res.t_plain_toppra == pytest.approx(sum(plain), rel=1e-12)
+        assert res.duration > res.t_plain_toppra
+        assert res.to_dict()["t_plain_toppra"] == res.t_plain_toppra
+        planned += 1
+    assert compared and planned
