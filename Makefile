@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/robocert run examples/tasks/rpdr_circle.toml --out out/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
