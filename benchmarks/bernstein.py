@@ -58,9 +58,20 @@ from tests.random_serial import robot_from_seed, write_robot  # noqa: E402
 _FORMS = ("sym_eig_lower_bernstein", "sym_eig_lower_taylor2_trig")
 
 
+def _matrices(f, pts: np.ndarray) -> np.ndarray:
+    """The matrix values (len(pts), rows, columns) of f at the points (rows of ``pts``)."""
+    return np.asarray(f.map(len(pts))(pts.T)).T.reshape(len(pts), *f.size_out(0))
+
+
 def _lam_min(f, pts: np.ndarray) -> np.ndarray:
-    mats = np.asarray(f.map(len(pts))(pts.T)).T.reshape(len(pts), *f.size_out(0))
-    return np.linalg.eigvalsh(mats)[:, 0]
+    return np.linalg.eigvalsh(_matrices(f, pts))[:, 0]
+
+
+def _samples(bl: np.ndarray, bh: np.ndarray, rng: np.random.Generator, per_box: int = 300
+             ) -> np.ndarray:
+    """``per_box`` uniform points in each box (rows of ``bl``, ``bh``), box after box."""
+    s = rng.uniform(0, 1, (bl.shape[0], per_box, bl.shape[1]))
+    return (bl[:, None] + s * (bh - bl)[:, None]).reshape(-1, bl.shape[1])
 
 
 def main() -> int:
@@ -88,8 +99,7 @@ def main() -> int:
             for width in (0.8, 0.4, 0.1, 0.05):
                 c = centre + rng.uniform(-width / 2, width / 2, (16, centre.size))
                 bl, bh = np.maximum(c - width / 2, box[0]), np.minimum(c + width / 2, box[1])
-                s = rng.uniform(0, 1, (16, 300, centre.size))
-                ref = _lam_min(f, (bl[:, None] + s * (bh - bl)[:, None]).reshape(-1, centre.size))
+                ref = _lam_min(f, _samples(bl, bh, rng))
                 row = [f"  {width:4.2f} rad: samples {np.median(ref.reshape(16, -1).min(1)):.5f}"]
                 for name in _FORMS:
                     t = time.perf_counter()
@@ -127,9 +137,7 @@ def _beta_rows(path: Path, limit: float, rng: np.random.Generator) -> None:
     for width in (1.0, 0.4, 0.1):
         c = rng.uniform(box[0] + width / 2, box[1] - width / 2, (16, m))
         bl, bh = c - width / 2, c + width / 2
-        s = rng.uniform(0, 1, (16, 300, m))
-        pts = (bl[:, None] + s * (bh - bl)[:, None]).reshape(-1, m)
-        mats = np.asarray(f.map(len(pts))(pts.T)).T.reshape(len(pts), *f.size_out(0))
+        mats = _matrices(f, _samples(bl, bh, rng))
         sampled = np.abs(np.linalg.eigvalsh(mats)).max(axis=1).reshape(16, -1).max(axis=1)
         row = [f"  {width:4.2f} rad"]
         for name, bound in forms.items():
@@ -170,8 +178,7 @@ def _torque_rows(path: Path, seed: int, rng: np.random.Generator) -> None:
             values[name] = bound(bl, bh)
             times[name] = 1e3 * (time.perf_counter() - t) / 16
         t = time.perf_counter()
-        s = rng.uniform(0, 1, (16, 300, m))
-        pts = (bl[:, None] + s * (bh - bl)[:, None]).reshape(-1, m)
+        pts = _samples(bl, bh, rng)
         norms = np.linalg.norm(np.asarray(f.map(pts.shape[0])(pts.T)).T, axis=1)
         sampled = norms.reshape(16, -1).max(axis=1)
         times["samples"] = 1e3 * (time.perf_counter() - t) / 16

@@ -93,8 +93,8 @@ _COVER_FORMS = {"sigma1": ((EIG_FORMS["min"], "sym_eig_lower_taylor2_trig",
                             "sym_eig_lower_taylor2"), "D"),
                 "sigma2": ((EIG_FORMS["max"], "sym_eig_upper_taylor2_trig",
                             "sym_eig_upper_taylor2"), "D"),
-                "beta": ((HESSIAN_FORM, "sym_norm_upper_centred"), "dg"),
-                "c4": ((HESSIAN_FORM, "sym_norm_upper_centred"), "dg")}
+                **dict.fromkeys(("beta", "c4"), ((HESSIAN_FORM, "sym_norm_upper_centred"),
+                                                 "dg"))}
 #: Boxes per call when re-evaluating an enclosure.
 _CHUNK = 4096
 

@@ -61,6 +61,12 @@ def jacobian_smear(itv: IntervalFunction) -> Callable[[np.ndarray, np.ndarray], 
     return score
 
 
+def _offered(witness: Any, variables: list[int]) -> list[np.ndarray]:
+    """The incumbents a search over ``variables`` is offered from a joint vector (n,) of the
+    robot (none for None)."""
+    return [] if witness is None else [np.asarray(witness, dtype=float)[variables]]
+
+
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 400_000, max_time_s: float | None = None,
                        seed: int = 0, batch_size: int = 256,
@@ -104,8 +110,7 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size,
                      record=record, split_score=bernstein_first(itv, jacobian_smear(itv)),
-                     incumbents=[] if witness is None else
-                     [np.asarray(witness, dtype=float)[variables]])
+                     incumbents=_offered(witness, variables))
     return _rebrand(res, _embed(res.witness, variables, _fill_point(lo, hi)), variables,
                     "max ||dg/dq||_2",
                     "branch and bound over the joints dg/dq depends on (matrix Bernstein bound "
@@ -266,10 +271,10 @@ def prove_inertia_eigs(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
     if floor is not None and floor >= (1.0 - rel_gap) * _sampled_min(f, sub, seed):
         # the rotor floor is already within the gap of a value reached: no search needed
         min_opts = {**opts, "max_boxes": 3}
-    offered = [{"incumbents": [] if w is None else [np.asarray(w, dtype=float)[variables]]}
-               for w in witnesses]
-    tasks = [("min", text, sub[0], sub[1], {**min_opts, **offered[0]}),
-             ("max", text, sub[0], sub[1], {**opts, **offered[1]})]
+    tasks = [("min", text, sub[0], sub[1], {**min_opts,
+                                            "incumbents": _offered(witnesses[0], variables)}),
+             ("max", text, sub[0], sub[1], {**opts,
+                                            "incumbents": _offered(witnesses[1], variables)})]
     if processes > 1:
         with ProcessPoolExecutor(2, mp_context=get_context("fork")) as pool:
             r1, r2 = pool.map(_eig_search, tasks)
