@@ -18,9 +18,10 @@ coordinate (widths scaled by the initial box), encloses the children in one vect
 and drops children whose bound is at most the incumbent, or whose constraint enclosure
 excludes 0.  Incumbents come from seeded multi-start IPOPT solves at the start and from
 IPOPT solves started at the centre of the best live box during the search (and, without
-constraints, from evaluating ``f`` at the children's centres).  A single process is used:
-the batches are already vectorised, and shipping CasADi functions to worker processes
-would cost more than the work they save on two cores.
+constraints, from evaluating ``f`` at the children's centres).  With ``processes`` > 1 the
+boxes of a large batch are bounded in forked workers as well
+(:mod:`robocert.certifier.box_pool`): nothing is sent to them but boxes, and the result is
+the same.
 
 Proof of the bound: with ``record=True`` the result also holds the final :class:`Cover`,
 the leaves of the bisection tree (every box discarded, and every box still live at the
@@ -38,7 +39,9 @@ from dataclasses import dataclass, replace
 
 import casadi
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from robocert.certifier.box_pool import BoxBounds
 from robocert.certifier.interval import IntervalFunction
 from robocert.errors import IntervalError
 
@@ -239,6 +242,7 @@ def global_max(
     record: bool = False,
     split_score: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     incumbents: Sequence[np.ndarray] = (),
+    processes: int = 1,
 ) -> GlobalMaxResult:
     """Proven upper bound and attained value of ``max f(x)`` over a box (and ``g(x) = 0``).
 
@@ -272,6 +276,9 @@ def global_max(
             box; infeasible ones are ignored), such as a witness of a local solve of the
             same problem: a high incumbent from the start prunes boxes early.  They steer
             the search only.
+        processes: processes to bound the boxes of a batch in, this one included
+            (:class:`~robocert.certifier.box_pool.BoxBounds`); the result does not depend
+            on it.
 
     Returns:
         :class:`GlobalMaxResult`.
@@ -340,74 +347,75 @@ def global_max(
 
     scale = np.where(upper_box > lower, upper_box - lower, 1.0)
 
-    def bound(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def enclose(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return _enclose_boxes(lo, hi, f_itv, upper_bound, g_itv, centered, scale,
                               split_score)
 
-    leaves: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # discarded boxes
-    store = _BoxStore(n)
-    heap: list[tuple[float, int, int]] = []
-    counter = 0
-    ub0, split0 = bound(lower[None, :], upper_box[None, :])
-    processed = 1
-    if ub0[0] > -np.inf:
-        slot = store.put(lower[None, :], upper_box[None, :], np.argmax(split0, axis=1))[0]
-        heap.append((-float(ub0[0]), counter, slot))
-        counter += 1
-    elif record:
-        leaves.append((lower[None, :], upper_box[None, :], ub0))
-    batches = 0
-    status = "budget"
-    while True:
-        top = -heap[0][0] if heap else -np.inf
-        att = best["value"]
-        if not heap:
-            status = "converged" if best["x"] is not None else "infeasible"
-            break
-        if att > -np.inf and top - att <= max(rel_gap * abs(att), abs_gap):
-            status = "converged"
-            break
-        if processed + 2 > max_boxes or (max_time_s is not None
-                                      and time.perf_counter() - t0 >= max_time_s):
-            break
-        k = min(batch_size, len(heap), max(1, (max_boxes - processed) // 2))
-        items = [heapq.heappop(heap) for _ in range(k)]
-        slots = [it[2] for it in items]
-        lo = store.lo[slots].copy()
-        hi = store.hi[slots].copy()
-        axis = store.axis[slots].copy()
-        store.free.extend(slots)
-        if batches % local_every == 0 and (f is not None or constraints is not None):
-            x_loc = local.solve(0.5 * (lo[0] + hi[0]))
-            if x_loc is not None:
-                offer(x_loc)
-        batches += 1
-        rows = np.arange(k)
-        mid = 0.5 * lo[rows, axis] + 0.5 * hi[rows, axis]
-        lo_a, hi_a = lo.copy(), hi.copy()
-        hi_a[rows, axis] = mid
-        lo_b, hi_b = lo.copy(), hi.copy()
-        lo_b[rows, axis] = mid
-        clo = np.concatenate([lo_a, lo_b])
-        chi = np.concatenate([hi_a, hi_b])
-        ub, split = bound(clo, chi)
-        processed += 2 * k
-        if constraints is None:
-            centres = 0.5 * (clo + chi)
-            vals = _values(f, evaluate, centres)
-            i = int(np.argmax(np.where(np.isnan(vals), -np.inf, vals)))
-            if vals[i] > best["value"]:
-                offer(centres[i])
-        keep = _kept(ub, best["value"])
-        if record:
-            gone = np.ones(ub.shape[0], dtype=bool)
-            gone[keep] = False
-            leaves.append((clo[gone], chi[gone], ub[gone]))
-        if keep.size:
-            new_slots = store.put(clo[keep], chi[keep], np.argmax(split[keep], axis=1))
-            for j, s in zip(keep, new_slots, strict=True):
-                heapq.heappush(heap, (-float(ub[j]), counter, s))
-                counter += 1
+    with threadpool_limits(limits=1, user_api="blas"), BoxBounds(enclose, processes) as bound:
+        leaves: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # discarded boxes
+        store = _BoxStore(n)
+        heap: list[tuple[float, int, int]] = []
+        counter = 0
+        ub0, split0 = bound(lower[None, :], upper_box[None, :])
+        processed = 1
+        if ub0[0] > -np.inf:
+            slot = store.put(lower[None, :], upper_box[None, :], np.argmax(split0, axis=1))[0]
+            heap.append((-float(ub0[0]), counter, slot))
+            counter += 1
+        elif record:
+            leaves.append((lower[None, :], upper_box[None, :], ub0))
+        batches = 0
+        status = "budget"
+        while True:
+            top = -heap[0][0] if heap else -np.inf
+            att = best["value"]
+            if not heap:
+                status = "converged" if best["x"] is not None else "infeasible"
+                break
+            if att > -np.inf and top - att <= max(rel_gap * abs(att), abs_gap):
+                status = "converged"
+                break
+            if processed + 2 > max_boxes or (max_time_s is not None
+                                          and time.perf_counter() - t0 >= max_time_s):
+                break
+            k = min(batch_size, len(heap), max(1, (max_boxes - processed) // 2))
+            items = [heapq.heappop(heap) for _ in range(k)]
+            slots = [it[2] for it in items]
+            lo = store.lo[slots].copy()
+            hi = store.hi[slots].copy()
+            axis = store.axis[slots].copy()
+            store.free.extend(slots)
+            if batches % local_every == 0 and (f is not None or constraints is not None):
+                x_loc = local.solve(0.5 * (lo[0] + hi[0]))
+                if x_loc is not None:
+                    offer(x_loc)
+            batches += 1
+            rows = np.arange(k)
+            mid = 0.5 * lo[rows, axis] + 0.5 * hi[rows, axis]
+            lo_a, hi_a = lo.copy(), hi.copy()
+            hi_a[rows, axis] = mid
+            lo_b, hi_b = lo.copy(), hi.copy()
+            lo_b[rows, axis] = mid
+            clo = np.concatenate([lo_a, lo_b])
+            chi = np.concatenate([hi_a, hi_b])
+            ub, split = bound(clo, chi)
+            processed += 2 * k
+            if constraints is None:
+                centres = 0.5 * (clo + chi)
+                vals = _values(f, evaluate, centres)
+                i = int(np.argmax(np.where(np.isnan(vals), -np.inf, vals)))
+                if vals[i] > best["value"]:
+                    offer(centres[i])
+            keep = _kept(ub, best["value"])
+            if record:
+                gone = np.ones(ub.shape[0], dtype=bool)
+                gone[keep] = False
+                leaves.append((clo[gone], chi[gone], ub[gone]))
+            if keep.size:
+                new_slots = store.put(clo[keep], chi[keep], np.argmax(split[keep], axis=1))
+                for j, s in zip(keep, new_slots, strict=True):
+                    heapq.heappush(heap, (-float(ub[j]), counter, s))
+                    counter += 1
     att = best["value"]
     top = -heap[0][0] if heap else -np.inf
     proven = _proven_upper(top, att)

@@ -27,7 +27,9 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   joints of Gamma and the angles of unit y, on the same root, and its largest bound is
   within the claim; as the Coriolis torque at unit speed (``coriolis_torque``,
   :mod:`robocert.certifier.proven.torque`) the same over the joints of C(q, x) x and the
-  angles of unit x, the first doubled (phi = 2 t1 on [0, PHI_HI]);
+  angles of unit x, the first doubled (phi = 2 t1 on [0, PHI_HI]); over the faces of the
+  cube of velocities (``coriolis_faces``, :mod:`robocert.certifier.proven.faces`) the
+  same over the joints and (v, u2, ...), recorded as t1, t2, ...;
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -66,6 +68,7 @@ from robocert.certifier.proven import reduced_christoffel, rotor_floor
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
+from robocert.certifier.proven.faces import face_root, face_slots
 from robocert.certifier.proven.inertia_gravity import EIG_FORMS, HESSIAN_FORM
 from robocert.certifier.proven.pencil import christoffel_pencil
 from robocert.certifier.proven.reduction import _matrix_problem
@@ -74,7 +77,7 @@ from robocert.certifier.proven.spectral import (
     cover_coordinates,
     spectral_root,
 )
-from robocert.certifier.proven.torque import coriolis_torque, torque_root
+from robocert.certifier.proven.torque import coriolis_faces, coriolis_torque, torque_root
 from robocert.certifier.serial_certificate import LOCAL_NAMES, SerialCertificate
 
 __all__ = ["BoundCheck", "check_proofs", "check_bound", "tiling_defect", "CHECK_STATUSES",
@@ -416,6 +419,12 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
     if proof.candidate == "coriolis_pencil":
         f, variables = christoffel_pencil(robot)
         what, unit, value, word = "||Gamma(q, y)||_2", "y", float, "max"
+    elif proof.candidate == "coriolis_faces":
+        f, variables = coriolis_faces(robot)
+        what, unit, value, word = "||C(q, x) x||_2 / ||x||^2", "x", float, "max"
+        root_of = face_root
+        angle_text = (f"the faces x_k = 1 of the cube (t1 = u1 + 2 k in [-1, "
+                      f"{2 * face_slots(n) - 1}], the others in [-1, 1])")
     elif proof.candidate == "coriolis_torque":
         f, variables = coriolis_torque(robot)
         what, unit, value, word = "||C(q, x) x||_2", "x", float, "max"

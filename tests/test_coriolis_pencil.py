@@ -16,7 +16,8 @@ and as the largest Coriolis torque at unit speed (:mod:`robocert.certifier.prove
   dense sample of the model's C; without the witness, 200 boxes leave the incumbent low
   while the bound still holds (a budget stop keeps the largest live bound);
 * the certificate: with the spectral search left out, gamma of the RR arm comes from
-  ``coriolis_torque`` (and with the torque left out too, from ``coriolis_pencil``),
+  ``coriolis_torque`` (with the torque left out too, from ``coriolis_pencil``, and with
+  the pencil left out as well, from ``coriolis_faces``),
   ``robocert check`` confirms it, and edits of a recorded leaf, enclosure value or form,
   or a claim one ulp tighter, make the check fail;
 * the inverse of the hyperspherical map, and the split rule (polynomial variables of
@@ -33,6 +34,7 @@ from robocert.certifier.classes import classify
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.coriolis import prove_coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
+from robocert.certifier.proven.faces import FACE_FORM
 from robocert.certifier.proven.pencil import (
     PENCIL_FORM,
     christoffel_pencil,
@@ -261,10 +263,20 @@ def rr_torque(tmp_path_factory: pytest.TempPathFactory):
     return _certify_without(tmp_path_factory, "rr_torque", "prove_coriolis_spectral")
 
 
+@pytest.fixture(scope="module")
+def rr_faces(tmp_path_factory: pytest.TempPathFactory):
+    """The RR arm certified with the spectral, torque and pencil searches left out: gamma
+    from the faces of the cube of velocities."""
+    return _certify_without(tmp_path_factory, "rr_faces", "prove_coriolis_spectral",
+                            "prove_coriolis_torque", "prove_coriolis_pencil")
+
+
 #: Per certificate: its candidate, the unit vector of its angles, its form, the quantity
 #: the check names when the form is forged.
 CERTIFICATES = {"rr_pencil": ("coriolis_pencil", "y", PENCIL_FORM, "||Gamma(q, y)||_2"),
-                "rr_torque": ("coriolis_torque", "x", TORQUE_FORM, "||C(q, x) x||_2")}
+                "rr_torque": ("coriolis_torque", "x", TORQUE_FORM, "||C(q, x) x||_2"),
+                "rr_faces": ("coriolis_faces", "x", FACE_FORM,
+                             "||C(q, x) x||_2 / ||x||^2")}
 
 
 @pytest.mark.parametrize("cert_name", sorted(CERTIFICATES))

@@ -71,7 +71,8 @@ def rp32_christoffel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     with pytest.MonkeyPatch.context() as mp:
         for search in ("prove_coriolis_gram", "prove_coriolis_spectral",
-                       "prove_coriolis_torque", "prove_coriolis_pencil"):
+                       "prove_coriolis_torque", "prove_coriolis_pencil",
+                       "prove_coriolis_faces"):
             mp.setattr(gamma_bound, search, lambda *args, **kwargs: None)
         return _certify(tmp_path_factory.mktemp("rp32c"), "rp_fig3_2.toml")
 

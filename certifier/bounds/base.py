@@ -176,7 +176,9 @@ class BoundOptions:
             sigma2 (a search stopped by it still gives a proven, looser bound).
         bnb_christoffel_boxes: box budget per Christoffel symbol (gamma; one pass, no
             refinement rounds).
-        bnb_processes: worker processes of the Christoffel searches (results do not
+        bnb_processes: processes of the branch-and-bound searches: the Christoffel
+            symbols and the two inertia searches run side by side, the boxes of the other
+            searches' large batches are bounded in as many processes (results do not
             depend on it).
     """
 
@@ -276,6 +278,10 @@ CANDIDATE_METHODS = {
                        "(hyperspherical angles, phi = 2 theta_1 in [0, 2 pi] and the others "
                        "in [0, pi]) by interval branch and bound (vector Bernstein form; "
                        "robocert.certifier.proven.torque)",
+    "coriolis_faces": "||C(q, qdot)||_2 = max over x != 0 of ||C(q, x) x||_2 / ||x||^2 "
+                      "||qdot||, max over q and x on the faces x_k = 1 of the cube [-1, 1]^n "
+                      "by interval branch and bound (rational vector Bernstein form; "
+                      "robocert.certifier.proven.faces)",
 }
 
 
@@ -305,7 +311,7 @@ def bnb_details(res: Any, bound: float) -> dict[str, Any]:
 
 
 def bnb_processes(opt: BoundOptions) -> int:
-    """Worker processes of the Christoffel searches: the setting, at most the cores."""
+    """Processes of the branch-and-bound searches: the setting, at most the cores."""
     return max(1, min(opt.bnb_processes, os.cpu_count() or 1))
 
 

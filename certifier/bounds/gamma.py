@@ -42,7 +42,7 @@ from robocert.certifier.proven.coriolis import (
 )
 from robocert.certifier.proven.pencil import prove_coriolis_pencil
 from robocert.certifier.proven.spectral import prove_coriolis_spectral
-from robocert.certifier.proven.torque import prove_coriolis_torque
+from robocert.certifier.proven.torque import prove_coriolis_faces, prove_coriolis_torque
 from robocert.dynamics.serial import SerialRobot
 from robocert.errors import ModelError
 
@@ -148,10 +148,11 @@ def expansion_gamma(ctx: BoundContext) -> tuple[float, TrigExpansion, np.ndarray
 #: Box budget of the Coriolis Gram search, in Christoffel-symbol budgets
 #: (``bnb_christoffel_boxes``).
 GRAM_BOX_FACTOR = 5
-#: Box budget of the Coriolis spectral, torque and pencil searches, in the same units: a
-#: 4-dimensional spectral search (joints and angles) reaches 1 % in 10 000-17 000 boxes
-#: (5-12 s); an 8-dimensional torque search of a 5-joint arm in 850-4 000, a pencil
-#: search in 2 000-3 200.
+#: Box budget of the Coriolis spectral, torque, pencil and faces searches, in the same
+#: units: a 4-dimensional spectral search (joints and angles) reaches 1 % in 10 000-17 000
+#: boxes (5-12 s); an 8-dimensional torque search of a 5-joint arm in 850-4 000, a pencil
+#: search in 2 000-3 200; the faces search of random arm 8 (R-R-P-R-R, 8 dimensions, 30 375
+#: terms a face) in 22 149.
 SPECTRAL_BOX_FACTOR = 3
 
 
@@ -163,8 +164,10 @@ class GammaBound(Bound):
     spectral norm itself, as
     :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`, as the Coriolis
     torque at unit speed, :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`,
-    and as the norm of the Christoffel pencil,
-    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`,
+    as the norm of the Christoffel pencil,
+    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`, and as the torque over
+    the faces of the cube of velocities,
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`,
     each when its search is small enough and the bounds before it are not within the
     gap)."""
 
@@ -201,7 +204,8 @@ class GammaBound(Bound):
             maxima = np.maximum(maxima, res.maxima.attained)
             gram = prove_coriolis_gram(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
                                        max_boxes=GRAM_BOX_FACTOR * opt.bnb_christoffel_boxes,
-                                       seed=opt.seed, record=True)
+                                       seed=opt.seed, record=True,
+                                       processes=bnb_processes(opt))
             ctx.progress("gamma Gram branch and bound")
             if gram is not None and gram.cover is not None:
                 cands["coriolis_gram"] = float(gram.upper)
@@ -220,12 +224,16 @@ class GammaBound(Bound):
                      "||C(q, x)||_2 there)"),
                     ("coriolis_pencil", prove_coriolis_pencil, {"witness": witness},
                      "||sum_a y_a Gamma_a(q)||_2 at the search's witness, unit y (at most "
-                     "max ||C(q, w)||_2 over unit w there)")):
+                     "max ||C(q, w)||_2 over unit w there)"),
+                    ("coriolis_faces", prove_coriolis_faces, {"witness": witness},
+                     "||C(q, x) x||_2 / ||x||^2 at the search's witness (at most "
+                     "||C(q, x / ||x||)||_2 there)")):
                 if min(cands.values()) <= (1 + opt.bnb_rel_gap) * att["attained"]:
                     break
                 found = search(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
                                max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes,
-                               seed=opt.seed, record=True, **extra)
+                               seed=opt.seed, record=True, processes=bnb_processes(opt),
+                               **extra)
                 ctx.progress(f"gamma {name.split('_')[1]} branch and bound")
                 if found is not None and found.cover is not None:
                     norms[name] = found

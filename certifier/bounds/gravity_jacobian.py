@@ -12,7 +12,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from robocert.certifier.bounds.base import BoundContext, bnb_details, merge_attained
+from robocert.certifier.bounds.base import (
+    BoundContext,
+    bnb_details,
+    bnb_processes,
+    merge_attained,
+)
 from robocert.certifier.bounds.lipschitz import batched_eigvalsh, lipschitz_grid, matrix_lipschitz
 from robocert.certifier.bounds.proofs import recompute_proof, search_proof
 from robocert.certifier.bounds.rounding import REL
@@ -89,7 +94,7 @@ def dg_candidates(ctx: BoundContext, ws: Workspace, att: dict[str, Any],
         return att, {}, None
     res = prove_hessian_norm(ctx.robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
                              max_boxes=opt.bnb_max_boxes, seed=opt.seed, record=True,
-                             witness=att["witness"])
+                             witness=att["witness"], processes=bnb_processes(opt))
     ctx.progress("dg/dq branch and bound")
     cands["branch_and_bound"] = float(res.upper)
     return merge_attained(att, res, +1, ws), {"branch_and_bound": bnb_details(res,

@@ -15,6 +15,7 @@ import numpy as np
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
+from robocert.certifier.proven.faces import FACE_FORM
 from robocert.certifier.proven.pencil import PENCIL_FORM
 from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
 from robocert.certifier.proven.torque import TORQUE_FORM
@@ -22,7 +23,7 @@ from robocert.certifier.proven.torque import TORQUE_FORM
 #: The enclosure form of each search of gamma as a norm over (joints, hyperspherical
 #: angles), by candidate: the one its proof records and its check requires.
 NORM_FORMS = {"coriolis_spectral": SPECTRAL_FORM, "coriolis_pencil": PENCIL_FORM,
-              "coriolis_torque": TORQUE_FORM}
+              "coriolis_torque": TORQUE_FORM, "coriolis_faces": FACE_FORM}
 
 __all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
            "spectral_proof", "RECOMPUTE_INPUTS"]
@@ -84,7 +85,10 @@ def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
     n-joint robot, or with ``candidate`` ``"coriolis_pencil"`` one of
     :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`, with
     ``"coriolis_torque"`` one of
-    :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`): the cover over
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`, with
+    ``"coriolis_faces"`` one of
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`, its coordinates after
+    the joints v, u2, ...): the cover over
     (joints, hyperspherical angles), its coordinates named by
     :func:`~robocert.certifier.proven.spectral.cover_coordinates`, whose largest bound b
     (of lambda_max(C^T C), or of ||Gamma|| or ||C(q, x) x||) has sqrt(b) rounded up (or b)

@@ -68,9 +68,10 @@ from robocert.certifier.interval.opcodes import _UNARY
 from robocert.certifier.interval.rounding import _U, _dn, _up
 from robocert.certifier.interval.scalar import _mul, _sq
 from robocert.certifier.proven.trig_poly import _TINY, TrigPoly
+from robocert.errors import IntervalError
 
 __all__ = ["MAX_HALF_WIDTH", "MAX_TERMS", "MAX_VEC_TERMS", "bernstein_eig_bound",
-           "bernstein_vec_norm_bound",
+           "bernstein_vec_norm_bound", "bernstein_vec_ratio_bound",
            "too_wide", "wide_first"]
 
 _SIN = _UNARY[ca.OP_SIN]
@@ -266,6 +267,93 @@ def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> 
                       PASS_VECTOR_FLOATS // poly._cmid.shape[0])
 
 
+def bernstein_vec_ratio_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
+                              quadratic: tuple[int, ...]) -> np.ndarray:
+    """Upper bound (N,) of ||v(q)||_2 / d(q) over every q of each box, d = 1 + sum of
+    q_j^2 over the polynomial variables ``quadratic`` (degree at most 2 in v); +inf where
+    the form does not apply.
+
+    In the Bernstein basis of degree 2 in each variable j of ``quadratic`` (v's
+    coefficients raised to that degree where v has a lower one: (b0, b1) -> (b0, (b0 +
+    b1) / 2, b1), b0 -> (b0, b0, b0)), W d = sum_alpha B_alpha w_alpha d_alpha with d_alpha
+    = 1 + sum_j c_j (c = (a^2, a b, b^2) on the side [a, b]): W is a function of the other
+    variables, d of these, so the coefficients of their product are the products.  With
+    W v = sum_alpha B_alpha p_alpha and every w_alpha d_alpha > 0,
+
+        v / d = sum_alpha [B_alpha w_alpha d_alpha / (W d)] p_alpha / (w_alpha d_alpha),
+
+    a convex combination, so ||v|| / d <= max_alpha ||p_alpha|| / (w_alpha d_alpha): the
+    rational Bernstein form, exact at the vertices (of the box as the angle transforms
+    widen it) and quadratic in the width.  Where a
+    side straddles 0 some d_alpha may be 0 or negative; the bound is then the vector
+    bound of ||v|| over the least d on the box, 1 + sum_j mig(q_j)^2 (also taken where it
+    is lower).  The modes above the kept degree add the norm of their magnitude bounds
+    (d >= 1)."""
+    if any(poly.angle[k] or poly.d[k] > 2 for k in quadratic):
+        raise IntervalError("the variables of d must be polynomial of degree at most 2")
+    return _by_chunks(poly, lo, hi, np.inf,
+                      lambda p, a, b: _ratio_chunk(p, a, b, quadratic),
+                      PASS_VECTOR_FLOATS // poly._cmid.shape[0])
+
+
+def _raised(poly: TrigPoly, mid: np.ndarray, err: np.ndarray, wl: np.ndarray,
+            wh: np.ndarray, quadratic: tuple[int, ...]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[int]]:
+    """The coefficients (N, E, J...) of :func:`_contract` with every variable of
+    ``quadratic`` raised to degree 2, the error bound (each new coefficient is a mean of
+    two, rounded once: at most u of the largest magnitude more), the weights (N, J...) and
+    the sizes J."""
+    n_box, n_entry = mid.shape[:2]
+    sizes = _sizes(poly)
+    mid = mid.reshape(n_box, n_entry, *sizes)
+    wl, wh = wl.reshape(n_box, *sizes), wh.reshape(n_box, *sizes)
+    for pos, k in enumerate(poly._order):
+        if k not in quadratic or sizes[pos] == 3:
+            continue
+        ax = pos + 2
+        first = np.take(mid, [0], axis=ax)
+        last = np.take(mid, [sizes[pos] - 1], axis=ax)
+        mid = np.concatenate([first, 0.5 * first + 0.5 * last, last], axis=ax)
+        err = _up(err + _up(np.abs(mid).reshape(n_box, -1).max(axis=1) * _U)) + _TINY
+        wl = np.concatenate([np.take(wl, [0], axis=pos + 1)] * 3, axis=pos + 1)
+        wh = np.concatenate([np.take(wh, [0], axis=pos + 1)] * 3, axis=pos + 1)
+        sizes[pos] = 3
+    return mid, err, wl, wh, sizes
+
+
+def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
+                 quadratic: tuple[int, ...]) -> np.ndarray:
+    """:func:`bernstein_vec_ratio_bound` on boxes that fit.  Every quotient of a
+    coefficient norm (>= 0) over a lower bound of its weight is rounded to nearest and
+    the largest is moved one ulp up: the exact quotient is within half an ulp of its
+    float, so at most the float above it, which is at most the float above the largest."""
+    n_box = lo.shape[0]
+    mid, err, wl, wh, ok = _contract(poly, lo, hi)
+    mid, err, wl, _, sizes = _raised(poly, mid, err, wl, wh, quadratic)
+    dl = np.ones((n_box,) + (1,) * len(sizes))      # lower ends of d_alpha, broadcast
+    least = np.ones(n_box)
+    for pos, k in enumerate(poly._order):
+        if k not in quadratic:
+            continue
+        a, b = lo[:, k], hi[:, k]
+        shape = [n_box] + [1] * len(sizes)
+        shape[pos + 1] = 3
+        dl = _dn(dl + np.stack([_dn(a * a), _dn(a * b), _dn(b * b)], 1).reshape(shape))
+        mig = np.where((a <= 0) & (b >= 0), 0.0, np.minimum(np.abs(a), np.abs(b)))
+        least = _dn(least + _dn(mig * mig))
+    entries = np.asarray(poly._entry).ravel()
+    m = entries.size
+    vec = mid.reshape(n_box, mid.shape[1], -1)[:, entries]
+    norm = _up(vec_norm2_upper(vec, axis=1) + _up(float(_up(np.sqrt(m))) * err)[:, None])
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        crude = _up(_up((norm / wl.reshape(n_box, -1)).max(axis=1)) / least)
+        weight = _dn(wl * dl).reshape(n_box, -1)
+        rational = np.where((weight > 0.0).all(axis=1), _up((norm / weight).max(axis=1)),
+                            np.inf)
+    tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]
+    return np.where(ok, _up(np.minimum(crude, rational) + vec_norm2_upper(tail)), np.inf)
+
+
 def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
                chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray],
                per_pass: int) -> np.ndarray:
@@ -297,11 +385,16 @@ def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np
     n_coef = wl.shape[1]
     dm = _gather(poly, np.swapaxes(mid, 1, 2).reshape(n_box * n_coef, -1))
     dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
-    if not np.array_equal(dm, np.swapaxes(dm, -1, -2)):
-        # only symmetric members: entries (i, j) and (j, i) enclose the same number
+    # only symmetric members: entries (i, j) and (j, i) enclose the same number; each box
+    # whose float coefficients are not symmetric is made so (each on its own, so that a
+    # box's bound does not depend on the others of its batch)
+    asym = (dm != np.swapaxes(dm, -1, -2)).reshape(n_box, -1).any(axis=1)
+    if asym.any():
         sl, sh = _dn(dm - dr), _up(dm + dr)
-        dm, dr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
+        sm, sr = _mid_rad(np.maximum(sl, np.swapaxes(sl, -1, -2)),
                           np.minimum(sh, np.swapaxes(sh, -1, -2)))
+        pick = np.repeat(asym, n_coef)[:, None, None]
+        dm, dr = np.where(pick, sm, dm), np.where(pick, sr, dr)
     tail = _tail_norm(poly, lo, hi)
     lam = _sampled_eigs(dm.reshape(n_box, n_coef, *dm.shape[1:]), wl)
     # lambda_max(D) = -lambda_min(-D)

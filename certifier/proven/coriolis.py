@@ -108,7 +108,8 @@ def zero_result(fill: np.ndarray, method: str, quantity: str) -> ProvenResult:
 def prove_sqrt_lambda_max(f: ca.Function, root: tuple[np.ndarray, np.ndarray],
                           variables: list[int], fill: np.ndarray, method: str, quantity: str,
                           evaluate, rel_gap: float, max_boxes: int,
-                          max_time_s: float | None, seed: int, record: bool) -> ProvenResult:
+                          max_time_s: float | None, seed: int, record: bool,
+                          processes: int = 1) -> ProvenResult:
     """Proven sqrt(max lambda_max(f)) over the box ``root`` by :func:`global_max` with the
     form :data:`GRAM_FORM` (to the relative gap ``2 rel_gap`` of lambda_max, so about
     ``rel_gap`` of its square root): ``upper`` by :func:`sqrt_upper`, ``attained`` the
@@ -117,7 +118,7 @@ def prove_sqrt_lambda_max(f: ca.Function, root: tuple[np.ndarray, np.ndarray],
     res = global_max(None, root, rel_gap=2 * rel_gap, max_boxes=max_boxes,
                      max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[GRAM_FORM].bounder(IntervalFunction(f)),
-                     evaluate=evaluate, record=record)
+                     evaluate=evaluate, record=record, processes=processes)
     return search_result(res, variables, fill, method, quantity, square_root=True)
 
 
@@ -142,7 +143,7 @@ def search_result(res: GlobalMaxResult, variables: list[int], fill: np.ndarray, 
 
 def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 100_000,
                         max_time_s: float | None = None, seed: int = 0,
-                        record: bool = False) -> ProvenResult | None:
+                        record: bool = False, processes: int = 1) -> ProvenResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
     None when G depends on more than :data:`MAX_GRAM_VARIABLES` joints and one of them is
     revolute (or more than the Taylor form's ``MAX_VARIABLES``).
@@ -157,7 +158,7 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`~robocert.certifier.proven.reduction.serial_box`).
         rel_gap: relative gap of gamma.
-        max_boxes, max_time_s, seed, record: passed to :func:`global_max`.
+        max_boxes, max_time_s, seed, record, processes: passed to :func:`global_max`.
 
     Returns:
         :class:`ProvenResult` (witness in full coordinates), or None.
@@ -176,4 +177,4 @@ def prove_coriolis_gram(robot, box=None, rel_gap: float = 0.01, max_boxes: int =
     return prove_sqrt_lambda_max(
         f, (lo[variables], hi[variables]), variables, fill, method, quantity,
         lambda x: float(np.linalg.eigvalsh(np.asarray(f(x)))[-1]), rel_gap, max_boxes,
-        max_time_s, seed, record)
+        max_time_s, seed, record, processes)

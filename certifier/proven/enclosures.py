@@ -44,6 +44,9 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   (:func:`~robocert.certifier.proven.bernstein.bernstein_vec_norm_bound`; gamma as the
   Coriolis torque at unit speed, :mod:`~robocert.certifier.proven.torque`) where it
   applies, else ``vec_norm_upper_centred``;
+* ``vec_ratio_faces_bernstein`` (+1): the Coriolis torque at unit speed over the faces of
+  the cube of velocities (:mod:`~robocert.certifier.proven.faces`), the rational Bernstein
+  bound of each face;
 * ``scalar_centred`` (+1): a scalar function, its centred (mean-value) enclosure
   intersected with the natural one (:func:`~robocert.certifier.globalopt.global_max`
   with ``f`` and ``centered=True``).
@@ -69,6 +72,7 @@ from robocert.certifier.proven.bernstein import (
     bernstein_eig_bound,
     bernstein_vec_norm_bound,
 )
+from robocert.certifier.proven.faces import FACE_FORM, FaceBound
 from robocert.certifier.proven.taylor import taylor_eig_bounds
 from robocert.certifier.proven.trig_poly import MAX_TERMS, TrigPoly, trig_poly
 
@@ -273,6 +277,12 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "half-angle form over their weights (bernstein_vec_norm_bound, recomputed "
                   "from the function) where it applies, else vec_norm_upper_centred",
                   _vec_norm_bernstein),
+    EnclosureForm(FACE_FORM, +1,
+                  "on each face x_k = 1 of the cube of velocities (the slot of v = u_1 + 2 k), "
+                  "the rational Bernstein bound max ||p_alpha|| / (w_alpha d_alpha) of "
+                  "||h_k(q, u)|| / (1 + ||u||^2) (bernstein_vec_ratio_bound, recomputed from "
+                  "the function); +inf over two slots, -inf in a slot without a face",
+                  FaceBound),
     EnclosureForm("scalar_centred", +1,
                   "centred (mean-value) interval enclosure intersected with the natural one",
                   None),

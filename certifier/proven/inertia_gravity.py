@@ -70,7 +70,8 @@ def _offered(witness: Any, variables: list[int]) -> list[np.ndarray]:
 def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: float = 0.01,
                        max_boxes: int = 400_000, max_time_s: float | None = None,
                        seed: int = 0, batch_size: int = 256,
-                       record: bool = False, witness: Any = None) -> ProvenResult:
+                       record: bool = False, witness: Any = None,
+                       processes: int = 1) -> ProvenResult:
     """Proven beta >= max ||dg/dq(q)||_2 over a box (eq. 1.2, 3.9 of the Gunawardana thesis).
 
     dg/dq is symmetric, so ||dg/dq||_2 = max |lambda|.  Per box the bound is the matrix
@@ -85,8 +86,9 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`serial_box`).
         rel_gap: relative gap.
-        max_boxes, max_time_s, seed, batch_size, record: passed to :func:`global_max`
-            (``record``: keep the final cover in the result's ``cover``).
+        max_boxes, max_time_s, seed, batch_size, record, processes: passed to
+            :func:`global_max` (``record``: keep the final cover in the result's
+            ``cover``).
         witness: a joint vector (n,) of a large ||dg/dq|| (or None), offered to the search
             as its first incumbent (the bound comes from the cover alone).
 
@@ -110,7 +112,7 @@ def prove_hessian_norm(robot: Any, box: tuple[Any, Any] | None = None, rel_gap: 
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=upper_bound, evaluate=evaluate, batch_size=batch_size,
                      record=record, split_score=bernstein_first(itv, jacobian_smear(itv)),
-                     incumbents=_offered(witness, variables))
+                     incumbents=_offered(witness, variables), processes=processes)
     return _rebrand(res, _embed(res.witness, variables, _fill_point(lo, hi)), variables,
                     "max ||dg/dq||_2",
                     "branch and bound over the joints dg/dq depends on (matrix Bernstein bound "

@@ -134,8 +134,8 @@ def _norm(f: ca.Function) -> Callable[[np.ndarray], float]:
 def prove_coriolis_pencil(robot: Any, box: Any = None, rel_gap: float = 0.01,
                           max_boxes: int = 30_000, max_time_s: float | None = None,
                           seed: int = 0, record: bool = False,
-                          witness: tuple[np.ndarray, np.ndarray] | None = None
-                          ) -> ProvenResult | None:
+                          witness: tuple[np.ndarray, np.ndarray] | None = None,
+                          processes: int = 1) -> ProvenResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
     None when the Bernstein form would not apply (Gamma's trigonometric structure not
     proven, or more than :data:`~robocert.certifier.proven.bernstein.MAX_TERMS` terms).
@@ -150,7 +150,7 @@ def prove_coriolis_pencil(robot: Any, box: Any = None, rel_gap: float = 0.01,
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`~robocert.certifier.proven.reduction.serial_box`).
         rel_gap: relative gap of gamma.
-        max_boxes, max_time_s, seed, record: passed to :func:`global_max`.
+        max_boxes, max_time_s, seed, record, processes: passed to :func:`global_max`.
         witness: (q, qdot), a point near the maximum (steers the search only).
 
     Returns:
@@ -165,7 +165,7 @@ def prove_coriolis_pencil(robot: Any, box: Any = None, rel_gap: float = 0.01,
         lambda variables: [] if witness is None else [
             pencil_incumbent(robot, variables, *witness)],
         rel_gap=rel_gap, max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-        record=record)
+        record=record, processes=processes)
 
 
 def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Function,
@@ -176,8 +176,8 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
                       incumbents: Callable[[list[int]], list[np.ndarray]], rel_gap: float,
                       max_boxes: int, max_time_s: float | None, seed: int, record: bool,
                       root: Callable[[np.ndarray, np.ndarray, list[int], int],
-                                     tuple[np.ndarray, np.ndarray]] = spectral_root
-                      ) -> ProvenResult | None:
+                                     tuple[np.ndarray, np.ndarray]] = spectral_root,
+                      processes: int = 1) -> ProvenResult | None:
     """The search shared by the pencil and the torque
     (:mod:`~robocert.certifier.proven.torque`): the largest norm of ``build(robot)``'s
     function over (its joints of the box, the hyperspherical angles), bounded per box by
@@ -199,5 +199,5 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[form].bounder(itv), evaluate=norm(f),
                      record=record, split_score=pencil_split(itv, structure),
-                     incumbents=incumbents(variables))
+                     incumbents=incumbents(variables), processes=processes)
     return search_result(res, variables, fill, method, quantity, square_root=False)

@@ -118,7 +118,8 @@ def cover_coordinates(variables: list[int] | tuple[int, ...], n: int) -> tuple[i
 
 def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 30_000,
                             max_time_s: float | None = None, seed: int = 0,
-                            record: bool = False) -> ProvenResult | None:
+                            record: bool = False, processes: int = 1
+                            ) -> ProvenResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
     None when the search would span more than :data:`MAX_SPECTRAL_VARIABLES` dimensions.
 
@@ -135,7 +136,7 @@ def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: i
         robot: a :class:`robocert.dynamics.serial.SerialRobot`.
         box: joint box (default :func:`~robocert.certifier.proven.reduction.serial_box`).
         rel_gap: relative gap of gamma.
-        max_boxes, max_time_s, seed, record: passed to :func:`global_max`.
+        max_boxes, max_time_s, seed, record, processes: passed to :func:`global_max`.
 
     Returns:
         :class:`ProvenResult`, or None.
@@ -156,4 +157,4 @@ def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: i
     return prove_sqrt_lambda_max(
         s, root, variables, fill, method, quantity,
         lambda x: float(np.linalg.svd(np.asarray(c(x)), compute_uv=False)[0]) ** 2, rel_gap,
-        max_boxes, max_time_s, seed, record)
+        max_boxes, max_time_s, seed, record, processes)

@@ -48,16 +48,26 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from robocert.certifier.globalopt import global_max
+from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.interval.rounding import PI_UP
-from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
-from robocert.certifier.proven.coriolis import coriolis_unfolding
+from robocert.certifier.proven.bernstein import MAX_VEC_TERMS, wide_first
+from robocert.certifier.proven.coriolis import (
+    coriolis_unfolding,
+    search_result,
+    structural_zero,
+    zero_result,
+)
+from robocert.certifier.proven.faces import FaceBound, face_point, face_root
+from robocert.certifier.proven.inertia_gravity import jacobian_smear
 from robocert.certifier.proven.pencil import prove_sphere_norm, sphere_angles
-from robocert.certifier.proven.reduction import _variables
+from robocert.certifier.proven.reduction import _check_box, _fill_point, _variables
 from robocert.certifier.proven.results import ProvenResult
 from robocert.certifier.proven.spectral import spectral_root, sphere_point
 
 __all__ = ["TORQUE_FORM", "PHI_HI", "coriolis_torque", "torque_root", "torque_angles",
-           "torque_incumbents", "prove_coriolis_torque"]
+           "torque_incumbents", "prove_coriolis_torque", "coriolis_faces",
+           "prove_coriolis_faces"]
 
 #: The enclosure form of the search (an upper bound of ||h(q, x)||_2 per box).
 TORQUE_FORM = "vec_norm_upper_bernstein"
@@ -127,8 +137,8 @@ def _norm(f: ca.Function) -> Callable[[np.ndarray], float]:
 def prove_coriolis_torque(robot: Any, box: Any = None, rel_gap: float = 0.01,
                           max_boxes: int = 30_000, max_time_s: float | None = None,
                           seed: int = 0, record: bool = False,
-                          witness: tuple[np.ndarray, np.ndarray] | None = None
-                          ) -> ProvenResult | None:
+                          witness: tuple[np.ndarray, np.ndarray] | None = None,
+                          processes: int = 1) -> ProvenResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box (module docstring), or
     None when the Bernstein form would not apply (the structure of h not proven, or more
     than :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms).
@@ -150,4 +160,109 @@ def prove_coriolis_torque(robot: Any, box: Any = None, rel_gap: float = 0.01,
         lambda variables: [] if witness is None else torque_incumbents(robot, variables,
                                                                        *witness),
         rel_gap=rel_gap, max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
-        record=record, root=torque_root)
+        record=record, root=torque_root, processes=processes)
+
+
+def _torque(m: ca.SX, x: list[Any], n: int) -> ca.SX:
+    """h = C(q, x) x from the unfolding ``m`` (m[a n + b, i] = c_iba) and the entries of x."""
+    return ca.vertcat(*[sum(m[a * n + b, i] * x[i] * x[b] for i in range(n) for b in range(n))
+                        for a in range(n)])
+
+
+def coriolis_faces(robot: Any) -> tuple[ca.Function, list[int]]:
+    """(F, joints): the torques h_k(q, u) = C(q, x) x at x = (u_1, ..., 1 at k, ...,
+    u_(n-1)) of the n faces stacked, rows k n to k n + n - 1 (N m per (rad/s)^2), a
+    Function of (the joints they depend on, u_1, ..., u_(n-1))
+    (:mod:`~robocert.certifier.proven.faces`), and those joints (0-based)."""
+    n = robot.n
+    m, q = coriolis_unfolding(robot)
+    u = ca.SX.sym("u", max(n - 1, 0))
+    blocks = [_torque(m, [u[j] for j in range(k)] + [ca.SX(1.0)]
+                      + [u[j] for j in range(k, n - 1)], n) for k in range(n)]
+    h = ca.vertcat(*blocks)
+    variables = _variables(h, q)
+    x = ca.vertcat(*[q[k] for k in variables], u)
+    return ca.Function("coriolis_faces", [x], [h], {"cse": True}), variables
+
+
+def _face_split(bound: FaceBound, f: ca.Function) -> Callable[[np.ndarray, np.ndarray],
+                                                              np.ndarray]:
+    """The split score: v first while a box spans two slots, then the angle sides too
+    wide for the form, then the interval smear of ||h_k|| / (1 + ||u||^2) of the box's
+    face (:func:`jacobian_smear` of its square); it steers the search only."""
+    n, dq = bound.n, bound.dq
+    z = ca.SX.sym("z", f.nnz_in(0))
+    out, u = f(z), z[dq:]
+    smears = []
+    for k in range(n):
+        hk = out[k * n:(k + 1) * n]
+        ratio = ca.dot(hk, hk) / (1 + ca.dot(u, u)) ** 2
+        smears.append(jacobian_smear(IntervalFunction(
+            ca.Function(f"ratio_{k}", [z], [ratio], {"cse": True}))))
+    angle = bound.polys[0].angle
+
+    def smear(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        k, flo, fhi = bound.local(lo, hi)
+        score = hi - lo
+        for face in range(n):
+            rows = np.flatnonzero(k == face)
+            if rows.size:
+                score[rows] = smears[face](flo[rows], fhi[rows])
+        score[k < 0, dq] = 1e200 * (hi[k < 0, dq] - lo[k < 0, dq])
+        return score
+    return wide_first(angle, smear)
+
+
+def prove_coriolis_faces(robot: Any, box: Any = None, rel_gap: float = 0.01,
+                         max_boxes: int = 30_000, max_time_s: float | None = None,
+                         seed: int = 0, record: bool = False,
+                         witness: tuple[np.ndarray, np.ndarray] | None = None,
+                         processes: int = 1) -> ProvenResult | None:
+    """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box as the largest Coriolis
+    torque over the faces of the cube of velocities
+    (:mod:`~robocert.certifier.proven.faces`), or None when the form does not apply
+    (:class:`~robocert.certifier.proven.faces.FaceBound`: a single joint, the stacked
+    torques of unproven structure or of more than
+    :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms per entry).
+
+    ``upper`` (kg m^2) is the proven gamma, also when ``status`` is ``"budget"``;
+    ``attained`` is ||h(q, x)|| / ||x||^2 at the search's witness (a unit velocity's
+    torque, at most ||C(q, x / ||x||)||_2, so at most gamma); ``witness`` holds its q in
+    full coordinates; the cover (``record``) holds the bounds over (joints, v, u_2, ...).
+    Splits: :func:`_face_split`.  The arguments are those of
+    :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`.
+    """
+    n = robot.n
+    lo, hi = _check_box(box, n, robot)
+    method = ("||C(q, w)||_2 over unit w = max over unit x of ||C(q, x) x||_2; x on the faces "
+              "x_k = 1 of the cube [-1, 1]^n, ||h|| / ||x||^2; branch and bound over the joints "
+              "and the faces (rational vector Bernstein form)")
+    quantity = "max ||C(q, x) x||_2 / ||x||^2 over the faces of the cube"
+    f, variables = coriolis_faces(robot)
+    fill = _fill_point(lo, hi)
+    if structural_zero(f):
+        return zero_result(fill, method, quantity)
+    bound = FaceBound(IntervalFunction(f))
+    if not bound.applies:
+        return None
+    dq = len(variables)
+
+    def evaluate(z: np.ndarray) -> float:
+        k, flo, _ = bound.local(z[None, :], z[None, :])
+        if not 0 <= k[0] < n:
+            return -np.inf
+        u = flo[0, dq:]
+        h = np.asarray(f(flo[0]), dtype=float).ravel()[k[0] * n:(k[0] + 1) * n]
+        return float(np.linalg.norm(h) / (1.0 + u @ u))
+
+    offered = []
+    if witness is not None:
+        q, qdot = (np.asarray(w, dtype=float) for w in witness)
+        c = np.asarray(robot.sym.C(q, qdot), dtype=float)
+        offered = [face_point(x, q[variables]) for x in (qdot, np.linalg.svd(c)[2][0])]
+    res = global_max(None, face_root(lo, hi, variables, n), rel_gap=rel_gap,
+                     max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
+                     upper_bound=bound, evaluate=evaluate, record=record,
+                     split_score=_face_split(bound, f), incumbents=offered,
+                     processes=processes)
+    return search_result(res, variables, fill, method, quantity, square_root=False)

@@ -259,6 +259,34 @@ class TrigPoly:
                 idx[k + 1] = slice(top, None)
                 cl[tuple(idx)] = 0.0
                 ch[tuple(idx)] = 0.0
+        self._finish(cl, ch)
+
+    def part(self, rows: range) -> TrigPoly:
+        """The :class:`TrigPoly` of the output rows ``rows`` of a column-vector function
+        (its structural non-zeros there, as a column of ``len(rows)``), from the
+        coefficient enclosures already computed (those of every output are enclosures of
+        its own coefficients, so those of a part are too), with the modes of the part's
+        own degrees."""
+        sp = self.sparsity
+        if sp.size2() != 1 or rows.step != 1:
+            raise ValueError("TrigPoly.part takes consecutive rows of a column vector")
+        nz = np.flatnonzero((np.asarray(sp.row()) >= rows.start)
+                            & (np.asarray(sp.row()) < rows.stop))
+        out = object.__new__(TrigPoly)
+        degree = self.structure.degree[nz]
+        out.structure = TrigStructure(self.angle, degree)
+        out.terms = trig_terms(out.structure)
+        out.sparsity = ca.Sparsity(len(rows), 1, [0, nz.size],
+                                   [int(r) - rows.start for r in np.asarray(sp.row())[nz]])
+        out.angle = self.angle
+        out.d = tuple(int(v) for v in degree.max(axis=0)) if degree.size else ()
+        modes = (nz,) + tuple(slice(0, 2 * d + 1 if a else d + 1)
+                              for a, d in zip(out.angle, out.d, strict=True))
+        out._finish(self.cl[modes], self.ch[modes])
+        return out
+
+    def _finish(self, cl: np.ndarray, ch: np.ndarray) -> None:
+        """The coefficients ``cl``, ``ch`` (E, modes...) laid out for the forms."""
         self.cl, self.ch = cl, ch
         # the modes of frequency above _KEPT_DEGREE (zero when the structural degree 3 of
         # the graph is a true degree 2) are bounded in magnitude, not contracted

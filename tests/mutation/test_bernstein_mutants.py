@@ -16,6 +16,12 @@ check finds the result wrong:
   norm taken over the distinct entries only (a repeated entry counts twice), on a vector
   with cos^3 x and a repeated entry and on the Coriolis torque of random arm 9, against
   the sampled norms;
+* the rational vector bound over d = 1 + sum u_j^2 (the faces of the cube of velocities):
+  the check that every weight w_alpha d_alpha is positive removed (a quadratic vector on
+  [-1, 1]^3), the middle Bernstein coefficient a b of u_j^2 replaced by max(a^2, b^2),
+  the least d on a box taken with the magnitudes instead of the mignitudes, the raised
+  degree's middle coefficient taken as the first instead of the mean (a vector of degree
+  1 in u), the tail dropped;
 * Cholesky: the radius of the interval matrix dropped (Weyl); a breakdown of the
   factorisation accepted (sqrt of |pivot|) together with the residual dropped (with the
   residual kept the bound stays sound: the residual is bounded whatever R is, shown too);
@@ -26,10 +32,12 @@ Not killed, and why: the rounding terms of the Cholesky residual (the product's 
 ||R||_F^2, the factor 1 + 2u of the computed residual, the diagonal's rounding of A - s I,
 the outward rounding of the row sums and of the final s - ||E||) and of the Bernstein
 transforms (the outward ends of tau, of the rotation's cos / sin, of the weights'
-quotient).  Each is of the order of u times the size of the matrix; with the shift taken
-2^-50 above the float lambda_min, 1 400 random factorisations gave no bound above the
-exact lambda_min (A - L I checked positive semidefinite in rationals) with any one of the
-residual terms removed: the residual computed in floats already exceeds the deficit.
+quotient, and in the rational bound the ulp above the largest quotient and the rounding
+of d_alpha and of the raised coefficients).  Each is of the order of u times the size of
+the matrix; with the shift taken 2^-50 above the float lambda_min, 1 400 random
+factorisations gave no bound above the exact lambda_min (A - L I checked positive
+semidefinite in rationals) with any one of the residual terms removed: the residual
+computed in floats already exceeds the deficit.
 They are kept because the theorem in the docstring needs them.
 """
 
@@ -148,12 +156,12 @@ def _vector_sound(ns: dict, probes: list) -> bool:
 
 
 _VECTOR_MUTANTS = {
-    "tail-dropped": ("tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]",
-                     "tail = np.zeros((lo.shape[0], m))"),
+    "tail-dropped": ("_up(_highest(norm, wl, wh) + vec_norm2_upper(tail))",
+                     "_highest(norm, wl, wh)"),
     "largest-entry": ("norm = vec_norm2_upper(mid[:, entries], axis=1)",
                       "norm = np.abs(mid[:, entries]).max(axis=1)"),
-    "distinct-entries": ("entries = np.asarray(poly._entry).ravel()",
-                         "entries = np.unique(np.asarray(poly._entry).ravel())"),
+    "distinct-entries": ("entries = np.asarray(poly._entry).ravel()                # the",
+                         "entries = np.unique(np.asarray(poly._entry).ravel())  # the"),
 }
 
 
@@ -259,3 +267,90 @@ def test_cholesky_mutants() -> None:
         "low[redo] = _cholesky_lower_at(ac[redo], lam, size[redo], radius[redo], finite[redo])",
         "low[redo] = guess[redo]"))
     assert not _interval_probe(kept)
+
+
+def ratio_vector() -> ca.Function:
+    """v(x, u1, u2) = (2 cos^2 x + 0.4 cos^3 x + u1^2 - 0.5 u1 u2, 0.3 sin x u2 + u1,
+    sin x cos x u1 u2 + 0.2, cos x u2): degree 3 in x (its cos 3x mode, 0.1, is the
+    tail), 2 in u1, 1 in u2 (raised to 2 by the form)."""
+    z = ca.SX.sym("z", 3)
+    c, s, u1, u2 = ca.cos(z[0]), ca.sin(z[0]), z[1], z[2]
+    return ca.Function("v", [z], [ca.vertcat(2 * c * c + 0.4 * c * c * c + u1 * u1 - 0.5 * u1 * u2,
+                                             0.3 * s * u2 + u1, s * c * u1 * u2 + 0.2,
+                                             c * u2)])
+
+
+def _ratio_probe(fun: ca.Function, lo: np.ndarray, hi: np.ndarray, seed: int) -> tuple:
+    """(TrigPoly, boxes, quadratic variables, sampled largest ||v|| / (1 + sum of u^2)
+    per box; vertices included) of a function of (x, u...)."""
+    m = lo.shape[1]
+    s = np.random.default_rng(seed).uniform(0, 1, (lo.shape[0], 3000, m))
+    s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
+    pts = (lo[:, None] + s * (hi - lo)[:, None]).reshape(-1, m)
+    values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
+    ratio = np.linalg.norm(values, axis=1) / (1 + (pts[:, 1:] ** 2).sum(axis=1))
+    poly = trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS)
+    return poly, lo, hi, tuple(range(1, m)), ratio.reshape(lo.shape[0], -1).max(axis=1)
+
+
+@pytest.fixture(scope="module")
+def ratio_probes() -> list:
+    """:func:`ratio_vector` on boxes with x sides of 0.3-1 rad and u sides of 0.2-2 inside
+    [-1, 1] (the widest straddle u = 0); a quadratic vector of (u1, u2, u3) on [-1, 1]^3,
+    where some d_alpha are negative; (0.5 + u + 0.01 cos x) on u in [0, 1], of degree 1
+    in u (raised: its middle coefficient is the mean, 1, and the ratio's maximum 0.809 is
+    at u = 0.618)."""
+    rng = np.random.default_rng(11)
+    rows = []
+    for wx, wu in ((0.3, 0.2), (0.6, 0.8), (1.0, 1.4), (1.0, 2.0)):
+        c = np.column_stack([rng.uniform(-3, 3, 16), rng.uniform(-1 + wu / 2, 1 - wu / 2,
+                                                                 (16, 2))])
+        half = np.array([wx, wu, wu]) / 2
+        rows.append((c - half, c + half))
+    out = [_ratio_probe(ratio_vector(), np.concatenate([r[0] for r in rows]),
+                        np.concatenate([r[1] for r in rows]), 5)]
+    z = ca.SX.sym("z", 4)
+    c, u1, u2, u3 = ca.cos(z[0]), z[1], z[2], z[3]
+    cube = ca.Function("w", [z], [ca.vertcat(
+        -1.7 + 0.01 * c - 1.3 * u3 + 0.9 * u1 * u1 + u3 * u3,
+        -1.7 - 0.6 * u1 + 0.4 * u2 + 0.4 * u3 + 1.3 * u1 * u1 + 1.8 * u2 * u2
+        + 2.2 * u3 * u3)])
+    out.append(_ratio_probe(cube, np.array([[0.0, -1, -1, -1]]), np.array([[0.1, 1, 1, 1]]),
+                            6))
+    y = ca.SX.sym("y", 2)
+    line = ca.Function("l", [y], [0.5 + y[1] + 0.01 * ca.cos(y[0])])
+    out.append(_ratio_probe(line, np.array([[0.0, 0.0]]), np.array([[0.1, 1.0]]), 7))
+    return out
+
+
+def _ratio_sound(ns: dict, probes: list) -> bool:
+    return all((ns["bernstein_vec_ratio_bound"](poly, lo, hi, quad) >= sampled).all()
+               for poly, lo, hi, quad, sampled in probes)
+
+
+_RATIO_MUTANTS = {
+    "weights-unchecked": ("rational = np.where((weight > 0.0).all(axis=1), _up((norm / weight)"
+                          ".max(axis=1)),", "rational = np.where(True, _up((norm / weight)"
+                          ".max(axis=1)),"),
+    "middle-coefficient": ("np.stack([_dn(a * a), _dn(a * b), _dn(b * b)], 1)",
+                           "np.stack([_dn(a * a), _dn(np.maximum(a * a, b * b)), "
+                           "_dn(b * b)], 1)"),
+    "mig-as-mag": ("0.0, np.minimum(np.abs(a), np.abs(b)))",
+                   "0.0, np.maximum(np.abs(a), np.abs(b)))"),
+    "raised-without-mean": ("[first, 0.5 * first + 0.5 * last, last]", "[first, first, last]"),
+    "ratio-tail-dropped": ("    return np.where(ok, _up(np.minimum(crude, rational) + "
+                           "vec_norm2_upper(tail)), np.inf)",
+                           "    return np.where(ok, np.minimum(crude, rational), np.inf)"),
+}
+
+
+def test_ratio_unmutated_is_sound(ratio_probes: list) -> None:
+    poly, lo, hi, quad, sampled = ratio_probes[0]
+    assert _ratio_sound(vars(bern), ratio_probes)
+    bound = bern.bernstein_vec_ratio_bound(poly, lo, hi, quad)
+    assert (bound[:16] <= 1.35 * sampled[:16]).all()   # the tail (0.1) and the widths
+
+
+@pytest.mark.parametrize("key", list(_RATIO_MUTANTS))
+def test_ratio_mutants(ratio_probes: list, key: str) -> None:
+    assert not _ratio_sound(mutant_namespace(bern, _RATIO_MUTANTS[key]), ratio_probes)
