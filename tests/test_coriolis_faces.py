@@ -44,6 +44,7 @@ from robocert.certifier.proven.torque import (
 )
 from robocert.dynamics import load_robot
 from tests.random_serial import robot_from_seed, write_robot
+from tests.test_coriolis_pencil import sampled_gamma
 
 
 def _arm(seed: int, tmp_path_factory: pytest.TempPathFactory):
@@ -178,12 +179,7 @@ def test_arm4_within_one_percent_of_the_maximum(arm4) -> None:
                                                      np.array(att["qdot"])), processes=2)
     assert res.status == "converged"
     assert att["attained"] <= res.upper <= 1.01 * att["attained"]
-    rng = np.random.default_rng(5)
-    q = rng.uniform(box[0], box[1], (3000, robot.n))
-    w = rng.standard_normal((3000, robot.n))
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    sampled = max(np.linalg.norm(robot.C(a, b), 2) for a, b in zip(q, w, strict=True))
-    assert sampled <= res.upper
+    assert sampled_gamma(robot, box) <= res.upper
     blind = prove_coriolis_faces(robot, box, max_boxes=200)
     assert blind.status == "budget" and blind.upper >= res.upper
 

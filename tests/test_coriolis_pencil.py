@@ -200,6 +200,16 @@ def test_rr_arm_against_its_closed_form(search: str) -> None:
     assert res.attained <= exact * (1 + 1e-12)
 
 
+def sampled_gamma(robot, box: tuple[np.ndarray, np.ndarray], count: int = 3000,
+                  seed: int = 5) -> float:
+    """max ||C(q, w)||_2 of the model over a seeded sample of q in the box and unit w."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(box[0], box[1], (count, robot.n))
+    w = rng.standard_normal((count, robot.n))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    return max(np.linalg.norm(robot.C(a, b), 2) for a, b in zip(q, w, strict=True))
+
+
 @pytest.mark.parametrize("search", sorted(SEARCHES))
 def test_arm4_within_one_percent_of_the_maximum(arm4, search: str) -> None:
     robot, ctx = arm4
@@ -209,12 +219,7 @@ def test_arm4_within_one_percent_of_the_maximum(arm4, search: str) -> None:
     res = prove(robot, box, witness=(np.array(att["witness"]), np.array(att["qdot"])))
     assert res.status == "converged"
     assert att["attained"] <= res.upper <= 1.01 * att["attained"]
-    rng = np.random.default_rng(5)
-    q = rng.uniform(box[0], box[1], (3000, robot.n))
-    w = rng.standard_normal((3000, robot.n))
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    sampled = max(np.linalg.norm(robot.C(a, b), 2) for a, b in zip(q, w, strict=True))
-    assert sampled <= res.upper
+    assert sampled_gamma(robot, box) <= res.upper
     assert prove_coriolis_gram(robot, box).upper > 1.2 * res.upper
     # without the witness, 200 boxes leave the incumbent low; the bound holds all the same
     blind = prove(robot, box, max_boxes=200)
