@@ -28,18 +28,6 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-#: The test files of the longest tests (measured with ``--durations``: the Pinocchio
-#: eigenvalue cross-check 67 s, the random Delta 46 s, the Delta's c1 21 s), collected
-#: first, longest first: with ``--dist loadfile`` a worker takes a whole file, so a long
-#: file taken last leaves the other worker idle until it ends.
-LONG_FILES = ("test_proofs_at_scale.py", "test_delta_pipeline.py", "test_delta_domain.py")
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    order = {name: k for k, name in enumerate(LONG_FILES)}
-    items.sort(key=lambda item: order.get(item.path.name, len(LONG_FILES)))
-
-
 @pytest.fixture(scope="session")
 def robots_dir() -> Path:
     return ROBOTS
