@@ -297,16 +297,16 @@ def bernstein_vec_ratio_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
 
 
 def _raised(poly: TrigPoly, mid: np.ndarray, err: np.ndarray, wl: np.ndarray,
-            wh: np.ndarray, quadratic: tuple[int, ...]
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[int]]:
+            quadratic: tuple[int, ...]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
     """The coefficients (N, E, J...) of :func:`_contract` with every variable of
     ``quadratic`` raised to degree 2, the error bound (each new coefficient is a mean of
-    two, rounded once: at most u of the largest magnitude more), the weights (N, J...) and
-    the sizes J."""
+    two, rounded once: at most u of the largest magnitude more), the lower ends of the
+    weights (N, J...) and the sizes J."""
     n_box, n_entry = mid.shape[:2]
     sizes = _sizes(poly)
     mid = mid.reshape(n_box, n_entry, *sizes)
-    wl, wh = wl.reshape(n_box, *sizes), wh.reshape(n_box, *sizes)
+    wl = wl.reshape(n_box, *sizes)
     for pos, k in enumerate(poly._order):
         if k not in quadratic or sizes[pos] == 3:
             continue
@@ -316,9 +316,8 @@ def _raised(poly: TrigPoly, mid: np.ndarray, err: np.ndarray, wl: np.ndarray,
         mid = np.concatenate([first, 0.5 * first + 0.5 * last, last], axis=ax)
         err = _up(err + _up(np.abs(mid).reshape(n_box, -1).max(axis=1) * _U)) + _TINY
         wl = np.concatenate([np.take(wl, [0], axis=pos + 1)] * 3, axis=pos + 1)
-        wh = np.concatenate([np.take(wh, [0], axis=pos + 1)] * 3, axis=pos + 1)
         sizes[pos] = 3
-    return mid, err, wl, wh, sizes
+    return mid, err, wl, sizes
 
 
 def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
@@ -328,8 +327,8 @@ def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
     the largest is moved one ulp up: the exact quotient is within half an ulp of its
     float, so at most the float above it, which is at most the float above the largest."""
     n_box = lo.shape[0]
-    mid, err, wl, wh, ok = _contract(poly, lo, hi)
-    mid, err, wl, _, sizes = _raised(poly, mid, err, wl, wh, quadratic)
+    mid, err, wl, _, ok = _contract(poly, lo, hi)
+    mid, err, wl, sizes = _raised(poly, mid, err, wl, quadratic)
     dl = np.ones((n_box,) + (1,) * len(sizes))      # lower ends of d_alpha, broadcast
     least = np.ones(n_box)
     for pos, k in enumerate(poly._order):
@@ -341,17 +340,14 @@ def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
         dl = _dn(dl + np.stack([_dn(a * a), _dn(a * b), _dn(b * b)], 1).reshape(shape))
         mig = np.where((a <= 0) & (b >= 0), 0.0, np.minimum(np.abs(a), np.abs(b)))
         least = _dn(least + _dn(mig * mig))
-    entries = np.asarray(poly._entry).ravel()
-    m = entries.size
-    vec = mid.reshape(n_box, mid.shape[1], -1)[:, entries]
-    norm = _up(vec_norm2_upper(vec, axis=1) + _up(float(_up(np.sqrt(m))) * err)[:, None])
+    norm = _coefficient_norms(poly, mid.reshape(n_box, mid.shape[1], -1), err)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         crude = _up(_up((norm / wl.reshape(n_box, -1)).max(axis=1)) / least)
         weight = _dn(wl * dl).reshape(n_box, -1)
         rational = np.where((weight > 0.0).all(axis=1), _up((norm / weight).max(axis=1)),
                             np.inf)
-    tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]
-    return np.where(ok, _up(np.minimum(crude, rational) + vec_norm2_upper(tail)), np.inf)
+    return np.where(ok, _up(np.minimum(crude, rational) + _tail_vec_norm(poly, lo, hi)),
+                    np.inf)
 
 
 def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
@@ -433,12 +429,24 @@ def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     every non-zero entry (a repeated entry counts each time) of the float vector plus
     sqrt(m) err, over the lower end of its weight; plus the norm of the tail bounds."""
     mid, err, wl, wh, ok = _contract(poly, lo, hi)
+    norm = _coefficient_norms(poly, mid, err)
+    return np.where(ok, _up(_highest(norm, wl, wh) + _tail_vec_norm(poly, lo, hi)), np.inf)
+
+
+def _coefficient_norms(poly: TrigPoly, mid: np.ndarray, err: np.ndarray) -> np.ndarray:
+    """Upper bounds (N, coefficients) of the norms of the exact vector coefficients: the
+    norm over every non-zero entry (a repeated entry counts each time) of the float
+    coefficients ``mid`` (N, E distinct, coefficients) plus sqrt(m) ``err``."""
     entries = np.asarray(poly._entry).ravel()                # the non-zero entries
     m = entries.size
-    norm = vec_norm2_upper(mid[:, entries], axis=1)                   # (N, coefficients)
-    norm = _up(norm + _up(float(_up(np.sqrt(m))) * err)[:, None])
-    tail = poly._tail((0,) * lo.shape[1], lo, hi)[:, entries]
-    return np.where(ok, _up(_highest(norm, wl, wh) + vec_norm2_upper(tail)), np.inf)
+    norm = vec_norm2_upper(mid[:, entries], axis=1)
+    return _up(norm + _up(float(_up(np.sqrt(m))) * err)[:, None])
+
+
+def _tail_vec_norm(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Upper bound (N,) of the norm of the modes above the kept degree over each box."""
+    entries = np.asarray(poly._entry).ravel()
+    return vec_norm2_upper(poly._tail((0,) * lo.shape[1], lo, hi)[:, entries])
 
 
 def _lowest(low: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:

@@ -66,7 +66,8 @@ from robocert.certifier.proven.results import ProvenResult
 from robocert.certifier.proven.spectral import spectral_root, sphere_point
 
 __all__ = ["TORQUE_FORM", "PHI_HI", "coriolis_torque", "torque_root", "torque_angles",
-           "torque_incumbents", "prove_coriolis_torque", "coriolis_faces",
+           "torque_incumbents", "witness_directions", "prove_coriolis_torque",
+           "coriolis_faces",
            "prove_coriolis_faces"]
 
 #: The enclosure form of the search (an upper bound of ||h(q, x)||_2 per box).
@@ -124,10 +125,16 @@ def torque_incumbents(robot: Any, variables: list[int], q: np.ndarray, qdot: np.
     """Search points of a witness (q, qdot): the joints ``variables`` of q with the angles
     (:func:`torque_angles`) of qdot and of the right singular vector of C(q, qdot)."""
     q = np.asarray(q, dtype=float)
-    qdot = np.asarray(qdot, dtype=float)
-    c = np.asarray(robot.sym.C(q, qdot), dtype=float)
     return [np.concatenate([q[variables], torque_angles(x)])
-            for x in (qdot, np.linalg.svd(c)[2][0])]
+            for x in witness_directions(robot, q, qdot)]
+
+
+def witness_directions(robot: Any, q: np.ndarray, qdot: np.ndarray) -> list[np.ndarray]:
+    """The velocities a search of the torque starts from at a witness (q, qdot): qdot and
+    the right singular vector of C(q, qdot)."""
+    qdot = np.asarray(qdot, dtype=float)
+    c = np.asarray(robot.sym.C(np.asarray(q, dtype=float), qdot), dtype=float)
+    return [qdot, np.linalg.svd(c)[2][0]]
 
 
 def _norm(f: ca.Function) -> Callable[[np.ndarray], float]:
@@ -257,9 +264,9 @@ def prove_coriolis_faces(robot: Any, box: Any = None, rel_gap: float = 0.01,
 
     offered = []
     if witness is not None:
-        q, qdot = (np.asarray(w, dtype=float) for w in witness)
-        c = np.asarray(robot.sym.C(q, qdot), dtype=float)
-        offered = [face_point(x, q[variables]) for x in (qdot, np.linalg.svd(c)[2][0])]
+        q = np.asarray(witness[0], dtype=float)
+        offered = [face_point(x, q[variables])
+                   for x in witness_directions(robot, q, witness[1])]
     res = global_max(None, face_root(lo, hi, variables, n), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=bound, evaluate=evaluate, record=record,

@@ -156,7 +156,7 @@ def _vector_sound(ns: dict, probes: list) -> bool:
 
 
 _VECTOR_MUTANTS = {
-    "tail-dropped": ("_up(_highest(norm, wl, wh) + vec_norm2_upper(tail))",
+    "tail-dropped": ("_up(_highest(norm, wl, wh) + _tail_vec_norm(poly, lo, hi))",
                      "_highest(norm, wl, wh)"),
     "largest-entry": ("norm = vec_norm2_upper(mid[:, entries], axis=1)",
                       "norm = np.abs(mid[:, entries]).max(axis=1)"),
@@ -338,9 +338,8 @@ _RATIO_MUTANTS = {
     "mig-as-mag": ("0.0, np.minimum(np.abs(a), np.abs(b)))",
                    "0.0, np.maximum(np.abs(a), np.abs(b)))"),
     "raised-without-mean": ("[first, 0.5 * first + 0.5 * last, last]", "[first, first, last]"),
-    "ratio-tail-dropped": ("    return np.where(ok, _up(np.minimum(crude, rational) + "
-                           "vec_norm2_upper(tail)), np.inf)",
-                           "    return np.where(ok, np.minimum(crude, rational), np.inf)"),
+    "ratio-tail-dropped": ("_up(np.minimum(crude, rational) + _tail_vec_norm(poly, lo, hi))",
+                           "np.minimum(crude, rational)"),
 }
 
 
