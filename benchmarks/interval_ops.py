@@ -1,6 +1,7 @@
-"""Interval operations per second of the backends considered for robocert.certifier.interval, the
-two executors of IntervalFunction on a large function (the RPDR's d^2 tau / ds^2, 2 250
-instructions), and branch-and-bound timings on a synthetic trigonometric polynomial.
+"""The outward rounding step beside ``np.nextafter``, interval operations per second of the
+backends considered for robocert.certifier.interval, the two executors of IntervalFunction
+on a large function (the RPDR's d^2 tau / ds^2, 2 250 instructions), and branch-and-bound
+timings on a synthetic trigonometric polynomial.
 
 Run: ``python benchmarks/interval_ops.py`` (crival and python-flint are optional: they are
 measured only when installed).
@@ -58,6 +59,31 @@ def backends(n: int) -> None:
     print(f"flint  n={n:6d} sin: {_rate(lambda: [p.sin() for p in xs], n, 3):.3g} /s")
 
 
+def rounding_steps(repeats: int = 21) -> None:
+    """Median time of the rounding step ``_up`` (and ``_dn``) against ``np.nextafter`` on
+    the arrays of a box bound (64 boxes x 243 coefficients x 6 entries, the vector
+    Bernstein form of the PUMA's block torque) and of one box."""
+    from robocert.certifier.interval.rounding import _dn, _up
+
+    rng = np.random.default_rng(0)
+    for shape in ((64, 243, 6), (6,)):
+        x = rng.standard_normal(shape)
+        med = {}
+        for name, fn, to in (("_up", _up, None), ("nextafter up", np.nextafter, np.inf),
+                             ("_dn", _dn, None), ("nextafter down", np.nextafter, -np.inf)):
+            args = (x,) if to is None else (x, to)
+            ts = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fn(*args)
+                ts.append(time.perf_counter() - t0)
+            med[name] = float(np.median(ts))
+        up, dn = med["nextafter up"], med["nextafter down"]
+        print(f"rounding {x.size:6d} floats: _up {1e6 * med['_up']:8.1f} us, nextafter "
+              f"{1e6 * up:8.1f} us, ratio {med['_up'] / up:.2f}; _dn {1e6 * med['_dn']:8.1f}"
+              f" us, nextafter {1e6 * dn:8.1f} us, ratio {med['_dn'] / dn:.2f}")
+
+
 def executors(repeats: int = 7) -> None:
     """Median time of the level-by-level and the instruction-by-instruction executor."""
     from pathlib import Path
@@ -103,6 +129,7 @@ def synthetic(dim: int, max_time_s: float) -> None:
 
 
 if __name__ == "__main__":
+    rounding_steps()
     for n in (256, 10_000):
         backends(n)
     executors()

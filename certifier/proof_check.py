@@ -30,6 +30,12 @@ What is checked, per kind of proof (:mod:`robocert.certifier.proof_record`):
   angles of unit x, the first doubled (phi = 2 t1 on [0, PHI_HI]); over the faces of the
   cube of velocities (``coriolis_faces``, :mod:`robocert.certifier.proven.faces`) the
   same over the joints and (v, u2, ...), recorded as t1, t2, ...;
+* ``block_cover`` (gamma from a block of joints, ``coriolis_blocks``,
+  :mod:`robocert.certifier.proven.blocks`): the block (``inputs``) is an increasing list
+  of fewer than n joints, its torque's cover is checked as the torque's over the joints and
+  the p - 1 angles of a unit velocity of the block, the coupling bounds B and R are
+  computed again from the expansion's Christoffel bounds (the recorded seed), and
+  lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound A is within the claim;
 * ``christoffel_covers``: the same for each Christoffel symbol c_ijk (i <= j) of the
   reduced model that is not a structural zero, every leaf within the recorded c_bar_ijk
   and c_bar_jik (c_jik = c_ijk, eq. 2.23), structural zeros with c_bar >= 0, and
@@ -59,12 +65,20 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.bounds import BoundContext, BoundOptions
+from robocert.certifier.bounds.gamma import expansion_gamma
 from robocert.certifier.bounds.proofs import NORM_FORMS
 from robocert.certifier.bounds.recompute import recompute, workspace_of
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proof_record_domain import DOMAIN_FORMS
 from robocert.certifier.proven import reduced_christoffel, rotor_floor
+from robocert.certifier.proven.blocks import (
+    BLOCK_FORM,
+    block_coordinates,
+    block_couplings,
+    block_gamma,
+    block_root,
+)
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
@@ -435,8 +449,26 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
         f, _, variables = coriolis_spectral(robot)
         what, unit, value, word = "lambda_max(C^T C)", "qdot", _sqrt_up, "sqrt(max)"
     form = NORM_FORMS[proof.candidate]
-    rec = proof.covers["search"]
-    coords = cover_coordinates(variables, n)
+    root = root_of(box[0], box[1], variables, n)
+    extreme, leaves = _sphere_cover(proof.covers["search"], f, variables, form, root,
+                                    cover_coordinates(variables, n), n, what, unit, label,
+                                    processes)
+    root_value = value(extreme)
+    if not root_value <= claim:
+        raise _Failed(f"{label}: {word} of the leaf bounds ({root_value!r}) is above the "
+                      f"claimed bound {claim!r}")
+    return (f"{leaves} leaves tile W over joints "
+            f"{', '.join(f'q{v + 1}' for v in variables)} times {angle_text}; "
+            f"{form} of {what} re-evaluated on each: {word} {root_value!r} <= "
+            f"claimed {claim!r}")
+
+
+def _sphere_cover(rec: CoverRecord, f: ca.Function, variables: list[int], form: str,
+                  root: tuple[np.ndarray, np.ndarray], coords: tuple[int, ...], n: int,
+                  what: str, unit: str, label: str, processes: int) -> tuple[float, int]:
+    """The cover of a norm search over (joints, angles of a unit ``unit``) is of ``form``
+    over ``coords`` and ``root``, tiles it, and re-evaluates bitwise: its largest leaf
+    bound and its number of leaves."""
     if rec.form != form:
         raise _Failed(f"{label}: the enclosure form {rec.form!r} does not bound "
                       f"{what} (expected {form!r})")
@@ -445,26 +477,55 @@ def _check_spectral(proof: BoundProof, robot: Any, box: tuple[np.ndarray, np.nda
                       f"{what} is a function of {list(coords)} (joints 0-based, then n + k for "
                       "the angle t_{k+1})")
     c = rec.cover
-    root = root_of(box[0], box[1], variables, n)
     if not (np.array_equal(c.root_lo, root[0]) and np.array_equal(c.root_hi, root[1])):
         raise _Failed(f"{label}: the cover's root box "
                       f"({_box_text(c.root_lo, c.root_hi, coords, n)}) is not W times the "
                       f"angle box ({_box_text(root[0], root[1], coords, n)})")
     defect = tiling_defect(root[0], root[1], c.lo, c.hi, coords, joints=n)
     if defect is not None:
-        angles = "t1" if n == 2 else f"t1 to t{n - 1}"
-        raise _Failed(f"{label}: the leaves do not tile W times the angle box ({angles}: the "
+        angles = len(coords) - len(variables)
+        names = "t1" if angles == 1 else f"t1 to t{angles}"
+        raise _Failed(f"{label}: the leaves do not tile W times the angle box ({names}: the "
                       f"angles of the unit {unit}): {defect}")
     again = _evaluate([(f, form, c.lo, c.hi)], processes)[0]
-    extreme = _cover_values(rec, again, np.inf, +1, label, joints=n)
-    root_value = value(extreme)
-    if not root_value <= claim:
-        raise _Failed(f"{label}: {word} of the leaf bounds ({root_value!r}) is above the "
-                      f"claimed bound {claim!r}")
-    return (f"{c.lo.shape[0]} leaves tile W over joints "
-            f"{', '.join(f'q{v + 1}' for v in variables)} times {angle_text}; "
-            f"{form} of {what} re-evaluated on each: {word} {root_value!r} <= "
-            f"claimed {claim!r}")
+    return _cover_values(rec, again, np.inf, +1, label, joints=n), int(c.lo.shape[0])
+
+
+def _check_blocks(proof: BoundProof, robot: Any, ctx: BoundContext,
+                  box: tuple[np.ndarray, np.ndarray], claim: float, label: str,
+                  processes: int) -> str:
+    """gamma from a block of joints (:mod:`robocert.certifier.proven.blocks`): the block's
+    torque rebuilt from the robot and its cover checked as the torque's, the coupling
+    bounds B and R recomputed from the Christoffel bounds of the expansion (the recorded
+    seed), and lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound A within the
+    claim."""
+    if set(proof.covers) != {"search"}:
+        raise _Failed(f"{label}: a Coriolis block proof holds one cover, 'search'")
+    n = robot.n
+    raw = proof.inputs.get("block")
+    if not isinstance(raw, list) or not raw or any(
+            isinstance(j, bool) or not isinstance(j, int) for j in raw) \
+            or raw != sorted(set(raw)) or len(raw) >= n or raw[0] < 0 or raw[-1] >= n:
+        raise _Failed(f"{label}: the proof's block {raw!r} is not an increasing list of "
+                      f"fewer than {n} joints in 0..{n - 1}")
+    f, variables = coriolis_torque(robot, raw)
+    p = len(raw)
+    extreme, leaves = _sphere_cover(
+        proof.covers["search"], f, variables, BLOCK_FORM,
+        block_root(box[0], box[1], variables, p), block_coordinates(variables, n, p), n,
+        f"||C(q, x) x||_2 over x at rest outside joints {[j + 1 for j in raw]}", "x",
+        label, processes)
+    b, r = block_couplings(expansion_gamma(ctx)[2], raw)
+    value = block_gamma(max(extreme, 0.0), b, r)
+    if not value <= claim:
+        raise _Failed(f"{label}: lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound "
+                      f"A = {extreme!r} and the recomputed B = {b!r}, R = {r!r} is {value!r}, "
+                      f"above the claimed bound {claim!r}")
+    return (f"{leaves} leaves tile W over joints "
+            f"{', '.join(f'q{v + 1}' for v in variables)} times the angles of a unit velocity "
+            f"of joints {', '.join(str(j + 1) for j in raw)}; {BLOCK_FORM} re-evaluated on "
+            f"each: A = {extreme!r}; B = {b!r}, R = {r!r} from the expansion; "
+            f"lambda_max {value!r} <= claimed {claim!r}")
 
 
 def _check_recompute(proof: BoundProof, ctx: BoundContext, claim: float, label: str) -> str:
@@ -504,6 +565,9 @@ def _check_kind(proof: BoundProof, robot: Any, ctx: BoundContext,
     if proof.kind == "cover" and proof.quantity == "gamma" and \
             proof.candidate in NORM_FORMS:
         return _check_spectral(proof, robot, box, claim, label, processes)
+    if proof.kind == "block_cover" and proof.quantity == "gamma" and \
+            proof.candidate == "coriolis_blocks":
+        return _check_blocks(proof, robot, ctx, box, claim, label, processes)
     if proof.kind == "christoffel_covers" and proof.quantity == "gamma":
         return _check_christoffel(proof, robot, box, claim, label, processes)
     if proof.kind == "cover" and proof.quantity in _COVER_FORMS:
@@ -515,6 +579,8 @@ def _inputs(proof: BoundProof, name: str) -> dict[str, int]:
     """The recorded recomputation inputs (non-negative integers ``seed``, ``grid_points``)."""
     out = {}
     for key, val in proof.inputs.items():
+        if key == "block" and proof.kind == "block_cover":
+            continue                            # checked by _check_blocks
         if key not in ("seed", "grid_points") or isinstance(val, bool) \
                 or not isinstance(val, int) or val < (0 if key == "seed" else 1):
             raise _Failed(f"{name}: the proof's input {key!r} = {val!r} is not a setting of "

@@ -11,6 +11,10 @@ certificate), in a form a checker can verify without searching
 * ``christoffel_covers`` (gamma by branch and bound): one cover per Christoffel symbol
   c_ijk (i <= j) that is not a structural zero, the proven maxima c_bar they give, and
   gamma = ||P_bar|| of Theorem 2.1 computed from c_bar;
+* ``block_cover`` (gamma from a block of joints,
+  :mod:`robocert.certifier.proven.blocks`): the cover of the block's largest torque A, the
+  block and the expansion's seed (``inputs``), from which the checker recomputes the
+  coupling bounds B and R and lambda_max([[A, B/2], [B/2, R]]);
 * ``rotor_floor``: sigma1 from the smallest rotor inertia (exact rational test of the
   link inertias, :func:`robocert.certifier.proven.rotor_floor`);
 * ``structural_zero``: dg/dq is a structural zero, so beta (or c4) is 0;
@@ -69,7 +73,7 @@ PROOFS_NPZ = "proofs.npz"
 PROOF_FORMAT = "robocert-proofs/1"
 #: The kinds of proof (see the module docstring).
 KINDS = ("cover", "christoffel_covers", "rotor_floor", "structural_zero", "recompute",
-         "entry_covers", "branch_cells")
+         "entry_covers", "branch_cells", "block_cover")
 _SENSES = {"upper": 1, "lower": -1}
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -120,7 +124,7 @@ class BoundProof:
         box: the box W, (lower, upper) in full joint coordinates (rad / m); for a domain
             certificate, D' or the box of c2 in q'.
         inputs: what a recomputation needs besides the robot and W (``seed``,
-            ``grid_points``).
+            ``grid_points``; for ``block_cover`` also ``block``, its joints 0-based).
         covers: the covers by key (``"search"``, or :func:`symbol_key` per symbol).
         c_bar: for ``christoffel_covers``, the proven Christoffel maxima (n, n, n).
     """

@@ -147,17 +147,19 @@ def rr_cert(tmp_path_factory: pytest.TempPathFactory):
     return _certify(tmp_path_factory.mktemp("rr_spectral"), "rr.toml")
 
 
-def leaf_and_value_forgeries(cert, tmp_path, capsys, candidate: str, unit: str) -> dict:
-    """The RR certificate ``cert`` checks, its gamma comes from ``candidate`` over (q2,
-    t1), and a one-ulp edit of its last leaf (the angle side) or of a recorded enclosure
-    value makes ``robocert check`` fail with the message of the angles of the unit
-    ``unit``; returns the gamma proof entry."""
+def leaf_and_value_forgeries(cert, tmp_path, capsys, candidate: str, unit: str,
+                             kind: str = "cover", n: int = 2) -> dict:
+    """The certificate ``cert`` of the RR arm (or of an n-joint arm whose gamma search is
+    over the same q2 and one angle) checks, its gamma comes from ``candidate`` (a proof of
+    ``kind``) over (q2, t1), and a one-ulp edit of its last leaf (the angle side) or of a
+    recorded enclosure value makes ``robocert check`` fail with the message of the angles
+    of the unit ``unit``; returns the gamma proof entry."""
     code, text = _check(cert, capsys)
     assert code == 0, text
     entry = _proofs(cert)["gamma"]
-    assert entry["candidate"] == candidate and entry["kind"] == "cover"
+    assert entry["candidate"] == candidate and entry["kind"] == kind
     cov = entry["covers"]["search"]
-    assert cov["variables"] == [1, 2]   # q2, then the angle t1 (coordinate n + 0)
+    assert cov["variables"] == [1, n]   # q2, then the angle t1 (coordinate n + 0)
     last = cov["leaves"] - 1
     edits = {
         "leaf": (_edit("gamma", "search", "hi", last,

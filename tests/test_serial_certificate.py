@@ -15,6 +15,7 @@ from robocert.errors import CertificateError, TaskFileError
 from robocert.pipeline.certify_serial import run
 from robocert.tasks import load_task
 from tests.conftest import ROBOTS
+from tests.test_coriolis_pencil import sampled_gamma
 
 
 def task_file(tmp_path, robot: str, body: str):
@@ -81,7 +82,8 @@ def test_puma_certificate(tmp_path):
     bound (budget 150000 boxes) lifts the proven sigma1 from 0.053 (Lipschitz grid) to
     0.1794 (the attained minimum is 0.1796); gamma: Theorem 2.1 gives 2.601 by the
     expansion and 2.591 by one budget-limited pass over the Christoffel symbols, the
-    Frobenius bound 2.1386 (attained 1.795).
+    Frobenius bound 2.1386, the block of joints 1-3 and its coupling to the wrist 1.8123,
+    within 1 % of the attained 1.7946 and above a dense sample of ||C(q, w)||_2.
     """
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false")
@@ -119,9 +121,15 @@ def test_puma_certificate(tmp_path):
     assert s2["value"] < s2["details"]["proven_candidates"]["lipschitz_grid"] == \
         pytest.approx(7.8392, abs=1e-4)
     g = b["gamma"]
-    assert g["details"]["value_from"] == "frobenius_expansion"
-    assert g["value"] == pytest.approx(2.1386, abs=1e-4)
-    assert g["attained"] <= g["value"] <= g["formula"] == pytest.approx(2.6013, abs=1e-4)
+    assert g["details"]["value_from"] == "coriolis_blocks"
+    assert g["details"]["coriolis_blocks"]["block"] == [1, 2, 3]
+    assert g["details"]["proven_candidates"]["frobenius_expansion"] == pytest.approx(
+        2.1386, abs=1e-4)
+    assert g["attained"] <= g["value"] <= 1.01 * g["attained"]
+    assert g["attained"] == pytest.approx(1.7946, abs=1e-4)
+    assert g["value"] <= g["formula"] == pytest.approx(2.6013, abs=1e-4)
+    box = (-np.pi * np.ones(6), np.pi * np.ones(6))
+    assert sampled_gamma(load_robot(task.robot_path), box) <= g["value"]
     assert cert["settings"]["branch_and_bound"] is True
     report = (tmp_path / "puma" / "report.md").read_text()
     assert "Value from **branch_and_bound**" in report

@@ -282,6 +282,11 @@ CANDIDATE_METHODS = {
                       "||qdot||, max over q and x on the faces x_k = 1 of the cube [-1, 1]^n "
                       "by interval branch and bound (rational vector Bernstein form; "
                       "robocert.certifier.proven.faces)",
+    "coriolis_blocks": "||C(q, x) x||_2 <= lambda_max([[A, B/2], [B/2, R]]) over unit x, A "
+                       "the largest torque of a unit velocity of a block of joints (interval "
+                       "branch and bound, vector Bernstein form), B and R its coupling to the "
+                       "other joints and theirs from the Christoffel bounds of the expansion "
+                       "(robocert.certifier.proven.blocks)",
 }
 
 

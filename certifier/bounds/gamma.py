@@ -26,6 +26,7 @@ from robocert.certifier.bounds.base import (
 )
 from robocert.certifier.bounds.expansion import TrigExpansion
 from robocert.certifier.bounds.proofs import (
+    block_proof,
     christoffel_proof,
     gram_proof,
     recompute_proof,
@@ -35,6 +36,7 @@ from robocert.certifier.bounds.rounding import REL
 from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.multistart import MultiStartNLP, sample_box
 from robocert.certifier.proven import prove_gamma
+from robocert.certifier.proven.blocks import prove_coriolis_blocks
 from robocert.certifier.proven.coriolis import (
     GRAM_FORM,
     coriolis_unfolding,
@@ -159,17 +161,19 @@ SPECTRAL_BOX_FACTOR = 3
 class GammaBound(Bound):
     """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
-    and, when enabled, the branch-and-bound ones (Theorem 2.1 with proven Christoffel
-    maxima, :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`, and the
+    and, when enabled, the branch-and-bound ones: Theorem 2.1 with proven Christoffel
+    maxima; a block of joints and its coupling,
+    :func:`~robocert.certifier.proven.blocks.prove_coriolis_blocks`, when a block is
+    chosen; :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`; and the
     spectral norm itself, as
     :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`, as the Coriolis
     torque at unit speed, :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`,
     as the norm of the Christoffel pencil,
     :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`, and as the torque over
     the faces of the cube of velocities,
-    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`,
-    each when its search is small enough and the bounds before it are not within the
-    gap)."""
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`.  From the Gram search
+    on, each runs when its search is small enough and the bounds before it are not within
+    the gap."""
 
     name = "gamma"
 
@@ -185,7 +189,7 @@ class GammaBound(Bound):
         if frob is not None:
             cands["frobenius_expansion"] = frob
         details.update(frob_info)
-        res = gram = None
+        res = gram = blocks = None
         norms: dict[str, Any] = {}
         if opt.branch_and_bound:
             res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
@@ -202,11 +206,28 @@ class GammaBound(Bound):
                                                                .values()))}
             details["branch_and_bound"] = bnb
             maxima = np.maximum(maxima, res.maxima.attained)
-            gram = prove_coriolis_gram(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
-                                       max_boxes=GRAM_BOX_FACTOR * opt.bnb_christoffel_boxes,
-                                       seed=opt.seed, record=True,
-                                       processes=bnb_processes(opt))
-            ctx.progress("gamma Gram branch and bound")
+            witness = (np.array(att["witness"]), np.array(att["qdot"]))
+            blocks = prove_coriolis_blocks(
+                robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes, seed=opt.seed,
+                record=True, witness=witness, processes=bnb_processes(opt), c_bar=cbar,
+                attained=att["attained"])
+            if blocks is not None and blocks[0].cover is not None:
+                ctx.progress("gamma block branch and bound")
+                cands["coriolis_blocks"] = float(blocks[0].upper)
+                details["coriolis_blocks"] = {
+                    **bnb_details(blocks[0], blocks[0].upper),
+                    "block": [j + 1 for j in blocks[1]], "coupling": blocks[2],
+                    "rest": blocks[3],
+                    "attained_is": "||C(q, x) x||_2 at the search's witness, unit x at rest "
+                                   "outside the block (at most ||C(q, x)||_2 there)"}
+            if min(cands.values()) > (1 + opt.bnb_rel_gap) * att["attained"]:
+                gram = prove_coriolis_gram(robot, (ws.lower, ws.upper),
+                                           rel_gap=opt.bnb_rel_gap,
+                                           max_boxes=GRAM_BOX_FACTOR * opt.bnb_christoffel_boxes,
+                                           seed=opt.seed, record=True,
+                                           processes=bnb_processes(opt))
+                ctx.progress("gamma Gram branch and bound")
             if gram is not None and gram.cover is not None:
                 cands["coriolis_gram"] = float(gram.upper)
                 details["coriolis_gram"] = {
@@ -215,7 +236,6 @@ class GammaBound(Bound):
                                    "bound there), not a value of ||C||"}
             # the norm searches are run only when they can gain: no bound goes below the
             # attained max ||C||, and the others may already be within the gap of it
-            witness = (np.array(att["witness"]), np.array(att["qdot"]))
             for name, search, extra, attained_is in (
                     ("coriolis_spectral", prove_coriolis_spectral, {},
                      "||C(q, w)||_2 at the search's witness, unit w"),
@@ -242,7 +262,9 @@ class GammaBound(Bound):
                                      "attained_is": attained_is}
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
-        if best_name in norms:
+        if best_name == "coriolis_blocks" and blocks is not None:
+            proof = block_proof("gamma", blocks[0], blocks[1], robot.n, best, ws, opt.seed)
+        elif best_name in norms:
             proof = spectral_proof("gamma", norms[best_name], robot.n, best, ws, best_name)
         elif best_name == "coriolis_gram":
             proof = gram_proof("gamma", gram, GRAM_FORM, best, ws)

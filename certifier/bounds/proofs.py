@@ -15,6 +15,7 @@ import numpy as np
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
+from robocert.certifier.proven.blocks import BLOCK_FORM, block_coordinates
 from robocert.certifier.proven.faces import FACE_FORM
 from robocert.certifier.proven.pencil import PENCIL_FORM
 from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
@@ -26,7 +27,7 @@ NORM_FORMS = {"coriolis_spectral": SPECTRAL_FORM, "coriolis_pencil": PENCIL_FORM
               "coriolis_torque": TORQUE_FORM, "coriolis_faces": FACE_FORM}
 
 __all__ = ["recompute_proof", "search_proof", "christoffel_proof", "gram_proof",
-           "spectral_proof", "RECOMPUTE_INPUTS"]
+           "spectral_proof", "block_proof", "RECOMPUTE_INPUTS"]
 
 #: The settings each recomputed candidate depends on (besides the robot and W): the seed
 #: of the expansions' off-grid check points, and the budget of the Lipschitz grid.
@@ -99,6 +100,23 @@ def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
     return BoundProof(quantity, candidate, "cover", +1, float(value), _box(ws),
                       covers={"search": CoverRecord(form, cover_coordinates(res.variables, n),
                                                     res.cover)})
+
+
+def block_proof(quantity: str, res: Any, block: list[int], n: int, value: float,
+                ws: Workspace, seed: int) -> BoundProof:
+    """The proof of gamma from a block of joints (``res`` a recorded result of
+    :func:`~robocert.certifier.proven.blocks.prove_coriolis_blocks` of an n-joint robot,
+    ``block`` its joints): the cover of the block's torque over (joints, angles of the
+    block's unit velocity, :func:`~robocert.certifier.proven.blocks.block_coordinates`),
+    the block and the seed of the expansion whose Christoffel bounds give the coupling
+    (``inputs``); lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound A is at most
+    ``value``."""
+    if res.cover is None:
+        raise ValueError("a Coriolis block result without its cover (record=True)")
+    coords = block_coordinates(res.variables, n, len(block))
+    return BoundProof(quantity, "coriolis_blocks", "block_cover", +1, float(value), _box(ws),
+                      inputs={"seed": int(seed), "block": [int(j) for j in block]},
+                      covers={"search": CoverRecord(BLOCK_FORM, coords, res.cover)})
 
 
 def christoffel_proof(quantity: str, res: GammaResult, ws: Workspace) -> BoundProof:

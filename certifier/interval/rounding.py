@@ -1,8 +1,14 @@
 """Outward rounding: the primitives every interval enclosure of this package is built on.
 
 * ``+ - * /`` and ``sqrt`` are correctly rounded by IEEE 754 (round to nearest), so moving
-  each computed end one ulp outward with ``np.nextafter`` (:func:`_dn`, :func:`_up`)
-  encloses the exact result.
+  each computed end one ulp outward (:func:`_dn`, :func:`_up`) encloses the exact result.
+  The move is x + d with d = |x| 2^-53 (1 + 2^-52) + 2^-1074, in round to nearest (which
+  the environment check requires): for a normal x of exponent e, d lies strictly between
+  half and one and a half spacings of the floats next to x, so the sum rounds to the float
+  above x; only where |x| 2^-53 is subnormal (|x| <= 2^-1020) can it be the second float
+  above, never x itself.  It equals ``np.nextafter(x, inf)`` bitwise everywhere else,
+  infinities and NaN included, but for the sign of a zero result (+0 where nextafter
+  gives -0 above -2^-1074), at a fifth of its time (``tests/test_rounding.py``).
 * ``exp, log, sin, cos, tan, atan2, pow, ...`` come from NumPy, which runs either the
   platform libm or its own SIMD code, chosen at run time from the CPU.  Their results are
   widened by ``2**-44`` relative (256 ulp) plus ``2**-1060`` absolute (subnormals), a margin
@@ -22,6 +28,10 @@ _INF = np.inf
 _REL = 2.0**-44
 _TINY = 2.0**-1060
 _U = 2.0**-53
+#: The relative step of :func:`_up` and :func:`_dn`: just above half a spacing of the floats.
+_STEP = 2.0**-53 * (1.0 + 2.0**-52)
+#: The smallest subnormal, the step's absolute part.
+_SUB = 2.0**-1074
 _MAX = float(np.finfo(float).max)
 #: The float above pi (``np.pi`` is below it): the float box [-PI_UP, PI_UP] holds the
 #: real interval [-pi, pi], a full turn of a revolute joint.
@@ -29,11 +39,15 @@ PI_UP = float(np.nextafter(np.pi, _INF))
 
 
 def _dn(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, -_INF)
+    """A float below the exact value of which x is the rounded result (module docstring):
+    the float below x; -inf stays, +inf becomes the largest float, NaN stays."""
+    return np.minimum(x - (np.minimum(np.abs(x), _MAX) * _STEP + _SUB), _MAX)
 
 
 def _up(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, _INF)
+    """A float above the exact value of which x is the rounded result: the float above x;
+    +inf stays, -inf becomes the most negative float, NaN stays."""
+    return np.maximum(x + (np.minimum(np.abs(x), _MAX) * _STEP + _SUB), -_MAX)
 
 
 def _lib_dn(v: np.ndarray) -> np.ndarray:

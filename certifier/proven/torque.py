@@ -77,24 +77,31 @@ TORQUE_FORM = "vec_norm_upper_bernstein"
 PHI_HI = 2.0 * PI_UP
 
 
-def coriolis_torque(robot: Any) -> tuple[ca.Function, list[int]]:
+def coriolis_torque(robot: Any, block: list[int] | None = None
+                    ) -> tuple[ca.Function, list[int]]:
     """(h, joints): h(x) = C(q, w) w with w the unit vector of the hyperspherical angles,
     the first written as phi = 2 theta_1 (module docstring), a Function of x = (the joints
     it depends on, phi, theta_2, ...) with a column output (N m per (rad/s)^2), and those
-    joints (0-based)."""
+    joints (0-based).
+
+    With ``block`` (joint indices, 0-based, increasing) w is a unit velocity of those joints
+    only, the others at rest: p = len(block) components and p - 1 angles
+    (:mod:`~robocert.certifier.proven.blocks`); h keeps all n rows."""
     n = robot.n
+    block = list(range(n)) if block is None else [int(j) for j in block]
+    p = len(block)
     m, q = coriolis_unfolding(robot)           # m[a n + b, i] = c_{iba}
-    angles = ca.SX.sym("theta", max(n - 1, 0))
-    if n == 1:
+    angles = ca.SX.sym("theta", max(p - 1, 0))
+    if p == 1:
         ww = [[ca.SX(1.0)]]                     # w w^T of the unit w = (1)
     else:
-        phi, u = angles[0], sphere_point(angles[1:], n - 1)
+        phi, u = angles[0], sphere_point(angles[1:], p - 1)
         cos2, sin2 = 0.5 + 0.5 * ca.cos(phi), 0.5 - 0.5 * ca.cos(phi)   # cos^2, sin^2 theta_1
         cs = 0.5 * ca.sin(phi)                                        # cos sin theta_1
-        ww = [[cos2] + [cs * u[b] for b in range(n - 1)]]
-        ww += [[cs * u[i]] + [sin2 * u[i] * u[b] for b in range(n - 1)] for i in range(n - 1)]
-    h = ca.vertcat(*[sum(m[a * n + b, i] * ww[i][b] for i in range(n) for b in range(n))
-                     for a in range(n)])
+        ww = [[cos2] + [cs * u[b] for b in range(p - 1)]]
+        ww += [[cs * u[i]] + [sin2 * u[i] * u[b] for b in range(p - 1)] for i in range(p - 1)]
+    h = ca.vertcat(*[sum(m[a * n + block[b], block[i]] * ww[i][b]
+                         for i in range(p) for b in range(p)) for a in range(n)])
     variables = _variables(h, q)
     x = ca.vertcat(*[q[k] for k in variables], angles)
     return ca.Function("coriolis_torque", [x], [h], {"cse": True}), variables
