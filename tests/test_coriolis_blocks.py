@@ -209,7 +209,8 @@ def test_wheel_gamma_from_the_block(rr_wheel, tmp_path, capsys) -> None:
     assert details["coriolis_blocks"]["rest"] < 1e-7
     exact = _rr_closed_form() * K_RR
     assert exact <= gamma["value"] <= 1.01 * exact
-    assert "coriolis_gram" not in details["proven_candidates"]   # not needed
+    # within the gap: the Christoffel and Gram searches are not run
+    assert not {"coriolis_gram", "branch_and_bound"} & set(details["proven_candidates"])
     entry = leaf_and_value_forgeries(rr_wheel, tmp_path, capsys, "coriolis_blocks", "x",
                                      kind="block_cover", n=3)
     assert entry["inputs"] == {"seed": 0, "block": [0, 1]}

@@ -2,9 +2,10 @@
 
 Every enclosure moves its computed ends with these two steps, so they are checked on
 every exponent (all powers of two, times 1.5, and their neighbours), the infinities, NaN,
-the zeros, the subnormals and a million random bit patterns: each must be the float next
-to x (bitwise, but for the sign of a zero result), or, where |x| 2^-53 is subnormal,
-further out (|x| <= 2^-1020); never x itself or inward.
+the zeros, the subnormals and a million random bit patterns, as one large array and in
+small ones: each must be ``np.nextafter``'s result bitwise.  The arithmetic step alone
+(without the band near zero that takes ``np.nextafter``) is never x itself or inward, and
+its factor 1 + 2^-52 is needed.
 """
 
 from __future__ import annotations
@@ -28,32 +29,41 @@ def _cases() -> np.ndarray:
     return np.concatenate([base, *near, bits.view(np.float64)])
 
 
+def _same_bits(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a.view(np.uint64) == b.view(np.uint64)) | (np.isnan(a) & np.isnan(b))
+
+
 @pytest.mark.parametrize("step, toward", [(_up, np.inf), (_dn, -np.inf)],
                          ids=["up", "down"])
 def test_steps_are_nextafter(step, toward):
     x = _cases()
-    with np.errstate(over="ignore", invalid="ignore"):
-        got, want = step(x), np.nextafter(x, toward)
-        out = np.sign(toward) * (got - want)      # the step's excess; NaN at NaN
-    same = (got == want) | (np.isnan(got) & np.isnan(want))
-    same_bits = got.view(np.uint64) == want.view(np.uint64)
-    # bitwise equal wherever |x| 2^-53 is a normal float; a zero result may differ in sign
-    normal = np.abs(x) > 2.0**-1020
-    assert np.all(same_bits[normal & (want != 0.0)] | np.isnan(want[normal & (want != 0.0)]))
-    assert np.all(same[np.isfinite(x) & ~normal]
-                  | (out > 0)[np.isfinite(x) & ~normal])
-    # never x itself, never inward, for every finite x; the infinities as nextafter
-    finite = np.isfinite(x) & (np.abs(x) < MAX)
-    assert np.all(np.sign(toward) * (got[finite] - x[finite]) > 0)
-    assert np.all(out[finite] >= 0)
-    assert np.array_equal(step(np.array([np.inf, -np.inf])), np.nextafter([np.inf, -np.inf],
-                                                                          toward))
-    assert np.isnan(step(np.array([np.nan]))[0])
+    with np.errstate(over="ignore", invalid="ignore"):    # NaN payloads, MAX -> inf
+        want = np.nextafter(x, toward)
+        assert _same_bits(step(x), want).all()
+        small = np.concatenate([step(x[i:i + 5]) for i in range(0, 20_000, 5)])
+    assert _same_bits(small, want[:20_000]).all()
+    assert step(1.0) == np.nextafter(1.0, toward)
+
+
+@pytest.mark.parametrize("name, toward", [("_up", np.inf), ("_dn", -np.inf)])
+def test_arithmetic_step_never_stays_or_moves_inward(monkeypatch, name, toward):
+    """With the band switched off, the arithmetic step on every finite x: the float next
+    to x, or (|x| <= 2^-1019 only) further out."""
+    monkeypatch.setattr(rounding, "_BAND", -1.0)
+    x = _cases()
+    x = x[np.isfinite(x) & (np.abs(x) < MAX)]
+    with np.errstate(over="ignore"):
+        got, want = getattr(rounding, name)(x), np.nextafter(x, toward)
+    sign = np.sign(toward)
+    assert np.all(sign * (got - x) > 0) and np.all(sign * (got - want) >= 0)
+    outside = np.abs(x) > 2.0**-1019
+    assert (got[outside] == want[outside]).all()
 
 
 def test_a_step_of_half_a_spacing_would_stay_put(monkeypatch):
     """The step's factor (1 + 2^-52) is needed: at exactly half a spacing a power of two
     plus the step is a tie, which rounds to even, x itself."""
     monkeypatch.setattr(rounding, "_STEP", 2.0**-53)
-    assert rounding._up(np.array([1.0]))[0] == 1.0
-    assert rounding._dn(np.array([-1.0]))[0] == -1.0
+    ones = np.ones(rounding._ARITHMETIC)
+    assert (rounding._up(ones) == 1.0).all()
+    assert (rounding._dn(-ones) == -1.0).all()

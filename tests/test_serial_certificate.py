@@ -81,9 +81,9 @@ def test_puma_certificate(tmp_path):
     branch and bound 47.55 (gap 1%), the closed form of Lemma 3.5 48.017; the branch and
     bound (budget 150000 boxes) lifts the proven sigma1 from 0.053 (Lipschitz grid) to
     0.1794 (the attained minimum is 0.1796); gamma: Theorem 2.1 gives 2.601 by the
-    expansion and 2.591 by one budget-limited pass over the Christoffel symbols, the
-    Frobenius bound 2.1386, the block of joints 1-3 and its coupling to the wrist 1.8123,
-    within 1 % of the attained 1.7946 and above a dense sample of ||C(q, w)||_2.
+    expansion, the Frobenius bound 2.1386, the block of joints 1-3 and its coupling to the
+    wrist 1.8048, within 1 % of the attained 1.7946 and above a dense sample of
+    ||C(q, w)||_2.
     """
     task = task_file(tmp_path, "puma560.toml",
                      "starts = 4\nsamples = 1500\nchristoffel_starts = 1\nplots = false")
@@ -97,10 +97,13 @@ def test_puma_certificate(tmp_path):
         assert bound["scope"] == "global" and bound["proven"]
         det = bound["details"]
         cands = det["proven_candidates"]
-        assert "branch_and_bound" in cands and set(det["candidate_methods"]) == set(cands)
-        bnb = det["branch_and_bound"]
-        assert bnb["status"] in ("converged", "budget") and bnb["bound"] == \
-            cands["branch_and_bound"]
+        assert set(det["candidate_methods"]) == set(cands)
+        # gamma's block is within the gap: the Christoffel search is not run
+        assert ("branch_and_bound" in cands) == (name != "gamma")
+        if name != "gamma":
+            bnb = det["branch_and_bound"]
+            assert bnb["status"] in ("converged", "budget") and bnb["bound"] == \
+                cands["branch_and_bound"]
         sense = -1 if name == "sigma1" else 1
         assert bound["value"] == (max if sense < 0 else min)(cands.values())
         assert cands[det["value_from"]] == bound["value"]

@@ -161,18 +161,18 @@ SPECTRAL_BOX_FACTOR = 3
 class GammaBound(Bound):
     """gamma of eq. 1.3 (local c3 of eq. 1.4 outside class BD): the smallest of Theorem
     2.1's ||P_bar|| (kept as ``formula``), the Frobenius bound of :func:`frobenius_gamma`
-    and, when enabled, the branch-and-bound ones: Theorem 2.1 with proven Christoffel
-    maxima; a block of joints and its coupling,
+    and, when enabled, the branch-and-bound ones: a block of joints and its coupling,
     :func:`~robocert.certifier.proven.blocks.prove_coriolis_blocks`, when a block is
-    chosen; :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`; and the
+    chosen; Theorem 2.1 with proven Christoffel maxima;
+    :func:`~robocert.certifier.proven.coriolis.prove_coriolis_gram`; and the
     spectral norm itself, as
     :func:`~robocert.certifier.proven.spectral.prove_coriolis_spectral`, as the Coriolis
     torque at unit speed, :func:`~robocert.certifier.proven.torque.prove_coriolis_torque`,
     as the norm of the Christoffel pencil,
     :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`, and as the torque over
     the faces of the cube of velocities,
-    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`.  From the Gram search
-    on, each runs when its search is small enough and the bounds before it are not within
+    :func:`~robocert.certifier.proven.torque.prove_coriolis_faces`.  After the block,
+    each runs when its search is small enough and the bounds before it are not within
     the gap."""
 
     name = "gamma"
@@ -192,20 +192,6 @@ class GammaBound(Bound):
         res = gram = blocks = None
         norms: dict[str, Any] = {}
         if opt.branch_and_bound:
-            res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap, refine=0,
-                              max_boxes=opt.bnb_christoffel_boxes, seed=opt.seed,
-                              processes=bnb_processes(opt), record=True)
-            ctx.progress("gamma branch and bound")
-            cands["branch_and_bound"] = float(res.upper)
-            bnb = bnb_details(res, res.upper)
-            bnb["attained_is"] = ("||P_bar|| of the attained Christoffel maxima (the least "
-                                  "Theorem 2.1 can give), not a value of ||C||")
-            bnb["christoffel_symbols"] = {st: sum(v == st for v in
-                                                  res.maxima.symbol_status.values())
-                                          for st in sorted(set(res.maxima.symbol_status
-                                                               .values()))}
-            details["branch_and_bound"] = bnb
-            maxima = np.maximum(maxima, res.maxima.attained)
             witness = (np.array(att["witness"]), np.array(att["qdot"]))
             blocks = prove_coriolis_blocks(
                 robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
@@ -221,6 +207,22 @@ class GammaBound(Bound):
                     "rest": blocks[3],
                     "attained_is": "||C(q, x) x||_2 at the search's witness, unit x at rest "
                                    "outside the block (at most ||C(q, x)||_2 there)"}
+            # every search below runs only when it can gain: no bound goes below the
+            # attained max ||C||, and the others may already be within the gap of it
+            if min(cands.values()) > (1 + opt.bnb_rel_gap) * att["attained"]:
+                res = prove_gamma(robot, (ws.lower, ws.upper), rel_gap=opt.bnb_rel_gap,
+                                  refine=0, max_boxes=opt.bnb_christoffel_boxes,
+                                  seed=opt.seed, processes=bnb_processes(opt), record=True)
+                ctx.progress("gamma branch and bound")
+                cands["branch_and_bound"] = float(res.upper)
+                bnb = bnb_details(res, res.upper)
+                bnb["attained_is"] = ("||P_bar|| of the attained Christoffel maxima (the "
+                                      "least Theorem 2.1 can give), not a value of ||C||")
+                bnb["christoffel_symbols"] = {
+                    st: sum(v == st for v in res.maxima.symbol_status.values())
+                    for st in sorted(set(res.maxima.symbol_status.values()))}
+                details["branch_and_bound"] = bnb
+                maxima = np.maximum(maxima, res.maxima.attained)
             if min(cands.values()) > (1 + opt.bnb_rel_gap) * att["attained"]:
                 gram = prove_coriolis_gram(robot, (ws.lower, ws.upper),
                                            rel_gap=opt.bnb_rel_gap,
@@ -234,8 +236,6 @@ class GammaBound(Bound):
                     **bnb_details(gram, gram.upper),
                     "attained_is": "sqrt(lambda_max(M^T M)) at the witness (the Frobenius "
                                    "bound there), not a value of ||C||"}
-            # the norm searches are run only when they can gain: no bound goes below the
-            # attained max ||C||, and the others may already be within the gap of it
             for name, search, extra, attained_is in (
                     ("coriolis_spectral", prove_coriolis_spectral, {},
                      "||C(q, w)||_2 at the search's witness, unit w"),

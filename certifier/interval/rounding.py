@@ -1,14 +1,16 @@
 """Outward rounding: the primitives every interval enclosure of this package is built on.
 
 * ``+ - * /`` and ``sqrt`` are correctly rounded by IEEE 754 (round to nearest), so moving
-  each computed end one ulp outward (:func:`_dn`, :func:`_up`) encloses the exact result.
-  The move is x + d with d = |x| 2^-53 (1 + 2^-52) + 2^-1074, in round to nearest (which
-  the environment check requires): for a normal x of exponent e, d lies strictly between
-  half and one and a half spacings of the floats next to x, so the sum rounds to the float
-  above x; only where |x| 2^-53 is subnormal (|x| <= 2^-1020) can it be the second float
-  above, never x itself.  It equals ``np.nextafter(x, inf)`` bitwise everywhere else,
-  infinities and NaN included, but for the sign of a zero result (+0 where nextafter
-  gives -0 above -2^-1074), at a fifth of its time (``tests/test_rounding.py``).
+  each computed end one ulp outward (:func:`_dn`, :func:`_up`, the floats next to x, as
+  ``np.nextafter``) encloses the exact result.  On arrays of :data:`_ARITHMETIC` floats or
+  more the move is computed as x + d, d = |x| 2^-53 (1 + 2^-52) + 2^-1074, in round to
+  nearest (which the environment check requires): for a normal x of exponent e, d lies
+  strictly between half and one and a half spacings of the floats next to x, so the sum
+  rounds to the float above x.  Where |x| 2^-53 is not a normal float (|x| <= 2^-1019,
+  with the zeros and subnormals) ``np.nextafter`` is taken instead, so the result is
+  ``np.nextafter``'s bitwise on every input, infinities and NaN included, at a fifth of
+  its time on large arrays (``tests/test_rounding.py``, ``benchmarks/interval_ops.py``);
+  on small ones, whose time is the calls', ``np.nextafter`` itself.
 * ``exp, log, sin, cos, tan, atan2, pow, ...`` come from NumPy, which runs either the
   platform libm or its own SIMD code, chosen at run time from the CPU.  Their results are
   widened by ``2**-44`` relative (256 ulp) plus ``2**-1060`` absolute (subnormals), a margin
@@ -32,6 +34,10 @@ _U = 2.0**-53
 _STEP = 2.0**-53 * (1.0 + 2.0**-52)
 #: The smallest subnormal, the step's absolute part.
 _SUB = 2.0**-1074
+#: Below this magnitude the step is ``np.nextafter``'s (|x| 2^-53 is not normal there).
+_BAND = 2.0**-1019
+#: Arrays of at least this many floats take the arithmetic step.
+_ARITHMETIC = 64
 _MAX = float(np.finfo(float).max)
 #: The float above pi (``np.pi`` is below it): the float box [-PI_UP, PI_UP] holds the
 #: real interval [-pi, pi], a full turn of a revolute joint.
@@ -39,15 +45,27 @@ PI_UP = float(np.nextafter(np.pi, _INF))
 
 
 def _dn(x: np.ndarray) -> np.ndarray:
-    """A float below the exact value of which x is the rounded result (module docstring):
-    the float below x; -inf stays, +inf becomes the largest float, NaN stays."""
-    return np.minimum(x - (np.minimum(np.abs(x), _MAX) * _STEP + _SUB), _MAX)
+    """The float below x (``np.nextafter(x, -inf)``, module docstring)."""
+    if np.size(x) < _ARITHMETIC:
+        return np.nextafter(x, -_INF)
+    a = np.abs(x)
+    out = np.minimum(x - (np.minimum(a, _MAX) * _STEP + _SUB), _MAX)
+    band = a <= _BAND
+    if band.any():
+        out[band] = np.nextafter(x[band], -_INF)
+    return out
 
 
 def _up(x: np.ndarray) -> np.ndarray:
-    """A float above the exact value of which x is the rounded result: the float above x;
-    +inf stays, -inf becomes the most negative float, NaN stays."""
-    return np.maximum(x + (np.minimum(np.abs(x), _MAX) * _STEP + _SUB), -_MAX)
+    """The float above x (``np.nextafter(x, inf)``, module docstring)."""
+    if np.size(x) < _ARITHMETIC:
+        return np.nextafter(x, _INF)
+    a = np.abs(x)
+    out = np.maximum(x + (np.minimum(a, _MAX) * _STEP + _SUB), -_MAX)
+    band = a <= _BAND
+    if band.any():
+        out[band] = np.nextafter(x[band], _INF)
+    return out
 
 
 def _lib_dn(v: np.ndarray) -> np.ndarray:

@@ -57,9 +57,11 @@ import casadi as ca
 import numpy as np
 
 from robocert.certifier.interval.matrix import (
+    _eta,
     _gamma,
     _mid_rad,
     _row_sum_up,
+    _sum_factor,
     cholesky_lower_placed,
     interval_matmul,
     vec_norm2_upper,
@@ -252,7 +254,8 @@ def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: i
                       lambda p, a, b: _eig_chunk(p, a, b, sense), PASS_MATRICES)
 
 
-def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
+                             stack: bool = False) -> np.ndarray:
     """Upper bound (N,) of the Euclidean norm ||v(q)||_2 of a column-vector function v of
     proven structure over every q of each box; +inf where the form does not apply.
 
@@ -262,9 +265,16 @@ def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> 
     alpha (all w_alpha > 0): U = max_alpha ||p_alpha|| / w_alpha.  With the float
     coefficients within err of the exact ones in every entry, ||p_alpha|| <= ||p^_alpha|| +
     sqrt(m) err for m entries; the modes above the kept degree add the norm of their
-    magnitude bounds."""
-    return _by_chunks(poly, lo, hi, np.inf, _vec_chunk,
-                      PASS_VECTOR_FLOATS // poly._cmid.shape[0])
+    magnitude bounds.
+
+    With ``stack`` an angle whose side is too wide for the half-angle form is not
+    transformed: its modes m (1, cos x, sin x, ...) stay, v = sum_m b_m(x) v_m with
+    |b_m| <= 1 on any side, so ||v|| W' <= sum_alpha' B_alpha' sum_m ||p_alpha' m|| (W'
+    and alpha' over the other variables) and U = max_alpha' sum_m ||p_alpha' m|| /
+    w_alpha', the sums rounded up: a bound on every box, first order in the modes of the
+    wide angles (:func:`_vec_chunk`)."""
+    return _by_chunks(poly, lo, hi, np.inf, lambda p, a, b: _vec_chunk(p, a, b, stack),
+                      PASS_VECTOR_FLOATS // poly._cmid.shape[0], every=stack)
 
 
 def bernstein_vec_ratio_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
@@ -327,7 +337,7 @@ def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
     the largest is moved one ulp up: the exact quotient is within half an ulp of its
     float, so at most the float above it, which is at most the float above the largest."""
     n_box = lo.shape[0]
-    mid, err, wl, _, ok = _contract(poly, lo, hi)
+    mid, err, wl, _, ok, _ = _contract(poly, lo, hi)
     mid, err, wl, sizes = _raised(poly, mid, err, wl, quadratic)
     dl = np.ones((n_box,) + (1,) * len(sizes))      # lower ends of d_alpha, broadcast
     least = np.ones(n_box)
@@ -352,13 +362,14 @@ def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
 
 def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
                chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray],
-               per_pass: int) -> np.ndarray:
-    """``chunk`` on the boxes whose angle sides allow the form, a pass of at most
-    ``per_pass`` Bernstein coefficients (boxes times coefficients) at a time; ``empty`` on
-    the others (where the form gives no bound, so they are not contracted)."""
+               per_pass: int, every: bool = False) -> np.ndarray:
+    """``chunk`` on the boxes whose angle sides allow the form (``every``: on all), a pass
+    of at most ``per_pass`` Bernstein coefficients (boxes times coefficients) at a time;
+    ``empty`` on the others (where the form gives no bound, so they are not contracted)."""
     sizes = _sizes(poly)
     angle = np.array(poly.angle, dtype=bool)
-    fits = ~(angle[None, :] & too_wide(lo, hi)).any(axis=1)
+    fits = np.ones(lo.shape[0], dtype=bool) if every else \
+        ~(angle[None, :] & too_wide(lo, hi)).any(axis=1)
     out = np.full(lo.shape[0], empty)
     rows = np.flatnonzero(fits)
     step = max(1, per_pass // int(np.prod(sizes)))
@@ -377,7 +388,7 @@ def _sizes(poly: TrigPoly) -> list[int]:
 def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np.ndarray:
     """:func:`bernstein_eig_bound` on boxes that fit (module docstring)."""
     n_box = lo.shape[0]
-    mid, err, wl, wh, ok = _contract(poly, lo, hi)
+    mid, err, wl, wh, ok, _ = _contract(poly, lo, hi)
     n_coef = wl.shape[1]
     dm = _gather(poly, np.swapaxes(mid, 1, 2).reshape(n_box * n_coef, -1))
     dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
@@ -424,13 +435,29 @@ def _sampled_eigs(mats: np.ndarray, wl: np.ndarray) -> np.ndarray:
         return np.where(good[..., None], lam / wl[:, ::SHIFT_STRIDE, None], np.nan)
 
 
-def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False
+               ) -> np.ndarray:
     """:func:`bernstein_vec_norm_bound` on boxes that fit: per coefficient the norm over
     every non-zero entry (a repeated entry counts each time) of the float vector plus
-    sqrt(m) err, over the lower end of its weight; plus the norm of the tail bounds."""
-    mid, err, wl, wh, ok = _contract(poly, lo, hi)
+    sqrt(m) err, over the lower end of its weight; with ``stack`` those quotients summed
+    over the modes of each angle too wide for the form (a float sum of k non-negative
+    terms rounded up by its factor); the largest, plus the norm of the tail bounds."""
+    mid, err, wl, wh, ok, stacked = _contract(poly, lo, hi, stack)
     norm = _coefficient_norms(poly, mid, err)
-    return np.where(ok, _up(_highest(norm, wl, wh) + _tail_vec_norm(poly, lo, hi)), np.inf)
+    tail = _tail_vec_norm(poly, lo, hi)
+    if not stacked.any():
+        return np.where(ok, _up(_highest(norm, wl, wh) + tail), np.inf)
+    sizes = _sizes(poly)
+    n_box = lo.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = _up(norm / wl).reshape(n_box, *sizes)       # norm >= 0, wl > 0 where ok
+    for pos, size in enumerate(sizes):
+        rows = stacked[:, pos]
+        if rows.any():
+            total = _up(r.sum(axis=pos + 1, keepdims=True) * _sum_factor(size) + _eta(size))
+            r = np.where(rows.reshape((-1,) + (1,) * len(sizes)),
+                         np.broadcast_to(total, r.shape), r)
+    return np.where(ok, _up(r.reshape(n_box, -1).max(axis=1) + tail), np.inf)
 
 
 def _coefficient_norms(poly: TrigPoly, mid: np.ndarray, err: np.ndarray) -> np.ndarray:
@@ -464,13 +491,17 @@ def _highest(high: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
         return _up(np.where(high >= 0.0, high / wl, high / wh)).max(axis=1)
 
 
-def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(Y, err, wl, wh, ok): the float Bernstein coefficients Y (N, E distinct, J_first,
-    ..., J_last) of every box (variables in the contraction order), a bound err (N,) of
-    |Y - P| over all of them (P the exact coefficients), the enclosures (N, J_first ...
-    J_last) of the weights and whether every angle's side allows the form and every weight
-    is positive.
+def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray]:
+    """(Y, err, wl, wh, ok, stacked): the float Bernstein coefficients Y (N, E distinct,
+    J_first, ..., J_last) of every box (variables in the contraction order), a bound err
+    (N,) of |Y - P| over all of them (P the exact coefficients), the enclosures (N,
+    J_first ... J_last) of the weights, whether every angle's side allows the form and
+    every weight is positive, and (N, variables in the contraction order) which angles
+    kept their modes: with ``stack``, an angle whose side is too wide is contracted with
+    the identity (exact) and its weight factor is 1 for every mode, and its side does not
+    make ok False.
 
     Each variable's step is Y_k = fl(Y_(k-1) x_k T^_k), one gemm per box: the first on
     the contiguous :attr:`~.trig_poly.TrigPoly._cmid_front` (its last axis), each later
@@ -493,16 +524,26 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
     wl, wh = np.ones((n_box, 1)), np.ones((n_box, 1))
     ok = np.ones(n_box, dtype=bool)
     mid = None
-    for k in poly._order:
+    stacked = np.zeros((n_box, len(poly._order)), dtype=bool)
+    for pos, k in enumerate(poly._order):
         if poly.angle[k]:
             tl, th, good = _angle_transform(poly._kept[k], lo[:, k], hi[:, k])
-            ok &= good
+            if stack:
+                stacked[:, pos] = wide = ~good
+                eye = np.eye(tl.shape[-1])[None]
+                tl, th = np.where(wide[:, None, None], eye, tl), np.where(wide[:, None, None],
+                                                                          eye, th)
+            else:
+                ok &= good
         else:
             tl, th = _poly_transform(poly._kept[k], lo[:, k], hi[:, k])
-        # weights: the images of the constant mode, multiplied over the variables
+        # weights: the images of the constant mode, multiplied over the variables (1 for
+        # every mode of a stacked angle)
+        fl = np.where(stacked[:, pos, None], 1.0, tl[:, :, 0])
+        fh = np.where(stacked[:, pos, None], 1.0, th[:, :, 0])
         with np.errstate(invalid="ignore", over="ignore"):
-            wl = _dn(wl[:, :, None] * tl[:, None, :, 0]).reshape(n_box, -1)
-            wh = _up(wh[:, :, None] * th[:, None, :, 0]).reshape(n_box, -1)
+            wl = _dn(wl[:, :, None] * fl[:, None, :]).reshape(n_box, -1)
+            wh = _up(wh[:, :, None] * fh[:, None, :]).reshape(n_box, -1)
         tm, tr = _mid_rad(tl, th)
         n = tm.shape[-1]
         g = _gamma(n)
@@ -518,7 +559,7 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray
         err = _up(_up(_up(g * _up(beta * a_hat)) + _up(beta * p)) + _up(err * a)) + _TINY
         beta = _up(_up(beta * a_hat) * (1.0 + g))
     ok &= (wl > 0.0).all(axis=1)
-    return mid.reshape(n_box, poly._cmid.shape[0], -1), err, wl, wh, ok
+    return mid.reshape(n_box, poly._cmid.shape[0], -1), err, wl, wh, ok, stacked
 
 
 def _gather(poly: TrigPoly, v: np.ndarray) -> np.ndarray:

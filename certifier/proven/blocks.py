@@ -16,7 +16,11 @@ and ||h|| <= A s^2 + B s t + R t^2 <= lambda_max([[A, B/2], [B/2, R]]) for every
 * A is proven by the torque search over the joints h(q, (x_a, 0)) depends on and the p - 1
   hyperspherical angles of x_a (:func:`~robocert.certifier.proven.torque.coriolis_torque`
   with ``block``), p = len(a): 3 x 5^(p-2) Bernstein coefficients in the angles where all
-  n joints need 3 x 5^(n-2), and often fewer joints.
+  n joints need 3 x 5^(n-2), and often fewer joints.  Its form is the torque's with the
+  modes of every angle too wide for the half-angle form kept and their norms summed
+  (:data:`BLOCK_FORM`), and its split score has no rule for wide sides
+  (:func:`block_split`): a joint the torque hardly depends on is left whole where its
+  modes weigh little, instead of being cut into four first.
 * B and R come from the proven Christoffel bounds c_bar >= |c_ijk| over W (the exact
   trigonometric expansion, eq. 2.25, :func:`~robocert.certifier.bounds.gamma.expansion_gamma`):
   |x_a^T N_k x_b| <= ||N_bar_k||_2 s t with N_bar_k = 2 c_bar[a, b, k] entrywise, so
@@ -26,40 +30,62 @@ and ||h|| <= A s^2 + B s t + R t^2 <= lambda_max([[A, B/2], [B/2, R]]) for every
 
 The largest eigenvalue exceeds A by at most (B/2)^2 / (A - R) (for A > R): the bound is tight
 when the block carries the torque and the coupling is small, as on the PUMA 560, whose wrist
-enters C with coefficients near 1e-3 of the arm's (joints 1-3 the block: B = 0.022, R =
-0.0099 from c_bar, A = 1.8006; the sixth joint does not enter C at all).  Joints that do
-not enter C give B = R = 0 and the bound is A exactly.  The block is chosen from c_bar and
-the attained gamma (:func:`choose_block`); the choice steers the search only.
+enters C with coefficients near 1e-3 of the arm's (joints 1-3 the block: B = 0.0224 and R =
+0.0099 from c_bar; the sixth joint does not enter C at all).  Its gamma is 1.80476, 0.57 %
+above the attained 1.79459, in 5 167 boxes (9.9 s, two processes); with the plain torque
+form, whose wide sides are split first (the wrist joints q4, q5 into four each), 23 551
+boxes (22.1 s) reached 0.99 %.  Joints that do not enter C give B = R = 0 (up to the
+expansion's margin) and the bound is A.  The block is chosen from c_bar and the attained
+gamma (:func:`choose_block`); the choice steers the search only.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from robocert.certifier.interval import norm2_upper_nonneg
+from robocert.certifier.interval import IntervalFunction, norm2_upper_nonneg
 from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
 from robocert.certifier.proven.coriolis import structural_zero
+from robocert.certifier.proven.enclosures import STACKED_FORM
+from robocert.certifier.proven.inertia_gravity import jacobian_smear
 from robocert.certifier.proven.pencil import prove_sphere_norm
 from robocert.certifier.proven.reduction import _check_box
 from robocert.certifier.proven.results import ProvenResult
 from robocert.certifier.proven.torque import (
-    TORQUE_FORM,
     _norm,
     coriolis_torque,
     torque_angles,
     torque_root,
     witness_directions,
 )
+from robocert.certifier.proven.trig_poly import TrigStructure
 
 __all__ = ["BLOCK_FORM", "block_couplings", "block_gamma", "choose_block", "block_root",
-           "block_coordinates", "block_incumbents", "prove_coriolis_blocks"]
+           "block_coordinates", "block_incumbents", "block_split", "prove_coriolis_blocks"]
 
 #: The enclosure form of the block's search (an upper bound of ||h(q, (x_a, 0))||_2 per
-#: box): the torque's.
-BLOCK_FORM = TORQUE_FORM
+#: box): the torque's, with the modes of the angles too wide for it summed
+#: (:func:`~robocert.certifier.proven.bernstein.bernstein_vec_norm_bound` with ``stack``).
+BLOCK_FORM = STACKED_FORM
+
+
+def block_split(itv: IntervalFunction, structure: TrigStructure | None
+                ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The split score of the block's search: polynomial variables of degree <= 1 never
+    (score 0, as :func:`~robocert.certifier.proven.pencil.pencil_split`), the others by
+    their interval smear
+    (:func:`~robocert.certifier.proven.inertia_gravity.jacobian_smear`), wide angles
+    included: the stacked form bounds every box, so a joint the torque hardly depends on
+    (the PUMA's wrist) is split only where its modes weigh.  It steers the search only."""
+    smear = jacobian_smear(itv)
+    if structure is None:
+        return smear
+    linear = ~np.array(structure.angle, dtype=bool) & (structure.degree.max(axis=0) <= 1)
+    return lambda lo, hi: np.where(linear[None, :], 0.0, smear(lo, hi))
 
 
 def next_up(x: float) -> float:
@@ -213,7 +239,8 @@ def prove_coriolis_blocks(robot: Any, box: Any = None, rel_gap: float = 0.01,
         lambda v: [] if witness is None else block_incumbents(robot, chosen, v, *witness),
         rel_gap=max(rel_gap / 4.0, rel_gap - 1.25 * share), max_boxes=max_boxes,
         max_time_s=max_time_s, seed=seed, record=record,
-        root=lambda rlo, rhi, v, _n: block_root(rlo, rhi, v, p), processes=processes)
+        root=lambda rlo, rhi, v, _n: block_root(rlo, rhi, v, p), processes=processes,
+        split=block_split)
     if found is None:
         return None
     upper = block_gamma(found.upper, b, r)

@@ -44,6 +44,9 @@ Forms (``sense`` +1: an upper bound of the quantity on the box, -1: a lower boun
   (:func:`~robocert.certifier.proven.bernstein.bernstein_vec_norm_bound`; gamma as the
   Coriolis torque at unit speed, :mod:`~robocert.certifier.proven.torque`) where it
   applies, else ``vec_norm_upper_centred``;
+* ``vec_norm_upper_bernstein_stacked`` (+1): the same, with the modes of every angle too
+  wide for the half-angle form kept and their norms summed, so that it bounds every box
+  (gamma from a block of joints, :mod:`~robocert.certifier.proven.blocks`);
 * ``vec_ratio_faces_bernstein`` (+1): the Coriolis torque at unit speed over the faces of
   the cube of velocities (:mod:`~robocert.certifier.proven.faces`), the rational Bernstein
   bound of each face;
@@ -76,7 +79,10 @@ from robocert.certifier.proven.faces import FACE_FORM, FaceBound
 from robocert.certifier.proven.taylor import taylor_eig_bounds
 from robocert.certifier.proven.trig_poly import MAX_TERMS, TrigPoly, trig_poly
 
-__all__ = ["EnclosureForm", "FORMS", "form"]
+__all__ = ["EnclosureForm", "FORMS", "STACKED_FORM", "form"]
+
+#: The vector Bernstein form with the modes of the too wide angles summed.
+STACKED_FORM = "vec_norm_upper_bernstein_stacked"
 
 #: A per-box bound: (lo, hi) of shape (n_boxes, n) -> (n_boxes,).
 Bounder = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -169,15 +175,16 @@ def _vec_norm_upper(itv: IntervalFunction) -> Bounder:
     return bound
 
 
-def _vec_norm_bernstein(itv: IntervalFunction) -> Bounder:
+def _vec_norm_bernstein(itv: IntervalFunction, stack: bool = False) -> Bounder:
     """``vec_norm_upper_bernstein``: the Bernstein bound where the structure is proven
     with at most :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms and the box
-    allows it, else the centred one."""
+    allows it, else the centred one; with ``stack`` (``vec_norm_upper_bernstein_stacked``)
+    the Bernstein bound with the modes of the too wide angles summed on every box."""
     if itv.f.size2_out(0) != 1:
         raise ValueError("vec_norm_upper_bernstein bounds a column vector")
     poly = trig_poly(itv, max_terms=MAX_VEC_TERMS)
     return _or_fallback(None if poly is None else
-                        lambda bl, bh: bernstein_vec_norm_bound(poly, bl, bh),
+                        lambda bl, bh: bernstein_vec_norm_bound(poly, bl, bh, stack),
                         _vec_norm_upper(itv), np.inf)
 
 
@@ -277,6 +284,11 @@ FORMS: dict[str, EnclosureForm] = {f.name: f for f in (
                   "half-angle form over their weights (bernstein_vec_norm_bound, recomputed "
                   "from the function) where it applies, else vec_norm_upper_centred",
                   _vec_norm_bernstein),
+    EnclosureForm(STACKED_FORM, +1,
+                  "vec_norm_upper_bernstein, where an angle's side is too wide for the "
+                  "half-angle form with its modes m kept and the norms ||p_alpha' m|| / "
+                  "w_alpha' summed over them (|cos m x|, |sin m x| <= 1), else "
+                  "vec_norm_upper_centred", lambda itv: _vec_norm_bernstein(itv, True)),
     EnclosureForm(FACE_FORM, +1,
                   "on each face x_k = 1 of the cube of velocities (the slot of v = u_1 + 2 k), "
                   "the rational Bernstein bound max ||p_alpha|| / (w_alpha d_alpha) of "

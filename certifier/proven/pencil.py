@@ -177,14 +177,18 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
                       max_boxes: int, max_time_s: float | None, seed: int, record: bool,
                       root: Callable[[np.ndarray, np.ndarray, list[int], int],
                                      tuple[np.ndarray, np.ndarray]] = spectral_root,
-                      processes: int = 1) -> ProvenResult | None:
+                      processes: int = 1,
+                      split: Callable[[IntervalFunction, Any], Callable[
+                          [np.ndarray, np.ndarray], np.ndarray]] | None = None
+                      ) -> ProvenResult | None:
     """The search shared by the pencil and the torque
     (:mod:`~robocert.certifier.proven.torque`): the largest norm of ``build(robot)``'s
     function over (its joints of the box, the hyperspherical angles), bounded per box by
     the enclosure ``form`` and at points by ``norm(f)``, split by :func:`pencil_split`;
     None when its trigonometric structure is not proven or has more than ``max_terms``
     terms; ``incumbents(joints)`` are offered before the search; ``root(lo, hi, joints,
-    n)`` is the search box (the joints, then the angles)."""
+    n)`` is the search box (the joints, then the angles); ``split(itv, structure)`` the
+    split score (:func:`pencil_split` by default)."""
     n = robot.n
     lo, hi = _check_box(box, n, robot)
     f, variables = build(robot)
@@ -198,6 +202,6 @@ def prove_sphere_norm(robot: Any, box: Any, build: Callable[[Any], tuple[ca.Func
     res = global_max(None, root(lo, hi, variables, n), rel_gap=rel_gap,
                      max_boxes=max_boxes, max_time_s=max_time_s, seed=seed,
                      upper_bound=FORMS[form].bounder(itv), evaluate=norm(f),
-                     record=record, split_score=pencil_split(itv, structure),
+                     record=record, split_score=(split or pencil_split)(itv, structure),
                      incumbents=incumbents(variables), processes=processes)
     return search_result(res, variables, fill, method, quantity, square_root=False)

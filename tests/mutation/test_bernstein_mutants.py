@@ -16,6 +16,10 @@ check finds the result wrong:
   norm taken over the distinct entries only (a repeated entry counts twice), on a vector
   with cos^3 x and a repeated entry and on the Coriolis torque of random arm 9, against
   the sampled norms;
+* the vector norm bound with the modes of the too wide angles summed (gamma from a block of
+  joints): the sum over a wide angle's modes replaced by their largest, and the tail
+  dropped, on the cubic vector with x over [-pi, pi] or 2.5 rad and the PUMA 560's torque
+  of joints 1-3 with q4, q5 over their full turn;
 * the rational vector bound over d = 1 + sum u_j^2 (the faces of the cube of velocities):
   the check that every weight w_alpha d_alpha is positive removed (a quadratic vector on
   [-1, 1]^3), the middle Bernstein coefficient a b of u_j^2 replaced by max(a^2, b^2),
@@ -33,7 +37,8 @@ Not killed, and why: the rounding terms of the Cholesky residual (the product's 
 the outward rounding of the row sums and of the final s - ||E||) and of the Bernstein
 transforms (the outward ends of tau, of the rotation's cos / sin, of the weights'
 quotient, and in the rational bound the ulp above the largest quotient and the rounding
-of d_alpha and of the raised coefficients).  Each is of the order of u times the size of
+of d_alpha and of the raised coefficients, and in the stacked bound the factor of the sum
+over a wide angle's modes).  Each is of the order of u times the size of
 the matrix; with the shift taken 2^-50 above the float lambda_min, 1 400 random
 factorisations gave no bound above the exact lambda_min (A - L I checked positive
 semidefinite in rationals) with any one of the residual terms removed: the residual
@@ -156,13 +161,78 @@ def _vector_sound(ns: dict, probes: list) -> bool:
 
 
 _VECTOR_MUTANTS = {
-    "tail-dropped": ("_up(_highest(norm, wl, wh) + _tail_vec_norm(poly, lo, hi))",
-                     "_highest(norm, wl, wh)"),
+    "tail-dropped": ("return np.where(ok, _up(_highest(norm, wl, wh) + tail), np.inf)",
+                     "return np.where(ok, _highest(norm, wl, wh), np.inf)"),
     "largest-entry": ("norm = vec_norm2_upper(mid[:, entries], axis=1)",
                       "norm = np.abs(mid[:, entries]).max(axis=1)"),
     "distinct-entries": ("entries = np.asarray(poly._entry).ravel()                # the",
                          "entries = np.unique(np.asarray(poly._entry).ravel())  # the"),
 }
+
+
+@pytest.fixture(scope="module")
+def stacked_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
+    """(TrigPoly, boxes, sampled largest norm per box) of the cubic vector and of the
+    PUMA 560's torque of a unit velocity of joints 1-3 on boxes with wide angle sides: the
+    cubic's x over [-pi, pi] or 2.5 rad, y over 0.3 rad; the PUMA's wrist joints q4, q5
+    over their full turn, q2, q3 and the angles of the velocity over 0.2-0.6 rad."""
+    from robocert.certifier.proven.blocks import block_root
+    from robocert.certifier.proven.torque import coriolis_torque
+    from tests.conftest import ROBOTS
+
+    robot = load_robot(ROBOTS / "puma560.toml", compiled=False)
+    torque, variables = coriolis_torque(robot, [0, 1, 2])
+    lo, hi = serial_box(robot)
+    out = []
+    rng = np.random.default_rng(13)
+    for fun, b, wide in ((cubic_vector(), (np.full(2, -3.0), np.full(2, 3.0)), [0]),
+                         (torque, block_root(lo, hi, variables, 3), [2, 3])):
+        centre = rng.uniform(b[0], b[1])
+        rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.2, 0.3, 0.6))]
+        blo = np.concatenate([r[0] for r in rows])
+        bhi = np.concatenate([r[1] for r in rows])
+        blo[:, wide], bhi[:, wide] = b[0][wide], b[1][wide]
+        blo[:8, wide[0]], bhi[:8, wide[0]] = centre[wide[0]] - 1.25, centre[wide[0]] + 1.25
+        m = blo.shape[1]
+        s = rng.uniform(0, 1, (blo.shape[0], 600, m))
+        s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
+        pts = (blo[:, None] + s * (bhi - blo)[:, None]).reshape(-1, m)
+        values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
+        sampled = np.linalg.norm(values, axis=1).reshape(blo.shape[0], -1).max(axis=1)
+        out.append((trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS),
+                    blo, bhi, sampled))
+    return out
+
+
+def _stacked_sound(ns: dict, probes: list) -> bool:
+    """Whether ``bernstein_vec_norm_bound`` of ``ns`` with ``stack`` is finite on every
+    probe box (all have a side too wide for the plain form) and above the sampled norms."""
+    for poly, lo, hi, sampled in probes:
+        got = ns["bernstein_vec_norm_bound"](poly, lo, hi, True)
+        if not (np.isfinite(got).all() and (got >= sampled).all()):
+            return False
+    return True
+
+
+_STACKED_MUTANTS = {
+    "modes-maximum": ("total = _up(r.sum(axis=pos + 1, keepdims=True) * _sum_factor(size) "
+                      "+ _eta(size))", "total = r.max(axis=pos + 1, keepdims=True)"),
+    "tail-dropped": ("return np.where(ok, _up(r.reshape(n_box, -1).max(axis=1) + tail), "
+                     "np.inf)", "return np.where(ok, r.reshape(n_box, -1).max(axis=1), "
+                                "np.inf)"),
+}
+
+
+def test_stacked_unmutated_is_sound(stacked_probes: list) -> None:
+    assert _stacked_sound(vars(bern), stacked_probes)
+    # without stacking the same boxes get no bound
+    for poly, lo, hi, _ in stacked_probes:
+        assert np.isinf(bern.bernstein_vec_norm_bound(poly, lo, hi)).all()
+
+
+@pytest.mark.parametrize("key", list(_STACKED_MUTANTS))
+def test_stacked_mutants(stacked_probes: list, key: str) -> None:
+    assert not _stacked_sound(mutant_namespace(bern, _STACKED_MUTANTS[key]), stacked_probes)
 
 
 def test_vector_unmutated_is_sound(vector_probes: list) -> None:
