@@ -623,7 +623,7 @@ def test_stored_libm_references_are_exact():
 
 _EXACT_NUMPY = {"abs", "where", "minimum", "maximum", "isnan", "errstate", "fmin", "fmax",
                 "ones_like", "sqrt", "sign", "ceil", "floor", "fmod", "pi", "inf", "nan",
-                "nextafter", "ndarray", "finfo"}
+                "nextafter", "ndarray", "finfo", "size"}       # size: an array's length
 
 
 def test_every_numpy_function_of_the_enclosures_is_measured():

@@ -251,7 +251,7 @@ def bernstein_eig_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: i
     lambda_max, -lambda_min), over every q of each box (rows of ``lo``, ``hi``), by the
     module docstring; -inf / +inf where the form does not apply (+inf for sense 0)."""
     return _by_chunks(poly, lo, hi, -np.inf if sense < 0 else np.inf,
-                      lambda p, a, b: _eig_chunk(p, a, b, sense), PASS_MATRICES)
+                      lambda p, a, b, t: _eig_chunk(p, a, b, sense, t), PASS_MATRICES)
 
 
 def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
@@ -273,7 +273,7 @@ def bernstein_vec_norm_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
     and alpha' over the other variables) and U = max_alpha' sum_m ||p_alpha' m|| /
     w_alpha', the sums rounded up: a bound on every box, first order in the modes of the
     wide angles (:func:`_vec_chunk`)."""
-    return _by_chunks(poly, lo, hi, np.inf, lambda p, a, b: _vec_chunk(p, a, b, stack),
+    return _by_chunks(poly, lo, hi, np.inf, lambda p, a, b, t: _vec_chunk(p, a, b, stack, t),
                       PASS_VECTOR_FLOATS // poly._cmid.shape[0], every=stack)
 
 
@@ -302,7 +302,7 @@ def bernstein_vec_ratio_bound(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
     if any(poly.angle[k] or poly.d[k] > 2 for k in quadratic):
         raise IntervalError("the variables of d must be polynomial of degree at most 2")
     return _by_chunks(poly, lo, hi, np.inf,
-                      lambda p, a, b: _ratio_chunk(p, a, b, quadratic),
+                      lambda p, a, b, t: _ratio_chunk(p, a, b, quadratic, t),
                       PASS_VECTOR_FLOATS // poly._cmid.shape[0])
 
 
@@ -331,13 +331,13 @@ def _raised(poly: TrigPoly, mid: np.ndarray, err: np.ndarray, wl: np.ndarray,
 
 
 def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
-                 quadratic: tuple[int, ...]) -> np.ndarray:
+                 quadratic: tuple[int, ...], pre: Transforms | None = None) -> np.ndarray:
     """:func:`bernstein_vec_ratio_bound` on boxes that fit.  Every quotient of a
     coefficient norm (>= 0) over a lower bound of its weight is rounded to nearest and
     the largest is moved one ulp up: the exact quotient is within half an ulp of its
     float, so at most the float above it, which is at most the float above the largest."""
     n_box = lo.shape[0]
-    mid, err, wl, _, ok, _ = _contract(poly, lo, hi)
+    mid, err, wl, _, ok, _ = _contract(poly, lo, hi, pre=pre)
     mid, err, wl, sizes = _raised(poly, mid, err, wl, quadratic)
     dl = np.ones((n_box,) + (1,) * len(sizes))      # lower ends of d_alpha, broadcast
     least = np.ones(n_box)
@@ -360,22 +360,41 @@ def _ratio_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray,
                     np.inf)
 
 
+#: The one-variable transforms of a set of boxes, in contraction order: per variable the
+#: interval matrix (lower, upper) and, for an angle, whether each side allows the form.
+Transforms = list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]
+
+
+def _transforms(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray) -> Transforms:
+    """The transforms of :func:`_angle_transform` and :func:`_poly_transform` of every box
+    (each box's own, so that computing them for many boxes at once changes nothing)."""
+    return [_angle_transform(poly._kept[k], lo[:, k], hi[:, k]) if poly.angle[k]
+            else (*_poly_transform(poly._kept[k], lo[:, k], hi[:, k]), None)
+            for k in poly._order]
+
+
 def _by_chunks(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, empty: float,
-               chunk: Callable[[TrigPoly, np.ndarray, np.ndarray], np.ndarray],
+               chunk: Callable[[TrigPoly, np.ndarray, np.ndarray, Transforms], np.ndarray],
                per_pass: int, every: bool = False) -> np.ndarray:
     """``chunk`` on the boxes whose angle sides allow the form (``every``: on all), a pass
-    of at most ``per_pass`` Bernstein coefficients (boxes times coefficients) at a time;
-    ``empty`` on the others (where the form gives no bound, so they are not contracted)."""
+    of at most ``per_pass`` Bernstein coefficients (boxes times coefficients) at a time,
+    with their transforms (computed once for all of them); ``empty`` on the others (where
+    the form gives no bound, so they are not contracted)."""
     sizes = _sizes(poly)
     angle = np.array(poly.angle, dtype=bool)
     fits = np.ones(lo.shape[0], dtype=bool) if every else \
         ~(angle[None, :] & too_wide(lo, hi)).any(axis=1)
     out = np.full(lo.shape[0], empty)
     rows = np.flatnonzero(fits)
+    if not rows.size:
+        return out
     step = max(1, per_pass // int(np.prod(sizes)))
+    every_t = _transforms(poly, lo[rows], hi[rows])
     for i in range(0, rows.size, step):
         part = rows[i:i + step]
-        out[part] = chunk(poly, lo[part], hi[part])
+        t = [(tl[i:i + step], th[i:i + step], None if good is None else good[i:i + step])
+             for tl, th, good in every_t]
+        out[part] = chunk(poly, lo[part], hi[part], t)
     return out
 
 
@@ -385,10 +404,11 @@ def _sizes(poly: TrigPoly) -> list[int]:
             for k in poly._order]
 
 
-def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int) -> np.ndarray:
+def _eig_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, sense: int,
+               pre: Transforms | None = None) -> np.ndarray:
     """:func:`bernstein_eig_bound` on boxes that fit (module docstring)."""
     n_box = lo.shape[0]
-    mid, err, wl, wh, ok, _ = _contract(poly, lo, hi)
+    mid, err, wl, wh, ok, _ = _contract(poly, lo, hi, pre=pre)
     n_coef = wl.shape[1]
     dm = _gather(poly, np.swapaxes(mid, 1, 2).reshape(n_box * n_coef, -1))
     dr = np.broadcast_to(np.repeat(err, n_coef)[:, None, None], dm.shape)
@@ -435,14 +455,14 @@ def _sampled_eigs(mats: np.ndarray, wl: np.ndarray) -> np.ndarray:
         return np.where(good[..., None], lam / wl[:, ::SHIFT_STRIDE, None], np.nan)
 
 
-def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False
-               ) -> np.ndarray:
+def _vec_chunk(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False,
+               pre: Transforms | None = None) -> np.ndarray:
     """:func:`bernstein_vec_norm_bound` on boxes that fit: per coefficient the norm over
     every non-zero entry (a repeated entry counts each time) of the float vector plus
     sqrt(m) err, over the lower end of its weight; with ``stack`` those quotients summed
     over the modes of each angle too wide for the form (a float sum of k non-negative
     terms rounded up by its factor); the largest, plus the norm of the tail bounds."""
-    mid, err, wl, wh, ok, stacked = _contract(poly, lo, hi, stack)
+    mid, err, wl, wh, ok, stacked = _contract(poly, lo, hi, stack, pre)
     norm = _coefficient_norms(poly, mid, err)
     tail = _tail_vec_norm(poly, lo, hi)
     if not stacked.any():
@@ -491,7 +511,8 @@ def _highest(high: np.ndarray, wl: np.ndarray, wh: np.ndarray) -> np.ndarray:
         return _up(np.where(high >= 0.0, high / wl, high / wh)).max(axis=1)
 
 
-def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False
+def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = False,
+              pre: Transforms | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                          np.ndarray]:
     """(Y, err, wl, wh, ok, stacked): the float Bernstein coefficients Y (N, E distinct,
@@ -501,7 +522,8 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = Fals
     every weight is positive, and (N, variables in the contraction order) which angles
     kept their modes: with ``stack``, an angle whose side is too wide is contracted with
     the identity (exact) and its weight factor is 1 for every mode, and its side does not
-    make ok False.
+    make ok False.  ``pre`` holds the boxes' transforms (:func:`_transforms`) when they
+    are computed already.
 
     Each variable's step is Y_k = fl(Y_(k-1) x_k T^_k), one gemm per box: the first on
     the contiguous :attr:`~.trig_poly.TrigPoly._cmid_front` (its last axis), each later
@@ -525,9 +547,10 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = Fals
     ok = np.ones(n_box, dtype=bool)
     mid = None
     stacked = np.zeros((n_box, len(poly._order)), dtype=bool)
-    for pos, k in enumerate(poly._order):
-        if poly.angle[k]:
-            tl, th, good = _angle_transform(poly._kept[k], lo[:, k], hi[:, k])
+    if pre is None:
+        pre = _transforms(poly, lo, hi)
+    for pos, (tl, th, good) in enumerate(pre):
+        if good is not None:
             if stack:
                 stacked[:, pos] = wide = ~good
                 eye = np.eye(tl.shape[-1])[None]
@@ -535,8 +558,6 @@ def _contract(poly: TrigPoly, lo: np.ndarray, hi: np.ndarray, stack: bool = Fals
                                                                           eye, th)
             else:
                 ok &= good
-        else:
-            tl, th = _poly_transform(poly._kept[k], lo[:, k], hi[:, k])
         # weights: the images of the constant mode, multiplied over the variables (1 for
         # every mode of a stacked angle)
         fl = np.where(stacked[:, pos, None], 1.0, tl[:, :, 0])

@@ -143,15 +143,22 @@ def vector_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
         rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.2, 0.5, 1.0))]
         blo = np.concatenate([r[0] for r in rows])
         bhi = np.concatenate([r[1] for r in rows])
-        m = blo.shape[1]
-        s = np.random.default_rng(5).uniform(0, 1, (blo.shape[0], 300, m))
-        s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
-        pts = (blo[:, None] + s * (bhi - blo)[:, None]).reshape(-1, m)
-        values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
-        sampled = np.linalg.norm(values, axis=1).reshape(blo.shape[0], -1).max(axis=1)
-        out.append((trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS),
-                    blo, bhi, sampled))
+        out.append(_vector_probe(fun, blo, bhi, 300, np.random.default_rng(5)))
     return out
+
+
+def _vector_probe(fun: ca.Function, blo: np.ndarray, bhi: np.ndarray, count: int,
+                  rng: np.random.Generator) -> tuple:
+    """(TrigPoly of ``fun``, boxes, the largest norm of ``fun`` over each box's vertices
+    and ``count`` random points in it)."""
+    m = blo.shape[1]
+    s = rng.uniform(0, 1, (blo.shape[0], count, m))
+    s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
+    pts = (blo[:, None] + s * (bhi - blo)[:, None]).reshape(-1, m)
+    values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
+    sampled = np.linalg.norm(values, axis=1).reshape(blo.shape[0], -1).max(axis=1)
+    return (trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS), blo, bhi,
+            sampled)
 
 
 def _vector_sound(ns: dict, probes: list) -> bool:
@@ -193,14 +200,7 @@ def stacked_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
         bhi = np.concatenate([r[1] for r in rows])
         blo[:, wide], bhi[:, wide] = b[0][wide], b[1][wide]
         blo[:8, wide[0]], bhi[:8, wide[0]] = centre[wide[0]] - 1.25, centre[wide[0]] + 1.25
-        m = blo.shape[1]
-        s = rng.uniform(0, 1, (blo.shape[0], 600, m))
-        s[:, :2 ** m] = ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)[None]
-        pts = (blo[:, None] + s * (bhi - blo)[:, None]).reshape(-1, m)
-        values = np.asarray(fun.map(pts.shape[0])(pts.T)).T
-        sampled = np.linalg.norm(values, axis=1).reshape(blo.shape[0], -1).max(axis=1)
-        out.append((trig_poly(IntervalFunction(fun), max_terms=bern.MAX_VEC_TERMS),
-                    blo, bhi, sampled))
+        out.append(_vector_probe(fun, blo, bhi, 600, rng))
     return out
 
 
