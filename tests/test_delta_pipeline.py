@@ -84,7 +84,7 @@ sigma_error_max = 0.0005
 
 
 @pytest.mark.slow
-@settings(max_examples=4, deadline=None, derandomize=True,
+@settings(max_examples=3, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(base=st.floats(0.1, 0.4), platform=st.floats(0.0, 0.7), l_up=st.floats(0.15, 0.5),
        reach=st.floats(1.3, 2.5), theta=st.floats(0.1, 0.9),

@@ -94,8 +94,9 @@ def test_beta_proven_against_pinocchio(ur5, model):
 
 def test_inertia_eigs_proven_against_pinocchio(ur5, model):
     """sigma2 = max lambda_max(D) proven above the Pinocchio maximum, within its gap;
-    sigma1's proven lower end below the Pinocchio minimum."""
-    res = prove_inertia_eigs(ur5, rel_gap=0.01, max_boxes=10_000, max_time_s=30.0)
+    sigma1's proven lower end below the Pinocchio minimum (10 s a search: stopped by its
+    budget, a search's bounds hold all the same and its gap says how far they are)."""
+    res = prove_inertia_eigs(ur5, rel_gap=0.01, max_boxes=10_000, max_time_s=10.0)
     lo, hi = serial_box(ur5)
     top = multistart_max(lambda q: np.linalg.eigvalsh(pin_inertia(model, q))[-1], lo, hi)
     low = -multistart_max(lambda q: -np.linalg.eigvalsh(pin_inertia(model, q))[0], lo, hi)
