@@ -72,13 +72,7 @@ from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proof_record_domain import DOMAIN_FORMS
 from robocert.certifier.proven import reduced_christoffel, rotor_floor
-from robocert.certifier.proven.blocks import (
-    BLOCK_FORM,
-    block_coordinates,
-    block_couplings,
-    block_gamma,
-    block_root,
-)
+from robocert.certifier.proven.blocks import BLOCK_FORM, block_couplings, block_gamma, check_block
 from robocert.certifier.proven.christoffel import gamma_from_maxima, symbol_problem
 from robocert.certifier.proven.coriolis import GRAM_FORM, _sqrt_up, coriolis_gram
 from robocert.certifier.proven.enclosures import FORMS
@@ -503,16 +497,17 @@ def _check_blocks(proof: BoundProof, robot: Any, ctx: BoundContext,
         raise _Failed(f"{label}: a Coriolis block proof holds one cover, 'search'")
     n = robot.n
     raw = proof.inputs.get("block")
-    if not isinstance(raw, list) or not raw or any(
-            isinstance(j, bool) or not isinstance(j, int) for j in raw) \
-            or raw != sorted(set(raw)) or len(raw) >= n or raw[0] < 0 or raw[-1] >= n:
+    try:
+        if not isinstance(raw, list) or len(check_block(raw, n)) >= n:
+            raise ValueError
+    except ValueError:
         raise _Failed(f"{label}: the proof's block {raw!r} is not an increasing list of "
-                      f"fewer than {n} joints in 0..{n - 1}")
+                      f"fewer than {n} joints in 0..{n - 1}") from None
     f, variables = coriolis_torque(robot, raw)
     p = len(raw)
     extreme, leaves = _sphere_cover(
         proof.covers["search"], f, variables, BLOCK_FORM,
-        block_root(box[0], box[1], variables, p), block_coordinates(variables, n, p), n,
+        torque_root(box[0], box[1], variables, p), cover_coordinates(variables, n, p), n,
         f"||C(q, x) x||_2 over x at rest outside joints {[j + 1 for j in raw]}", "x",
         label, processes)
     b, r = block_couplings(expansion_gamma(ctx)[2], raw)

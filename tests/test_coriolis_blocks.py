@@ -161,8 +161,9 @@ def test_bound_holds_with_a_strong_coupling_left_out(tmp_path) -> None:
     ctx = _context(robot)
     _, _, c_bar = expansion_gamma(ctx)
     box = (ctx.ws_bd.lower, ctx.ws_bd.upper)
-    res, block, b, r = prove_coriolis_blocks(robot, box, rel_gap=0.05, max_boxes=3000,
-                                             c_bar=c_bar, block=[0, 1, 2])
+    res = prove_coriolis_blocks(robot, box, rel_gap=0.05, max_boxes=3000, c_bar=c_bar,
+                                block=[0, 1, 2])
+    block, b, r = list(res.block), res.coupling, res.rest
     assert block == [0, 1, 2] and b > 0.1 * res.upper
     sampled = sampled_gamma(robot, box)
     assert res.attained <= sampled <= res.upper

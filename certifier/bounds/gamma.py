@@ -198,13 +198,13 @@ class GammaBound(Bound):
                 max_boxes=SPECTRAL_BOX_FACTOR * opt.bnb_christoffel_boxes, seed=opt.seed,
                 record=True, witness=witness, processes=bnb_processes(opt), c_bar=cbar,
                 attained=att["attained"])
-            if blocks is not None and blocks[0].cover is not None:
+            if blocks is not None and blocks.cover is not None:
                 ctx.progress("gamma block branch and bound")
-                cands["coriolis_blocks"] = float(blocks[0].upper)
+                cands["coriolis_blocks"] = float(blocks.upper)
                 details["coriolis_blocks"] = {
-                    **bnb_details(blocks[0], blocks[0].upper),
-                    "block": [j + 1 for j in blocks[1]], "coupling": blocks[2],
-                    "rest": blocks[3],
+                    **bnb_details(blocks, blocks.upper),
+                    "block": [j + 1 for j in blocks.block], "coupling": blocks.coupling,
+                    "rest": blocks.rest,
                     "attained_is": "||C(q, x) x||_2 at the search's witness, unit x at rest "
                                    "outside the block (at most ||C(q, x)||_2 there)"}
             # every search below runs only when it can gain: no bound goes below the
@@ -263,7 +263,7 @@ class GammaBound(Bound):
         best_name, best = pick_tightest(cands, +1, att["attained"], "gamma")
         details.update(candidate_details(cands, best_name))
         if best_name == "coriolis_blocks" and blocks is not None:
-            proof = block_proof("gamma", blocks[0], blocks[1], robot.n, best, ws, opt.seed)
+            proof = block_proof("gamma", blocks, robot.n, best, ws, opt.seed)
         elif best_name in norms:
             proof = spectral_proof("gamma", norms[best_name], robot.n, best, ws, best_name)
         elif best_name == "coriolis_gram":

@@ -15,7 +15,7 @@ import numpy as np
 from robocert.certifier.bounds.workspace import Workspace
 from robocert.certifier.proof_record import BoundProof, CoverRecord, symbol_key
 from robocert.certifier.proven import GammaResult
-from robocert.certifier.proven.blocks import BLOCK_FORM, block_coordinates
+from robocert.certifier.proven.blocks import BLOCK_FORM
 from robocert.certifier.proven.faces import FACE_FORM
 from robocert.certifier.proven.pencil import PENCIL_FORM
 from robocert.certifier.proven.spectral import SPECTRAL_FORM, cover_coordinates
@@ -102,20 +102,19 @@ def spectral_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
                                                     res.cover)})
 
 
-def block_proof(quantity: str, res: Any, block: list[int], n: int, value: float,
-                ws: Workspace, seed: int) -> BoundProof:
-    """The proof of gamma from a block of joints (``res`` a recorded result of
-    :func:`~robocert.certifier.proven.blocks.prove_coriolis_blocks` of an n-joint robot,
-    ``block`` its joints): the cover of the block's torque over (joints, angles of the
-    block's unit velocity, :func:`~robocert.certifier.proven.blocks.block_coordinates`),
-    the block and the seed of the expansion whose Christoffel bounds give the coupling
-    (``inputs``); lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound A is at most
-    ``value``."""
+def block_proof(quantity: str, res: Any, n: int, value: float, ws: Workspace,
+                seed: int) -> BoundProof:
+    """The proof of gamma from a block of joints (``res`` a recorded
+    :class:`~robocert.certifier.proven.blocks.BlockResult` of an n-joint robot): the cover
+    of the block's torque over (joints, angles of the block's unit velocity,
+    :func:`~robocert.certifier.proven.spectral.cover_coordinates`), the block and the
+    seed of the expansion whose Christoffel bounds give the coupling (``inputs``);
+    lambda_max([[A, B/2], [B/2, R]]) of the largest leaf bound A is at most ``value``."""
     if res.cover is None:
         raise ValueError("a Coriolis block result without its cover (record=True)")
-    coords = block_coordinates(res.variables, n, len(block))
+    coords = cover_coordinates(res.variables, n, len(res.block))
     return BoundProof(quantity, "coriolis_blocks", "block_cover", +1, float(value), _box(ws),
-                      inputs={"seed": int(seed), "block": [int(j) for j in block]},
+                      inputs={"seed": int(seed), "block": [int(j) for j in res.block]},
                       covers={"search": CoverRecord(BLOCK_FORM, coords, res.cover)})
 
 

@@ -19,8 +19,9 @@ and ||h|| <= A s^2 + B s t + R t^2 <= lambda_max([[A, B/2], [B/2, R]]) for every
   n joints need 3 x 5^(n-2), and often fewer joints.  Its form is the torque's with the
   modes of every angle too wide for the half-angle form kept and their norms summed
   (:data:`BLOCK_FORM`), and its split score has no rule for wide sides
-  (:func:`block_split`): a joint the torque hardly depends on is left whole where its
-  modes weigh little, instead of being cut into four first.
+  (:func:`~robocert.certifier.proven.pencil.smear_split`): a joint the torque hardly
+  depends on is left whole where its modes weigh little, instead of being cut into four
+  first.
 * B and R come from the proven Christoffel bounds c_bar >= |c_ijk| over W (the exact
   trigonometric expansion, eq. 2.25, :func:`~robocert.certifier.bounds.gamma.expansion_gamma`):
   |x_a^T N_k x_b| <= ||N_bar_k||_2 s t with N_bar_k = 2 c_bar[a, b, k] entrywise, so
@@ -42,30 +43,27 @@ gamma (:func:`choose_block`); the choice steers the search only.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from robocert.certifier.interval import IntervalFunction, norm2_upper_nonneg
+from robocert.certifier.interval import norm2_upper_nonneg
 from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
 from robocert.certifier.proven.coriolis import structural_zero
 from robocert.certifier.proven.enclosures import STACKED_FORM
-from robocert.certifier.proven.inertia_gravity import jacobian_smear
-from robocert.certifier.proven.pencil import prove_sphere_norm
+from robocert.certifier.proven.pencil import prove_sphere_norm, smear_split
 from robocert.certifier.proven.reduction import _check_box
 from robocert.certifier.proven.results import ProvenResult
 from robocert.certifier.proven.torque import (
     _norm,
     coriolis_torque,
-    torque_angles,
+    torque_incumbents,
     torque_root,
-    witness_directions,
 )
-from robocert.certifier.proven.trig_poly import TrigStructure
 
-__all__ = ["BLOCK_FORM", "block_couplings", "block_gamma", "choose_block", "block_root",
-           "block_coordinates", "block_incumbents", "block_split", "prove_coriolis_blocks"]
+__all__ = ["BLOCK_FORM", "BlockResult", "block_couplings", "block_gamma", "choose_block",
+           "check_block", "prove_coriolis_blocks"]
 
 #: The enclosure form of the block's search (an upper bound of ||h(q, (x_a, 0))||_2 per
 #: box): the torque's, with the modes of the angles too wide for it summed
@@ -73,19 +71,21 @@ __all__ = ["BLOCK_FORM", "block_couplings", "block_gamma", "choose_block", "bloc
 BLOCK_FORM = STACKED_FORM
 
 
-def block_split(itv: IntervalFunction, structure: TrigStructure | None
-                ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """The split score of the block's search: polynomial variables of degree <= 1 never
-    (score 0, as :func:`~robocert.certifier.proven.pencil.pencil_split`), the others by
-    their interval smear
-    (:func:`~robocert.certifier.proven.inertia_gravity.jacobian_smear`), wide angles
-    included: the stacked form bounds every box, so a joint the torque hardly depends on
-    (the PUMA's wrist) is split only where its modes weigh.  It steers the search only."""
-    smear = jacobian_smear(itv)
-    if structure is None:
-        return smear
-    linear = ~np.array(structure.angle, dtype=bool) & (structure.degree.max(axis=0) <= 1)
-    return lambda lo, hi: np.where(linear[None, :], 0.0, smear(lo, hi))
+@dataclass(frozen=True)
+class BlockResult(ProvenResult):
+    """The proven gamma from a block of joints: ``upper`` is lambda_max([[A, B/2], [B/2,
+    R]]) with A the block search's bound; the other fields of :class:`ProvenResult` are
+    those of that search.
+
+    Attributes:
+        block: the block's joints (0-based, increasing).
+        coupling: B, the bound of the cross torque over s t (kg m^2).
+        rest: R, the bound of the other joints' own torque over t^2 (kg m^2).
+    """
+
+    block: tuple[int, ...] = ()
+    coupling: float = 0.0
+    rest: float = 0.0
 
 
 def next_up(x: float) -> float:
@@ -94,9 +94,15 @@ def next_up(x: float) -> float:
     return math.nextafter(x, math.inf)
 
 
-def _check_block(block: Any, n: int) -> list[int]:
+def check_block(block: Any, n: int) -> list[int]:
+    """``block`` as a list of joints of an n-joint robot: integers (not booleans), at least
+    one, increasing, each in 0..n - 1; ValueError otherwise."""
+    if not isinstance(block, (list, tuple)) or not block or any(
+            isinstance(j, bool) or not isinstance(j, (int, np.integer)) for j in block):
+        raise ValueError(f"a block is a non-empty increasing list of joints in 0..{n - 1}, "
+                         f"got {block!r}")
     out = [int(j) for j in block]
-    if not out or out != sorted(set(out)) or out[0] < 0 or out[-1] >= n:
+    if out != sorted(set(out)) or out[0] < 0 or out[-1] >= n:
         raise ValueError(f"a block is a non-empty increasing list of joints in 0..{n - 1}, "
                          f"got {list(block)}")
     return out
@@ -109,7 +115,7 @@ def block_couplings(c_bar: np.ndarray, block: list[int]) -> tuple[float, float]:
     max ||h_bb|| / t^2 (kg m^2).  Both are 0 when the block holds every joint."""
     c_bar = np.asarray(c_bar, dtype=float)
     n = c_bar.shape[0]
-    a = _check_block(block, n)
+    a = check_block(block, n)
     b = [j for j in range(n) if j not in a]
     if not b:
         return 0.0, 0.0
@@ -161,65 +167,35 @@ def choose_block(c_bar: np.ndarray, attained: float, rel_gap: float) -> list[int
     return None
 
 
-def block_root(lo: np.ndarray, hi: np.ndarray, variables: list[int], p: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """The search box of the block's torque: the joint box over ``variables``, then phi
-    and the other angles of a unit velocity of the p joints of the block
-    (:func:`~robocert.certifier.proven.torque.torque_root` of p)."""
-    return torque_root(lo, hi, variables, p)
-
-
-def block_coordinates(variables: list[int] | tuple[int, ...], n: int, p: int
-                      ) -> tuple[int, ...]:
-    """The coordinates of the block's search box as its proof records them: the joints
-    (0-based), then n + k for the angle t_{k+1} (k = 0, ..., p - 2)."""
-    return tuple(int(v) for v in variables) + tuple(n + k for k in range(p - 1))
-
-
-def block_incumbents(robot: Any, block: list[int], variables: list[int], q: np.ndarray,
-                     qdot: np.ndarray) -> list[np.ndarray]:
-    """Search points of a witness (q, qdot): the joints ``variables`` of q with the angles of
-    the block's part of qdot and of the right singular vector of C(q, qdot), where it is
-    not zero."""
-    q = np.asarray(q, dtype=float)
-    out = []
-    for x in witness_directions(robot, q, qdot):
-        part = np.asarray(x, dtype=float)[block]
-        if np.linalg.norm(part) > 1e-12:
-            out.append(np.concatenate([q[variables], torque_angles(part)]))
-    return out
-
-
 def prove_coriolis_blocks(robot: Any, box: Any = None, rel_gap: float = 0.01,
                           max_boxes: int = 30_000, max_time_s: float | None = None,
                           seed: int = 0, record: bool = False,
                           witness: tuple[np.ndarray, np.ndarray] | None = None,
                           processes: int = 1, c_bar: np.ndarray | None = None,
                           attained: float = 0.0, block: list[int] | None = None
-                          ) -> tuple[ProvenResult, list[int], float, float] | None:
+                          ) -> BlockResult | None:
     """Proven gamma >= max ||C(q, qdot)||_2 / ||qdot|| over a box from a block of joints
     (module docstring), or None when no block is chosen (:func:`choose_block` of ``c_bar``
     and ``attained``, unless ``block`` is given), the block's torque is a structural zero,
     or its Bernstein form would not apply (more than
     :data:`~robocert.certifier.proven.bernstein.MAX_VEC_TERMS` terms).
 
-    Returns:
-        (result, block, B, R): ``result.upper`` (kg m^2) the proven gamma
-        lambda_max([[A, B/2], [B/2, R]]) with A the block search's proven bound, also when
-        its ``status`` is ``"budget"``; ``result.attained`` ||C(q, x) x|| at the search's
-        witness for a unit x at rest outside the block (at most gamma); its cover
-        (``record``) the bounds of ||h(q, (x_a, 0))|| over (joints, angles of x_a),
-        coordinates :func:`block_coordinates`.  The search runs to the gap ``rel_gap``
-        less the coupling's share of it.  The other arguments are those of
-        :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`; ``c_bar`` (n, n,
-        n) is required.
+    ``upper`` (kg m^2) is the proven gamma lambda_max([[A, B/2], [B/2, R]]) with A the
+    block search's proven bound, also when its ``status`` is ``"budget"``; ``attained``
+    is ||C(q, x) x|| at the search's witness for a unit x at rest outside the block (at
+    most gamma); the cover (``record``) holds the bounds of ||h(q, (x_a, 0))|| over
+    (joints, angles of x_a), the coordinates of
+    :func:`~robocert.certifier.proven.spectral.cover_coordinates` with p.  The search runs
+    to the gap ``rel_gap`` less the coupling's share of it.  The other arguments are
+    those of :func:`~robocert.certifier.proven.pencil.prove_coriolis_pencil`; ``c_bar``
+    (n, n, n) is required.
     """
     if c_bar is None:
         raise ValueError("prove_coriolis_blocks needs the Christoffel bounds c_bar")
     n = robot.n
     lo, hi = _check_box(box, n, robot)
     chosen = choose_block(c_bar, attained, rel_gap) if block is None \
-        else _check_block(block, n)
+        else check_block(block, n)
     if chosen is None or len(chosen) == n:
         return None
     b, r = block_couplings(c_bar, chosen)
@@ -236,17 +212,17 @@ def prove_coriolis_blocks(robot: Any, box: Any = None, rel_gap: float = 0.01,
     found = prove_sphere_norm(
         robot, (lo, hi), lambda rb: (f, variables), BLOCK_FORM, MAX_VEC_TERMS, _norm, method,
         f"max ||C(q, x) x||_2 over unit x of joints {[j + 1 for j in chosen]}",
-        lambda v: [] if witness is None else block_incumbents(robot, chosen, v, *witness),
+        lambda v: [] if witness is None else torque_incumbents(robot, v, *witness, chosen),
         rel_gap=max(rel_gap / 4.0, rel_gap - 1.25 * share), max_boxes=max_boxes,
         max_time_s=max_time_s, seed=seed, record=record,
-        root=lambda rlo, rhi, v, _n: block_root(rlo, rhi, v, p), processes=processes,
-        split=block_split)
+        root=lambda rlo, rhi, v, _n: torque_root(rlo, rhi, v, p), processes=processes,
+        split=smear_split)
     if found is None:
         return None
     upper = block_gamma(found.upper, b, r)
-    res = ProvenResult(attained=found.attained, upper=upper, witness=found.witness,
+    return BlockResult(attained=found.attained, upper=upper, witness=found.witness,
                        gap=float((upper - found.attained) / max(found.attained, 1e-300)),
                        boxes_processed=found.boxes_processed, time_s=found.time_s,
                        status=found.status, method=method, cover=found.cover,
-                       variables=found.variables, quantity=found.quantity)
-    return res, chosen, b, r
+                       variables=found.variables, quantity=found.quantity,
+                       block=tuple(chosen), coupling=b, rest=r)

@@ -13,7 +13,7 @@ h_k(q, u) = h(q, x) at x_k = 1.  In u, h_k is a polynomial of degree at most 2 i
 coordinate, with 3^(n-1) Bernstein coefficients where the hyperspherical angles of the
 torque form need 3 5^(n-2) (81 against 375 at n = 5): the form applies to arms whose torque
 form has too many terms.  Per box the bound is the rational Bernstein form of
-:func:`~robocert.certifier.proven.bernstein.bernstein_vec_ratio_bound`.
+:func:`~robocert.certifier.proven.bernstein_ratio.bernstein_vec_ratio_bound`.
 
 The n faces make one search box: the first coordinate u_1 of face k is written v = u_1 +
 2 k, so v runs over [-1, 2 S - 1] with S = 2^ceil(log2 n) slots of width 2, face k the slot
@@ -34,7 +34,8 @@ from math import isqrt
 import numpy as np
 
 from robocert.certifier.interval import IntervalFunction
-from robocert.certifier.proven.bernstein import MAX_VEC_TERMS, bernstein_vec_ratio_bound
+from robocert.certifier.proven.bernstein import MAX_VEC_TERMS
+from robocert.certifier.proven.bernstein_ratio import bernstein_vec_ratio_bound
 from robocert.certifier.proven.trig_poly import TrigPoly, trig_poly
 
 __all__ = ["FACE_FORM", "face_slots", "face_root", "face_of", "face_point", "FaceBound"]

@@ -100,20 +100,26 @@ def sphere_angles(y: np.ndarray) -> np.ndarray:
     return theta
 
 
-def pencil_split(itv: IntervalFunction, structure: TrigStructure | None
-                 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """The split score of the search (module docstring): angle sides wider than the
-    Bernstein form allows first, widest first
-    (:func:`~robocert.certifier.proven.bernstein.wide_first`); polynomial variables of
-    degree <= 1 never
-    (score 0); the others by :func:`jacobian_smear`, ``structure`` being
-    ``trig_structure(itv.f)``.  It steers the search only."""
+def smear_split(itv: IntervalFunction, structure: TrigStructure | None
+                ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """A split score: polynomial variables of degree <= 1 never (score 0), the others by
+    :func:`jacobian_smear`, ``structure`` being ``trig_structure(itv.f)``.  It steers the
+    search only."""
     smear = jacobian_smear(itv)
     if structure is None:
         return smear
     linear = ~np.array(structure.angle, dtype=bool) & (structure.degree.max(axis=0) <= 1)
-    return wide_first(structure.angle,
-                      lambda lo, hi: np.where(linear[None, :], 0.0, smear(lo, hi)))
+    return lambda lo, hi: np.where(linear[None, :], 0.0, smear(lo, hi))
+
+
+def pencil_split(itv: IntervalFunction, structure: TrigStructure | None
+                 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The split score of the search (module docstring): angle sides wider than the
+    Bernstein form allows first, widest first
+    (:func:`~robocert.certifier.proven.bernstein.wide_first`), then :func:`smear_split`.
+    It steers the search only."""
+    split = smear_split(itv, structure)
+    return split if structure is None else wide_first(structure.angle, split)
 
 
 def pencil_incumbent(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray

@@ -110,10 +110,13 @@ def spectral_root(lo: np.ndarray, hi: np.ndarray, variables: list[int], n: int
             np.concatenate([np.asarray(hi, dtype=float)[variables], ahi]))
 
 
-def cover_coordinates(variables: list[int] | tuple[int, ...], n: int) -> tuple[int, ...]:
+def cover_coordinates(variables: list[int] | tuple[int, ...], n: int, p: int | None = None
+                      ) -> tuple[int, ...]:
     """The coordinates of the search box as a proof records them: the joints (0-based),
-    then n + k for the angle t_{k+1} (k = 0, ..., n - 2)."""
-    return tuple(int(v) for v in variables) + tuple(n + k for k in range(n - 1))
+    then n + k for the angle t_{k+1} (k = 0, ..., p - 2) of a unit vector of R^p (p = n by
+    default; a block of p joints in :mod:`~robocert.certifier.proven.blocks`)."""
+    return tuple(int(v) for v in variables) + tuple(n + k for k in range((n if p is None
+                                                                         else p) - 1))
 
 
 def prove_coriolis_spectral(robot, box=None, rel_gap: float = 0.01, max_boxes: int = 30_000,

@@ -127,13 +127,19 @@ def torque_angles(x: np.ndarray) -> np.ndarray:
     return theta
 
 
-def torque_incumbents(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray
-                      ) -> list[np.ndarray]:
+def torque_incumbents(robot: Any, variables: list[int], q: np.ndarray, qdot: np.ndarray,
+                      block: list[int] | None = None) -> list[np.ndarray]:
     """Search points of a witness (q, qdot): the joints ``variables`` of q with the angles
-    (:func:`torque_angles`) of qdot and of the right singular vector of C(q, qdot)."""
+    (:func:`torque_angles`) of qdot and of the right singular vector of C(q, qdot), or,
+    for a search over a ``block`` of joints (:func:`coriolis_torque`), of their parts in
+    the block where those are not zero."""
     q = np.asarray(q, dtype=float)
-    return [np.concatenate([q[variables], torque_angles(x)])
-            for x in witness_directions(robot, q, qdot)]
+    out = []
+    for x in witness_directions(robot, q, qdot):
+        part = x if block is None else np.asarray(x, dtype=float)[block]
+        if np.linalg.norm(part) > 1e-12:
+            out.append(np.concatenate([q[variables], torque_angles(part)]))
+    return out
 
 
 def witness_directions(robot: Any, q: np.ndarray, qdot: np.ndarray) -> list[np.ndarray]:

@@ -54,6 +54,7 @@ import pytest
 
 import robocert.certifier.interval.matrix as mx
 import robocert.certifier.proven.bernstein as bern
+import robocert.certifier.proven.bernstein_ratio as bern_ratio
 from robocert.certifier.interval import IntervalFunction
 from robocert.certifier.proven.reduction import _matrix_problem, serial_box
 from robocert.certifier.proven.trig_poly import trig_poly
@@ -183,8 +184,7 @@ def stacked_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
     PUMA 560's torque of a unit velocity of joints 1-3 on boxes with wide angle sides: the
     cubic's x over [-pi, pi] or 2.5 rad, y over 0.3 rad; the PUMA's wrist joints q4, q5
     over their full turn, q2, q3 and the angles of the velocity over 0.2-0.6 rad."""
-    from robocert.certifier.proven.blocks import block_root
-    from robocert.certifier.proven.torque import coriolis_torque
+    from robocert.certifier.proven.torque import coriolis_torque, torque_root
     from tests.conftest import ROBOTS
 
     robot = load_robot(ROBOTS / "puma560.toml", compiled=False)
@@ -193,7 +193,7 @@ def stacked_probes(tmp_path_factory: pytest.TempPathFactory) -> list:
     out = []
     rng = np.random.default_rng(13)
     for fun, b, wide in ((cubic_vector(), (np.full(2, -3.0), np.full(2, 3.0)), [0]),
-                         (torque, block_root(lo, hi, variables, 3), [2, 3])):
+                         (torque, torque_root(lo, hi, variables, 3), [2, 3])):
         centre = rng.uniform(b[0], b[1])
         rows = [_boxes(centre, b, w, 8, k) for k, w in enumerate((0.2, 0.3, 0.6))]
         blo = np.concatenate([r[0] for r in rows])
@@ -415,11 +415,11 @@ _RATIO_MUTANTS = {
 
 def test_ratio_unmutated_is_sound(ratio_probes: list) -> None:
     poly, lo, hi, quad, sampled = ratio_probes[0]
-    assert _ratio_sound(vars(bern), ratio_probes)
-    bound = bern.bernstein_vec_ratio_bound(poly, lo, hi, quad)
+    assert _ratio_sound(vars(bern_ratio), ratio_probes)
+    bound = bern_ratio.bernstein_vec_ratio_bound(poly, lo, hi, quad)
     assert (bound[:16] <= 1.35 * sampled[:16]).all()   # the tail (0.1) and the widths
 
 
 @pytest.mark.parametrize("key", list(_RATIO_MUTANTS))
 def test_ratio_mutants(ratio_probes: list, key: str) -> None:
-    assert not _ratio_sound(mutant_namespace(bern, _RATIO_MUTANTS[key]), ratio_probes)
+    assert not _ratio_sound(mutant_namespace(bern_ratio, _RATIO_MUTANTS[key]), ratio_probes)
